@@ -1,0 +1,135 @@
+"""File I/O shared by the stages: atomic writes, run directories, one-line errors.
+
+Every write goes to a temporary name in the same folder and is renamed into place, so a crash
+never leaves half a file. Stages raise `StageError` for bad input; `run_stage` turns it into a
+one-line message on stderr and exit status 2, with no traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+PROFILES = ("smoke", "cpu", "paper")
+
+
+class StageError(Exception):
+    """Bad input or a broken artefact: reported as one line, never as a traceback."""
+
+
+def run_stage(main: Callable[[], Any]) -> None:
+    """Run a stage's main(); a StageError ends the process with a one-line error."""
+    try:
+        main()
+    except StageError as err:
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        sys.exit(130)
+
+
+def default_run_dir(profile: str) -> Path:
+    return Path("results") / profile
+
+
+def git_revision() -> str:
+    """The repository's HEAD commit (with '+dirty' for local changes), or 'unknown'."""
+    root = Path(__file__).resolve().parent.parent
+    try:
+        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
+                             text=True, timeout=5).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return (rev or "unknown") + ("+dirty" if dirty else "")
+
+
+def ensure_writable_dir(path: Path) -> Path:
+    """Create `path` (and parents) or raise StageError saying why it cannot be written."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=path, prefix=".probe", delete=True)
+        probe.close()
+    except OSError as err:
+        raise StageError(f"cannot write to {path}: {err.strerror or err}") from None
+    return path
+
+
+def _atomic(path: Path, write: Callable[[Path], None]) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name, suffix=".tmp")
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        write(tmp_path)
+        os.replace(tmp_path, path)
+    finally:
+        if tmp_path.exists():
+            tmp_path.unlink()
+    return path
+
+
+def write_text(path: Path, text: str) -> Path:
+    return _atomic(path, lambda p: p.write_text(text))
+
+
+def write_json(path: Path, obj: Any) -> Path:
+    return write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n")
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating,)):
+        return float(obj)
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def write_npz(path: Path, **arrays: Any) -> Path:
+    """np.savez_compressed, atomically (the temporary file keeps the .npz suffix numpy wants)."""
+    def _write(p: Path) -> None:
+        with open(p, "wb") as f:
+            np.savez_compressed(f, **arrays)
+    return _atomic(path, _write)
+
+
+def write_csv(path: Path, frame: "Any") -> Path:
+    """Write a pandas DataFrame atomically."""
+    return _atomic(path, lambda p: frame.to_csv(p, index=False))
+
+
+def save_figure(path: Path, fig: "Any") -> Path:
+    """Save a matplotlib figure atomically as PNG and close it."""
+    import matplotlib.pyplot as plt
+
+    def _write(p: Path) -> None:
+        fig.savefig(p, format="png", dpi=110, bbox_inches="tight")
+    try:
+        return _atomic(path, _write)
+    finally:
+        plt.close(fig)
+
+
+def read_json(path: Path) -> Any:
+    path = Path(path)
+    if not path.exists():
+        raise StageError(f"missing file {path} (run the earlier stage first)")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise StageError(f"{path} is not valid JSON: {err}") from None

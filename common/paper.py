@@ -1,0 +1,193 @@
+"""Every number taken from the paper, each with the table or section it comes from.
+
+Oishi, Sakaino, Tsuji, "Imitation Learning Based on Disentangled Representation Learning of
+Behavioral Characteristics", CoRL 2025 (`../shared/paper/paper.tex`).
+
+A reviewer checks this file against the paper and nothing else. Where the paper is silent or
+ambiguous, the choice we made is written next to the value as `Choice:` with its reason.
+"""
+
+from __future__ import annotations
+
+# --------------------------------------------------------------------------------------------
+# Robot control (Appendix "Robot Control Configuration")
+# --------------------------------------------------------------------------------------------
+CONTROL_PERIOD_S = 0.002  # bilateral control and autonomous position/force control run at 2 ms
+DOWNSAMPLE = 20  # "downsampled every 20 steps and used for training"
+LEARNING_PERIOD_S = CONTROL_PERIOD_S * DOWNSAMPLE  # 40 ms; the model is queried every 20 steps
+N_JOINTS = 8  # "The CRANE-X7 has eight degrees of freedom, including the hand" (Preliminaries)
+STATE_DIM = 3 * N_JOINTS  # s_t = [q_t, dq_t, tau_t] (Preliminaries, "Robot System and Data Format")
+
+# --------------------------------------------------------------------------------------------
+# Policy learning (Sections "Policy Learning", "Online Inference"; Tables of hyperparameters)
+# --------------------------------------------------------------------------------------------
+WINDOW = 50  # W, "Window size (=W) 50" (Tables "Hyperparameters of ACT" / "of CVAE-LSTM")
+LATENT_DIM = 3  # "The latent space dimension was set to 3" (Experimental Setup)
+N_CONSTRAINED = 2  # S = 2 constrained latents (Experimental Setup)
+N_UNCONSTRAINED = 1  # N = 1 unconstrained latent (Experimental Setup)
+WEAK_LABEL_LEVELS = (0.0, 0.5, 1.0)  # y_s in {0.0, 0.5, 1.0} (Section "Disentangled Representation ...")
+
+# Table "Training parameters"
+ADAM_BETAS = (0.9, 0.999)
+LEARNING_RATE = 1.0e-3
+GRAD_CLIP_NORM = 1.0
+BATCH_SIZE = 256
+EPOCHS = {"act": 5000, "cvae_lstm": 1000}  # "1000 (Seq2Seq), 5000 (ACT)"
+
+# Table "Hyperparameters of ACT"
+ACT_ENCODER_LAYERS = 2
+ACT_DECODER_LAYERS = 3
+ACT_HIDDEN_DIM = 48
+ACT_FEEDFORWARD_DIM = 192
+ACT_HEADS = 4
+# Choice: ACT's dropout is not given in the paper; the original ACT uses 0.1.
+ACT_DROPOUT = 0.1
+
+# Table "Hyperparameters of CVAE-LSTM"
+LSTM_ENCODER_LAYERS = 3
+LSTM_DECODER_LAYERS = 3
+LSTM_OUTPUT_FC_LAYERS = 1
+LSTM_HIDDEN_DIM = 256
+
+# Table "Hyperparameters of the weak-label predictor": 1 -> 3 -> 3 -> 1, ReLU
+LABEL_MLP_INPUT = 1
+LABEL_MLP_HIDDEN = (3, 3)
+LABEL_MLP_OUTPUT = 1
+
+# Table "Loss function weights (alpha, beta, gamma) used in each task and model".
+# gamma is "--" for the baselines ("For baseline models ... gamma was not applied"): None here.
+LOSS_WEIGHTS = {
+    "wiping": {
+        "act": (1.0, 4.0, None),
+        "act_proposed": (1.0, 1.0, 0.5),
+        "cvae_lstm": (1.0, 4.0, None),
+        "cvae_lstm_proposed": (1.0, 0.3, 2.5),
+    },
+    "pick_and_place": {
+        "act": (1.0, 4.0, None),
+        "act_proposed": (1.0, 2.0, 5.0),
+        "cvae_lstm": (1.0, 4.0, None),
+        "cvae_lstm_proposed": (1.0, 0.3, 2.5),
+    },
+}
+
+MODELS = ("act", "act_proposed", "cvae_lstm", "cvae_lstm_proposed")
+MODEL_LABELS = {  # row names used in the paper's tables
+    "cvae_lstm": "CVAE-LSTM",
+    "cvae_lstm_proposed": "CVAE-LSTM (Proposed)",
+    "act": "ACT",
+    "act_proposed": "ACT (Proposed)",
+}
+TASKS = ("wiping", "pick_and_place")
+
+# Directive columns per task, in latent order z1, z2 (Experimental Setup: wiping z1 <-> physical,
+# z2 <-> temporal). Choice: the paper does not say which latent carries which pick-and-place
+# directive; we take z1 <-> temporal, z2 <-> spatial, the order of its Table "Pick-and-Place".
+DIRECTIVES = {"wiping": ("physical", "temporal"), "pick_and_place": ("temporal", "spatial")}
+# Table "Correspondence ... modifier directive and weakly supervised labels" (plus Limitation for
+# pick-and-place): names of the levels 0.0 / 0.5 / 1.0.
+LEVEL_NAMES = {
+    "physical": ("weak", "moderate", "strong"),
+    "temporal": ("slow", "moderate", "fast"),
+    "spatial": ("left", "center", "right"),
+}
+
+# --------------------------------------------------------------------------------------------
+# Online inference (Section "Online Inference", eq. (WAC))
+# --------------------------------------------------------------------------------------------
+# Choice: i is the *age* of a prediction (i = 1 is the newest chunk, A_{t}[1]), as eq. (WAC) is
+# written. "No weight" = no averaging: the newest chunk's next step alone. exp(-m i): the paper
+# gives no m; the original ACT uses m = 0.01 (with oldest-first indexing); we keep newest-first
+# indexing (the paper's i) and m = 0.01 as default.
+WEIGHTINGS = ("none", "inv", "exp", "invlog")  # No weight, 1/(i+1), exp(-m i), 1/log(i+1)
+WEIGHTING_LABELS = {
+    "none": "No weight",
+    "inv": "w_i=1/(i+1)",
+    "exp": "w_i=exp(-m*i)",
+    "invlog": "w_i=1/log(i+1)",
+}
+DEFAULT_WEIGHTING = "invlog"  # eq. (WAC) uses w_i = 1/log(i+1)
+EXP_WEIGHT_M = 0.01
+
+# z_cmd grid (Results): each varied coordinate takes +-1, +-2 (and 0 in the neutral setting).
+Z_LEVELS = (-2.0, -1.0, 0.0, 1.0, 2.0)
+# Proposed: vary z1^c or z2^c only (9 settings); baselines: vary each of z1, z2, z3 (13 settings).
+GRID_AXES = {"proposed": (0, 1), "baseline": (0, 1, 2)}
+# Action-chunking table: 5 trials per (model, weighting), z_cmd changed online (DESIGN.md).
+CHUNKING_TRIALS = 5
+
+# --------------------------------------------------------------------------------------------
+# Metrics (Appendix "Evaluation Metrics Details")
+# --------------------------------------------------------------------------------------------
+REFERENCE_TRIALS_PER_LEVEL = 4  # "For each level, four trials were conducted"
+WIPING_CYCLES = 3  # temporal feature: time to complete three wiping cycles; physical: 3-cycle mean
+MDE_BOLD_BELOW = 0.50  # "Latent variables with a compatibility score below 0.50 are highlighted"
+MDE_MIN_POINTS = 3  # Choice: fewer than 3 rollouts with a feature gives "--" (no line can be judged)
+
+# Tables "Reference line parameters (a, b)" for both tasks: y = a x + b.
+REFERENCE_LINES = {
+    ("wiping", "temporal"): (-6.379, 12.414),  # seconds for three cycles
+    ("wiping", "physical"): (-1.115, -1.017),  # N m, per-cycle minimum of tau4
+    ("pick_and_place", "temporal"): (-7.097, 16.525),  # seconds, motion start to placing
+    # rad, "final joint angle q2 of joint 2"; the values look like raw servo angles (offset by pi):
+    # compare slopes, not absolute values (DESIGN.md).
+    ("pick_and_place", "spatial"): (-0.725, 3.526),
+}
+
+# --------------------------------------------------------------------------------------------
+# The paper's reported results, diffed against ours by 05_tables.py. None = "--" in the paper.
+# --------------------------------------------------------------------------------------------
+# Table "Success rate and modifier directive conformity index in the Wiping task":
+# TSR (successes, trials) and MDE[(axis, directive)].
+PAPER_WIPING = {
+    "cvae_lstm": {
+        "tsr": (13, 13),
+        "mde": {(1, "temporal"): 1.09, (1, "physical"): 1.01, (2, "temporal"): 1.06,
+                (2, "physical"): 1.04, (3, "temporal"): 1.11, (3, "physical"): 0.92},
+    },
+    "cvae_lstm_proposed": {
+        "tsr": (9, 9),
+        "mde": {(1, "temporal"): 0.69, (1, "physical"): 0.63, (2, "temporal"): 0.22,
+                (2, "physical"): 0.63, (3, "temporal"): None, (3, "physical"): None},
+    },
+    "act": {
+        "tsr": (0, 13),
+        "mde": {(a, d): None for a in (1, 2, 3) for d in ("temporal", "physical")},
+    },
+    "act_proposed": {
+        "tsr": (8, 9),
+        "mde": {(1, "temporal"): 0.43, (1, "physical"): 1.47, (2, "temporal"): 1.00,
+                (2, "physical"): 1.95, (3, "temporal"): None, (3, "physical"): None},
+    },
+}
+
+# Table "Success rate and modifier directive conformity index in the Pick-and-Place task".
+PAPER_PICK_AND_PLACE = {
+    "cvae_lstm": {
+        "tsr": (13, 13),
+        "mde": {(1, "temporal"): 1.05, (1, "spatial"): 0.05, (2, "temporal"): 1.02,
+                (2, "spatial"): 0.67, (3, "temporal"): 1.01, (3, "spatial"): 1.38},
+    },
+    "cvae_lstm_proposed": {
+        "tsr": (9, 9),
+        "mde": {(1, "temporal"): 1.09, (1, "spatial"): 1.04, (2, "temporal"): 1.35,
+                (2, "spatial"): 2.06, (3, "temporal"): None, (3, "spatial"): None},
+    },
+    "act": {
+        "tsr": (13, 13),
+        "mde": {(1, "temporal"): 1.00, (1, "spatial"): 1.04, (2, "temporal"): 1.05,
+                (2, "spatial"): 1.00, (3, "temporal"): 0.98, (3, "spatial"): 1.04},
+    },
+    "act_proposed": {
+        "tsr": (9, 9),
+        "mde": {(1, "temporal"): 1.24, (1, "spatial"): 0.97, (2, "temporal"): 1.00,
+                (2, "spatial"): 1.00, (3, "temporal"): None, (3, "spatial"): None},
+    },
+}
+
+# Table "Relationship between weight parameters and task success rate (TSR) in action chunking"
+# (wiping, proposed models only): (successes, trials) per weighting.
+PAPER_CHUNKING = {
+    "cvae_lstm_proposed": {"none": (0, 5), "inv": (5, 5), "exp": (0, 5), "invlog": (5, 5)},
+    "act_proposed": {"none": (0, 5), "inv": (0, 5), "exp": (5, 5), "invlog": (5, 5)},
+}
