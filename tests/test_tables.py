@@ -1,0 +1,237 @@
+"""05_tables.py on a hand-made run dir: cells, '--' and bold, claims read from the tables, determinism.
+
+Fixture features are linear in x_k = (z_k + 2) / 4 around the neutral setting, so each axis's
+fitted line is known exactly: feature = base + s_k (x_k - 0.5) gives c = s_k, d = base - 0.5 s_k.
+Reference trials lie exactly on: wiping temporal (-6, 12), physical (-1, -1); pick-and-place
+temporal (-7, 16), spatial (-0.7, 3.5).
+"""
+
+import importlib.util
+import json
+import math
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))  # repo root, for `common`
+
+from common import paper  # noqa: E402
+from common.io import StageError  # noqa: E402
+
+_spec = importlib.util.spec_from_file_location("tables_stage", ROOT / "05_tables.py")
+tables = importlib.util.module_from_spec(_spec)
+sys.modules["tables_stage"] = tables  # dataclasses look their module up here
+_spec.loader.exec_module(tables)
+
+REF = {("wiping", "temporal"): (-6.0, 12.0), ("wiping", "physical"): (-1.0, -1.0),
+       ("pick_and_place", "temporal"): (-7.0, 16.0), ("pick_and_place", "spatial"): (-0.7, 3.5)}
+# per (task, model): slopes of each directive's feature along z1, z2, z3 (0 = no effect)
+SLOPES = {
+    ("wiping", "cvae_lstm"): {"temporal": (0, 0, 0), "physical": (0, 0, 0)},
+    ("wiping", "cvae_lstm_proposed"): {"temporal": (0, -4.5, 0), "physical": (-1, 0, 0)},
+    ("wiping", "act"): {"temporal": (0, 0, 0), "physical": (0, 0, 0)},
+    ("wiping", "act_proposed"): {"temporal": (-6, 0, 0), "physical": (0, 0, 0)},
+}
+CHUNKING = {"cvae_lstm_proposed": {"none": 0, "inv": 5, "exp": 0, "invlog": 5},
+            "act_proposed": {"none": 0, "inv": 0, "exp": 5, "invlog": 5}}
+
+
+def grid_settings(model):
+    axes = (1, 2) if model.endswith("proposed") else (1, 2, 3)
+    settings = [(0, (0.0, 0.0, 0.0))]
+    for a in axes:
+        for z in (-2.0, -1.0, 1.0, 2.0):
+            zs = [0.0, 0.0, 0.0]
+            zs[a - 1] = z
+            settings.append((a, tuple(zs)))
+    return settings
+
+
+def write_fixture(run_dir: Path) -> None:
+    for task in paper.TASKS:
+        ds = paper.DIRECTIVES[task]
+        ref_rows = []
+        for d in ds:
+            a, b = REF[(task, d)]
+            for level in (0.0, 0.5, 1.0):
+                for trial in range(4):
+                    ref_rows.append({"directive": d, "level": level, "trial": trial,
+                                     "success": True, "feature": a * level + b})
+        ref_rows.append({"directive": ds[0], "level": 0.0, "trial": 4, "success": False,
+                         "feature": 1000.0})  # a failed reference trial must not count
+        path = run_dir / "data" / task / "reference" / "features.csv"
+        path.parent.mkdir(parents=True)
+        pd.DataFrame(ref_rows).to_csv(path, index=False)
+        for model in paper.MODELS:
+            slopes = SLOPES.get((task, model), {d: (0, 0, 0) for d in ds})
+            rows = []
+            for trial, (axis, z) in enumerate(grid_settings(model)):
+                x = [(zk + 2) / 4 for zk in z]
+                success = not (task == "wiping" and model == "act")
+                feats = {}
+                for d in ds:
+                    a, b = REF[(task, d)]
+                    base = a * 0.5 + b  # the reference at x = 0.5
+                    feats[d] = base + sum(s * (xk - 0.5) for s, xk in zip(slopes[d], x))
+                if not success:
+                    feats = {d: math.nan for d in ds}
+                if task == "wiping" and model == "act_proposed" and z == (0.0, 2.0, 0.0):
+                    success, feats = False, {d: 999.0 for d in ds}  # failed, finite: ignored
+                rows.append(row(task, model, "grid", trial, axis, z, "invlog", success, feats))
+            if task == "wiping" and model in CHUNKING:
+                for w, k in CHUNKING[model].items():
+                    for trial in range(5):
+                        rows.append(row(task, model, "chunking", trial, 0, (0.0, 0.0, 0.0), w,
+                                        trial < k, {d: math.nan for d in ds}))
+            path = run_dir / "rollouts" / task / model / "rollouts.csv"
+            path.parent.mkdir(parents=True)
+            pd.DataFrame(rows).to_csv(path, index=False)
+
+
+def row(task, model, kind, trial, axis, z, weighting, success, feats):
+    r = {"task": task, "model": model, "kind": kind, "trial": trial, "axis": axis,
+         "z1": z[0], "z2": z[1], "z3": z[2], "z_schedule": "" if kind == "grid" else "0->2@5s",
+         "weighting": weighting, "seed": 1000 + trial, "success": success,
+         "failure_reason": "" if success else "stopped", "duration_s": 10.0}
+    r.update({f"feature_{d}": v for d, v in feats.items()})
+    r["trace"] = f"traces/{kind}_{trial:03d}.npz"
+    return r
+
+
+def run(run_dir: Path, **kw) -> Path:
+    tables.main(tables.Config(run_dir=run_dir, **kw))
+    return run_dir / "tables"
+
+
+def md_row(text: str, label: str, kind: str = "ours") -> list[str]:
+    """Cells of the markdown row of `label`; for 'paper' / 'Δ' the row after it."""
+    lines = text.splitlines()
+    i = next(i for i, ln in enumerate(lines) if ln.startswith(f"| {label} | ours |"))
+    i += {"ours": 0, "paper": 1, "Δ": 2}[kind]
+    return [c.strip() for c in lines[i].strip("|").split("|")]
+
+
+def claim(out: Path, i: int) -> dict:
+    return json.loads((out / "claims.json").read_text())[i - 1]
+
+
+@pytest.fixture()
+def run_dir(tmp_path):
+    d = tmp_path / "run"
+    write_fixture(d)
+    return d
+
+
+def test_wiping_cells(run_dir):
+    out = run(run_dir)
+    md = (out / "wiping_results.md").read_text()
+    # columns: model, kind, TSR, z1 temp, z1 phys, z2 temp, z2 phys, z3 temp, z3 phys
+    prop = md_row(md, "CVAE-LSTM (Proposed)")
+    assert prop[2] == "100.0% [9/9]"
+    # z2 temp: c = -4.5, d = 9 + 2.25 = 11.25 vs (-6, 12): sqrt(0.25^2 + 0.0625^2) = 0.2577 (bold)
+    assert prop[5] == "**0.26**"
+    # z1 phys: c = -1, d = -1.5 + 0.5 = -1 = the reference: 0.00 (bold)
+    assert prop[4] == "**0.00**"
+    # z1 temp: no effect, c = 0, d = 9: sqrt(1 + 0.25^2) = 1.0308
+    assert prop[3] == "1.03"
+    assert prop[7] == prop[8] == "--"  # proposed: no axis-3 grid, only the neutral point
+    assert md_row(md, "CVAE-LSTM (Proposed)", "paper")[5] == "**0.22**"
+    assert md_row(md, "CVAE-LSTM (Proposed)", "Δ")[5] == f"{math.sqrt(0.25**2 + 0.0625**2) - 0.22:+.2f}"
+    base = md_row(md, "CVAE-LSTM")
+    # phys with no effect: c = 0, d = -1.5 vs (-1, -1): sqrt(1 + 0.5^2) = 1.118
+    assert base[2] == "100.0% [13/13]" and base[4] == "1.12" and base[8] == "1.12"
+    act = md_row(md, "ACT")
+    assert act[2] == "0.0% [0/13]" and act[3:] == ["--"] * 6
+    actp = md_row(md, "ACT (Proposed)")
+    # 8/9; z1 temp exactly the reference -> 0.00; the failed z2 = +2 rollout's feature (999) is
+    # left out, so z2 temp is still c = 0, d = 9 -> 1.03
+    assert actp[2] == "88.9% [8/9]" and actp[3] == "**0.00**" and actp[5] == "1.03"
+    assert md_row(md, "ACT (Proposed)", "Δ")[2] == f"{800 / 9 - 800 / 9:+.1f} pp"
+    csv = pd.read_csv(out / "wiping_results.csv")
+    cell = csv[(csv.model == "cvae_lstm_proposed") & (csv.metric == "mde") & (csv.axis == 2)
+               & (csv.directive == "temporal")].iloc[0]
+    assert cell.ours == pytest.approx(math.sqrt(0.25**2 + 0.0625**2))
+    assert cell.paper == 0.22
+    tex = (out / "wiping_results.tex").read_text()
+    assert "\\textbf{0.26}" in tex and "88.9\\% [8/9]" in tex
+
+
+def test_other_tables(run_dir):
+    out = run(run_dir)
+    pp = (out / "pick_and_place_results.md").read_text()
+    # temporal, no effect: c = 0, d = 12.5 vs (-7, 16): sqrt(1 + (3.5/16)^2) = 1.0237
+    assert md_row(pp, "ACT")[3] == "1.02"
+    assert md_row(pp, "ACT (Proposed)")[2] == "100.0% [9/9]"
+    ch = (out / "chunking.md").read_text()
+    assert md_row(ch, "CVAE-LSTM (Proposed)")[2:] == ["0.0% [0/5]", "**100.0% [5/5]**",
+                                                     "0.0% [0/5]", "**100.0% [5/5]**"]
+    ref = pd.read_csv(out / "reference_lines_wiping.csv").set_index("directive")
+    assert ref.loc["temporal", "slope"] == pytest.approx(-6.0)  # failed 1000.0 trial ignored
+    assert ref.loc["temporal", "intercept"] == pytest.approx(12.0)
+    assert ref.loc["temporal", "paper_slope"] == -6.379
+    assert ref.loc["physical", "n_trials"] == 12
+
+
+def test_claims_follow_the_tables(run_dir):
+    out = run(run_dir)
+    claims = json.loads((out / "claims.json").read_text())
+    assert [c["verdict"] for c in claims] == ["reproduced"] * len(claims)
+    assert all(c["holds_in_paper"] for c in claims)  # each claim's reading fits the paper's numbers
+    assert claim(out, 2)["ours"]["MDE z2-temp"] == pytest.approx(math.sqrt(0.25**2 + 0.0625**2))
+    assert claim(out, 9)["ours"] == {"cells > 1.00": 20, "evaluable cells": 20}
+    assert claim(out, 9)["paper"] == {"cells > 1.00": 12, "evaluable cells": 20}
+    # one invlog chunking failure for ACT (Proposed) flips claim 7
+    path = run_dir / "rollouts" / "wiping" / "act_proposed" / "rollouts.csv"
+    df = pd.read_csv(path)
+    df.loc[df.index[(df.kind == "chunking") & (df.weighting == "invlog")][0], "success"] = False
+    df.to_csv(path, index=False)
+    out = run(run_dir)
+    assert claim(out, 7)["verdict"] == "not reproduced"
+    assert claim(out, 7)["ours"]["TSR ACT (Proposed) [invlog]"] == 80.0
+    # a steeper z2 temporal line for the proposed CVAE-LSTM: claim 2 flips
+    path = run_dir / "rollouts" / "wiping" / "cvae_lstm_proposed" / "rollouts.csv"
+    df = pd.read_csv(path)
+    df.loc[(df.kind == "grid") & (df.z2 == 2.0), "feature_temporal"] = 20.0
+    df.to_csv(path, index=False)
+    out = run(run_dir)
+    assert claim(out, 2)["verdict"] == "not reproduced"
+    assert "not reproduced" in (out / "claims.md").read_text()
+
+
+def test_missing_model_and_determinism(run_dir):
+    (run_dir / "rollouts" / "pick_and_place" / "act" / "rollouts.csv").unlink()
+    out = run(run_dir)
+    first = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
+    assert md_row((out / "pick_and_place_results.md").read_text(), "ACT")[2:] == ["not run"] * 7
+    assert claim(out, 8)["verdict"] == "not evaluable"
+    assert json.loads((out / "manifest.json").read_text())["warnings"]
+    out = run(run_dir)
+    assert {p.name: p.read_bytes() for p in sorted(out.iterdir())} == first
+
+
+def test_seeds_aggregate(run_dir, tmp_path):
+    other = tmp_path / "run_seed1"
+    shutil.copytree(run_dir / "data", other / "data")
+    shutil.copytree(run_dir / "rollouts", other / "rollouts")
+    path = other / "rollouts" / "wiping" / "act_proposed" / "rollouts.csv"
+    df = pd.read_csv(path)
+    df.loc[df.kind == "grid", "success"] = True  # 9/9 in the second seed; its z2=+2 feature is 999
+    df.to_csv(path, index=False)
+    out = run(run_dir, extra_run_dirs=(other,))
+    seeds = pd.read_csv(out / "wiping_results_seeds.csv")
+    tsr = seeds[(seeds.model == "act_proposed") & (seeds.metric == "tsr")].iloc[0]
+    assert tsr["mean"] == pytest.approx((800 / 9 + 100) / 2)
+    assert tsr["std"] == pytest.approx(np.std([800 / 9, 100], ddof=1))
+    assert tsr["n"] == 2
+    md = (out / "wiping_results_seeds.md").read_text()
+    assert f"{(800 / 9 + 100) / 2:.1f} ± {np.std([800 / 9, 100], ddof=1):.1f} (2)" in md
+
+
+def test_missing_run_dir(tmp_path):
+    with pytest.raises(StageError, match="does not exist"):
+        run(tmp_path / "nowhere")
