@@ -1,0 +1,230 @@
+"""Stage 1: demonstrations and reference trials by simulated 4-channel bilateral teleoperation.
+
+A scripted operator drives the leader CRANE-X7 through the task plan at the directive levels of
+each demonstration; the follower, coupled by the 4-channel law (common/bilateral.py), does the
+task in the MuJoCo scene (common/robot.py). The follower's state s = [q, dq, tau] is controlled
+at 2 ms and stored every 20th step (25 Hz), as in the paper's Appendix "Robot Control
+Configuration". Every episode is judged by the task's success check (common/tasks.py); failed
+demos are kept on disk with their reason but not used for training.
+
+Inputs:  none (the scene, the operator and the seed).
+Outputs, for each task under DIR (default results/<profile>):
+  DIR/data/<task>/meta.json                             what made the data (config, seed, counts)
+  DIR/data/<task>/demos/episode_NNNN.npz                all 3x3 level combinations, N per combination
+  DIR/data/<task>/reference/<directive>/episode_NNNN.npz  4 trials per level per directive type
+  DIR/data/<task>/reference/features.csv                the reference trials' features
+  DIR/data/<task>/scene.png, levels.png, tracking.json  a snapshot, one demo per level, tracking
+Each task's folder is written under a temporary name and renamed when complete.
+
+Usage:  python 01_collect.py [--profile cpu] [--run-dir DIR] [--task wiping] [--overwrite]
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import os
+import shutil
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from common import paper, tasks
+from common.io import (PROFILES, StageError, default_run_dir, ensure_writable_dir, run_stage,
+                       save_figure, write_csv, write_json, write_npz)
+from common.sim import Simulator, run_demo
+
+# Demonstrations per 3x3 level combination. The paper does not give its demo count; 4 per
+# combination (36 per task, about 12k windows) is what the cpu training budget can use, and the
+# paper profile keeps it so both train on the same data.
+DEMOS_PER_COMBINATION = {"smoke": 1, "cpu": 4, "paper": 4}
+REFERENCE_PER_LEVEL = {"smoke": 1, "cpu": paper.REFERENCE_TRIALS_PER_LEVEL,
+                       "paper": paper.REFERENCE_TRIALS_PER_LEVEL}
+SMOKE_COMBINATIONS = ((0.0, 0.0), (1.0, 1.0))
+
+
+@dataclass
+class Config:
+    profile: str = "cpu"
+    """smoke | cpu | paper (DESIGN.md, "Profiles")"""
+    run_dir: Path | None = None
+    """run directory; default results/<profile>"""
+    tasks: tuple = paper.TASKS
+    """tasks to collect"""
+    seed: int = 0
+    """collection seed; episode k of kind c draws from default_rng([seed, c, k])"""
+    overwrite: bool = False
+    """replace an existing task folder"""
+
+    def __post_init__(self):
+        if self.profile not in PROFILES:
+            raise StageError(f"unknown profile {self.profile!r} (choose from {', '.join(PROFILES)})")
+        for t in self.tasks:
+            if t not in paper.TASKS:
+                raise StageError(f"unknown task {t!r} (choose from {', '.join(paper.TASKS)})")
+        self.run_dir = Path(self.run_dir) if self.run_dir else default_run_dir(self.profile)
+
+
+def episode_file(ep: dict, task: str, levels, seed_key) -> dict:
+    """The arrays stored for one episode (DESIGN.md contract plus what the checks need)."""
+    reason = tasks.check(task, ep)
+    feats = tasks.features(task, ep)
+    out = {k: v for k, v in ep.items() if k not in ("unstable",)}
+    out.update(success=np.bool_(reason == ""), failure_reason=np.str_(reason),
+               levels=np.asarray(levels, np.float32), seed=np.asarray(seed_key, np.int64),
+               unstable=np.str_(ep["unstable"]))
+    for name in paper.DIRECTIVES[task]:
+        out[f"feature_{name}"] = np.float64(feats[name])
+    return out
+
+
+def plan_episodes(cfg: Config, task: str) -> list:
+    """(kind, subdir, levels, seed key) for every demo and reference trial of a task."""
+    combos = SMOKE_COMBINATIONS if cfg.profile == "smoke" else tuple(
+        itertools.product(paper.WEAK_LABEL_LEVELS, repeat=2))
+    jobs = []
+    for k, (levels, rep) in enumerate(itertools.product(combos, range(DEMOS_PER_COMBINATION[cfg.profile]))):
+        jobs.append(("demo", "demos", levels, (cfg.seed, 0, k)))
+    for di, name in enumerate(paper.DIRECTIVES[task]):
+        for k, (lv, rep) in enumerate(itertools.product(paper.WEAK_LABEL_LEVELS,
+                                                        range(REFERENCE_PER_LEVEL[cfg.profile]))):
+            levels = [0.5, 0.5]
+            levels[di] = lv
+            jobs.append((name, f"reference/{name}", tuple(levels), (cfg.seed, 1 + di, k)))
+    return jobs
+
+
+def tracking_figures(eps: list) -> dict:
+    """Leader-follower joint error over all demos, and |tau_l + tau_f| while in contact."""
+    err = np.concatenate([np.abs(e["state"][:, :7] - e["leader_state"][:, :7]) for e in eps])
+    react = np.concatenate([np.abs(e["state"][e["contact"] & e["held"], 16:23]
+                                   + e["leader_state"][e["contact"] & e["held"], 16:23]) for e in eps])
+    press = np.concatenate([np.abs(e["state"][e["contact"] & e["held"], 16:23]) for e in eps])
+    return {"joint_error_rad_mean": float(err.mean()), "joint_error_rad_p99": float(np.quantile(err, 0.99)),
+            "joint_error_rad_max": float(err.max()),
+            "action_reaction_nm_mean": float(react.mean()) if len(react) else None,
+            "action_reaction_nm_p99": float(np.quantile(react, 0.99)) if len(react) else None,
+            "follower_torque_nm_mean_in_contact": float(press.mean()) if len(press) else None}
+
+
+def plot_levels(task: str, eps: list, path: Path) -> None:
+    """One demo per level of each directive: tau4 and the task coordinate over time."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    names = paper.DIRECTIVES[task]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex="col")
+    for di, name in enumerate(names):
+        for lv, color in zip(paper.WEAK_LABEL_LEVELS, ("tab:blue", "tab:orange", "tab:red")):
+            ep = next((e for e in eps if e["directive"][0, di] == lv and e["directive"][0, 1 - di] == 0.5
+                       and e["success"]), None) or next((e for e in eps if e["directive"][0, di] == lv), None)
+            if ep is None:
+                continue
+            label = paper.LEVEL_NAMES[name][int(lv * 2)]
+            axes[0, di].plot(ep["time_s"], ep["state"][:, tasks.TAU4], color=color, label=label)
+            axes[1, di].plot(ep["time_s"], ep["state"][:, tasks.Q1], color=color, label=label)
+        axes[0, di].set_title(f"{name} directive")
+        axes[0, di].set_ylabel("tau4 (N m)")
+        axes[1, di].set_ylabel("q1 (rad): wiping / placing coordinate")
+        axes[1, di].set_xlabel("time (s)")
+        axes[0, di].legend(fontsize=8)
+    fig.suptitle(f"{task}: one demonstration per level")
+    save_figure(path, fig)
+
+
+def snapshot(task: str, ep: dict, path: Path) -> bool:
+    """Render the scene at the episode's middle pose (EGL); returns False where GL is unavailable."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    try:
+        from common.render import render_states
+        render_states(task, ep, [len(ep["time_s"]) // 2], path)
+        return True
+    except Exception as err:  # no GL on this machine: the data are still complete
+        print(f"warning: no scene snapshot ({type(err).__name__}: {err})", file=sys.stderr)
+        return False
+
+
+def collect_task(cfg: Config, task: str) -> dict:
+    final = cfg.run_dir / "data" / task
+    if final.exists() and not cfg.overwrite:
+        raise StageError(f"{final} already exists (use --overwrite to replace it)")
+    tmp = cfg.run_dir / "data" / f".{task}.partial"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    sim = Simulator(task, with_leader=True)
+    jobs = plan_episodes(cfg, task)
+    rows, demos, n_ok, sim_s = [], [], 0, 0.0
+    counters: dict = {}
+    t0 = time.perf_counter()
+    for kind, sub, levels, key in tqdm(jobs, desc=f"collect {task}", unit="ep",
+                                       disable=not sys.stderr.isatty()):
+        ep = run_demo(sim, levels, np.random.default_rng(list(key)))
+        rec = episode_file(ep, task, levels, key)
+        idx = counters.get(sub, 0)
+        counters[sub] = idx + 1
+        write_npz(tmp / sub / f"episode_{idx:04d}.npz", **rec)
+        sim_s += float(ep["time_s"][-1])
+        if kind == "demo":
+            demos.append(rec)
+            n_ok += bool(rec["success"])
+            if not rec["success"]:
+                print(f"  demo {idx:04d} {levels} failed: {rec['failure_reason']}", file=sys.stderr)
+        else:
+            rows.append({"directive": kind, "level": levels[paper.DIRECTIVES[task].index(kind)],
+                         "trial": idx, "success": bool(rec["success"]),
+                         "failure_reason": str(rec["failure_reason"]), "feature": float(rec[f"feature_{kind}"])})
+    wall = time.perf_counter() - t0
+    refs = pd.DataFrame(rows)
+    write_csv(tmp / "reference" / "features.csv", refs)
+    track = tracking_figures([d for d in demos if d["success"]] or demos)
+    write_json(tmp / "tracking.json", track)
+    plot_levels(task, demos, tmp / "levels.png")
+    snapshot(task, demos[0], tmp / "scene.png")
+    meta = {"stage": "01_collect", "task": task, "directives": list(paper.DIRECTIVES[task]),
+            "control_period_s": paper.CONTROL_PERIOD_S, "sample_period_s": paper.LEARNING_PERIOD_S,
+            "seed": cfg.seed, "profile": cfg.profile, "config": {k: str(v) for k, v in asdict(cfg).items()},
+            "n_demos": len(demos), "n_demo_success": n_ok, "n_reference": len(refs),
+            "n_reference_success": int(refs["success"].sum()) if len(refs) else 0,
+            "sim_seconds": sim_s, "wall_seconds": wall, "real_time_factor": sim_s / wall,
+            "tracking": track}
+    write_json(tmp / "meta.json", meta)
+    if final.exists():
+        shutil.rmtree(final)
+    os.replace(tmp, final)
+    return meta
+
+
+def main(cfg: Config) -> None:
+    ensure_writable_dir(cfg.run_dir / "data")
+    for task in cfg.tasks:
+        final = cfg.run_dir / "data" / task
+        if final.exists() and not cfg.overwrite:
+            raise StageError(f"{final} already exists (use --overwrite to replace it)")
+    for task in cfg.tasks:
+        meta = collect_task(cfg, task)
+        print(f"01_collect {task}: {meta['n_demos'] + meta['n_reference']} episodes, "
+              f"demos {meta['n_demo_success']}/{meta['n_demos']} successful, reference "
+              f"{meta['n_reference_success']}/{meta['n_reference']}, {meta['sim_seconds']:.0f} s simulated "
+              f"in {meta['wall_seconds']:.1f} s ({meta['real_time_factor']:.0f}x real time) "
+              f"-> {cfg.run_dir / 'data' / task}")
+
+
+def parse_args(argv=None) -> Config:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--profile", default="cpu")
+    p.add_argument("--run-dir", type=Path, default=None)
+    p.add_argument("--task", action="append", default=None, help="wiping | pick_and_place (repeatable)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--overwrite", action="store_true")
+    a = p.parse_args(argv)
+    return Config(profile=a.profile, run_dir=a.run_dir, tasks=tuple(a.task) if a.task else paper.TASKS,
+                  seed=a.seed, overwrite=a.overwrite)
+
+
+if __name__ == "__main__":
+    run_stage(lambda: main(parse_args()))

@@ -1,0 +1,175 @@
+"""The scripted operator: a task plan in Cartesian space that a simulated hand pushes the leader along.
+
+The operator acts only on the leader, as a person does: a Cartesian spring-damper pulls the
+leader's grasp point along the plan, another keeps the hand pointing down, a weak joint spring
+keeps the elbow posture, and while wiping the operator pushes down on the leader with the
+pressing force of the physical level. The follower's force on the board comes out of the
+bilateral coupling. Directive levels (0, 0.5, 1) set the wiping period and pressing force, or
+the pick-and-place speed and placement area; each demonstration draws its own timing,
+amplitude, force and start-pose variations from the generator it is given.
+
+Calibration (see `calibrate` in 01_collect.py's README section): the level -> period/force maps
+below were set so that the reference trials reproduce the paper's reference lines
+(common/paper.py REFERENCE_LINES) within about 15%.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from common import robot
+
+HOME_Q = np.array([0.0, -0.5, 0.0, -1.9, 0.0, -0.75, 0.0, robot.GRIPPER_OPEN])
+
+# Wiping: period of one back-and-forth cycle (s) for temporal levels slow/moderate/fast, and the
+# downward pressing force (N) for physical levels weak/moderate/strong. Linear in the level.
+WIPE_PERIOD_S = (4.2, 1.95)  # level 0 -> level 1; three cycles: 12.6 s .. 5.9 s (calibrated)
+PRESS_FORCE_N = (6.0, 12.7)  # level 0 -> level 1 (calibrated to the physical reference line)
+WIPE_AMPLITUDE_M = 0.09
+WIPE_CYCLES = 3.6  # a little over three so that three full cycles can be measured
+# Pick-and-place: time from motion start to placing for temporal levels slow -> fast (s).
+PLACE_TIME_S = (17.7, 9.7)
+
+GRASP_HEIGHT_ERASER = robot.BOARD_TOP + 2 * robot.ERASER_HALF[2]
+GRASP_HEIGHT_BLOCK = 2 * robot.BLOCK_HALF[2] - 0.015
+APPROACH_HEIGHT = 0.10
+CARRY_HEIGHT = 0.12
+
+
+def _lerp(lo_hi: tuple[float, float], level: float) -> float:
+    return lo_hi[0] + (lo_hi[1] - lo_hi[0]) * level
+
+
+def min_jerk(s: float) -> float:
+    s = min(max(s, 0.0), 1.0)
+    return s * s * s * (10 - 15 * s + 6 * s * s)
+
+
+@dataclass
+class Segment:
+    t0: float
+    t1: float
+    p0: np.ndarray
+    p1: np.ndarray
+    gripper: float  # finger angle target during the segment
+    press_n: float = 0.0  # downward pushing force (N)
+    wipe: tuple | None = None  # (amplitude, period, cycles) for a lateral sine around p0
+
+
+@dataclass
+class Plan:
+    """A piecewise task plan for the operator's hand (follower coordinates)."""
+    segments: list = field(default_factory=list)
+    duration_s: float = 0.0
+    levels: tuple = (0.5, 0.5)
+
+    def add(self, duration: float, p1, gripper: float, **kw) -> None:
+        t0 = self.duration_s
+        p0 = self.segments[-1].p1 if self.segments else np.asarray(p1, float)
+        self.segments.append(Segment(t0, t0 + duration, np.asarray(p0, float), np.asarray(p1, float),
+                                     gripper, **kw))
+        self.duration_s = t0 + duration
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """(target position, target velocity, gripper target, pressing force) at time t."""
+        seg = self.segments[-1]
+        for s in self.segments:
+            if t < s.t1:
+                seg = s
+                break
+        if seg.wipe is not None:
+            amp, period, _ = seg.wipe
+            tau = t - seg.t0
+            # Ramp the amplitude in over half a cycle so the hand starts at rest.
+            ramp = min(tau / (0.5 * period), 1.0)
+            w = 2 * np.pi / period
+            p = seg.p0.copy()
+            p[1] += amp * ramp * np.sin(w * tau)
+            v = np.zeros(3)
+            v[1] = amp * ramp * w * np.cos(w * tau)
+            press = seg.press_n * min(tau / 0.3, 1.0)
+            return p, v, seg.gripper, press
+        dur = seg.t1 - seg.t0
+        s = (t - seg.t0) / dur
+        a = min_jerk(s)
+        p = seg.p0 + (seg.p1 - seg.p0) * a
+        eps = 1e-3
+        v = (seg.p1 - seg.p0) * (min_jerk(s + eps / dur) - a) / eps if 0 <= s < 1 else np.zeros(3)
+        return p, v, seg.gripper, seg.press_n
+
+
+@dataclass
+class Variation:
+    """Natural variability of one demonstration."""
+    timing: float = 1.0  # multiplies durations
+    amplitude: float = 1.0
+    force: float = 1.0
+    object_dxy: tuple = (0.0, 0.0)
+    start_dq: np.ndarray = field(default_factory=lambda: np.zeros(8))
+
+    @staticmethod
+    def draw(rng: np.random.Generator) -> "Variation":
+        return Variation(timing=float(rng.normal(1.0, 0.03)), amplitude=float(rng.normal(1.0, 0.06)),
+                         force=float(rng.normal(1.0, 0.04)),
+                         object_dxy=tuple(rng.uniform(-0.01, 0.01, size=2)),
+                         start_dq=np.concatenate([rng.uniform(-0.03, 0.03, size=7), [0.0]]))
+
+
+def wiping_plan(physical: float, temporal: float, var: Variation, start_p: np.ndarray,
+                eraser_xy: np.ndarray) -> Plan:
+    plan = Plan(levels=(physical, temporal))
+    above = np.array([eraser_xy[0], eraser_xy[1], APPROACH_HEIGHT])
+    grasp = np.array([eraser_xy[0], eraser_xy[1], GRASP_HEIGHT_ERASER])
+    k = var.timing
+    plan.add(0.01, start_p, robot.GRIPPER_OPEN)
+    plan.add(1.2 * k, above, robot.GRIPPER_OPEN)
+    plan.add(0.9 * k, grasp, robot.GRIPPER_OPEN)
+    plan.add(0.5 * k, grasp, robot.GRIPPER_CLOSED)
+    period = _lerp(WIPE_PERIOD_S, temporal) * k
+    press = _lerp(PRESS_FORCE_N, physical) * var.force
+    plan.add(WIPE_CYCLES * period + 0.25 * period, grasp, robot.GRIPPER_CLOSED, press_n=press,
+             wipe=(WIPE_AMPLITUDE_M * var.amplitude, period, WIPE_CYCLES))
+    return plan
+
+
+def pick_and_place_plan(temporal: float, spatial: float, var: Variation, start_p: np.ndarray,
+                        block_xy: np.ndarray) -> Plan:
+    plan = Plan(levels=(temporal, spatial))
+    total = _lerp(PLACE_TIME_S, temporal) * var.timing
+    px, py = robot.place_xy(spatial)
+    place_angle = np.arctan2(py, px)
+    # Fractions of the time to placing spent in each phase (reach, descend, close, lift, carry,
+    # lower); the remainder of the episode opens the hand and retreats.
+    frac = np.array([0.22, 0.12, 0.08, 0.10, 0.30, 0.18])
+    d = frac / frac.sum() * total
+    above = np.array([block_xy[0], block_xy[1], APPROACH_HEIGHT])
+    grasp = np.array([block_xy[0], block_xy[1], GRASP_HEIGHT_BLOCK])
+    lift = np.array([block_xy[0], block_xy[1], CARRY_HEIGHT])
+    over = np.array([px, py, CARRY_HEIGHT])
+    down = np.array([px, py, GRASP_HEIGHT_BLOCK + 0.002])
+    plan.add(0.01, start_p, robot.GRIPPER_OPEN)
+    plan.add(d[0], above, robot.GRIPPER_OPEN)
+    plan.add(d[1], grasp, robot.GRIPPER_OPEN)
+    plan.add(d[2], grasp, robot.GRIPPER_CLOSED)
+    plan.add(d[3], lift, robot.GRIPPER_CLOSED)
+    plan.add(d[4], over, robot.GRIPPER_CLOSED)
+    plan.add(d[5], down, robot.GRIPPER_CLOSED)
+    plan.add(0.6, down, robot.GRIPPER_OPEN)
+    plan.add(1.0, over, robot.GRIPPER_OPEN)
+    plan.place_angle = place_angle
+    return plan
+
+
+@dataclass(frozen=True)
+class HandGains:
+    """The simulated operator's arm: stiffness and damping of the hand that holds the leader."""
+    k_pos: float = 400.0  # N/m
+    d_pos: float = 35.0  # N s/m
+    k_rot: float = 3.0  # N m/rad, keeps the hand pointing down
+    d_rot: float = 0.15
+    k_posture: float = 0.6  # N m/rad, weak joint spring towards HOME_Q (redundancy)
+    d_posture: float = 0.05
+    k_grip: float = 2.0
+    d_grip: float = 0.05

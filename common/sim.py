@@ -1,0 +1,211 @@
+"""Simulation loops: a bilateral demonstration (operator -> leader <-> follower) and the follower
+tracking commanded states (autonomous rollouts). Both record at the learning rate (every 20th
+2 ms step) the follower state s = [q, dq, tau_res] and what the success checks need."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from common import operator as op
+from common import robot
+from common.bilateral import Controller, Gains
+from common.paper import CONTROL_PERIOD_S, DOWNSAMPLE
+
+HUMAN_UPDATE_STEPS = 5  # the operator's hand updates its push every 10 ms (human bandwidth)
+UNSTABLE_QVEL = 60.0  # rad/s; beyond this (or NaN) the simulation has gone unstable
+
+
+class Unstable(Exception):
+    """The simulation diverged."""
+
+
+@dataclass
+class Record:
+    """What one episode records at 25 Hz (T samples)."""
+    time_s: list
+    state: list  # follower [q(8), dq(8), tau(8)]
+    leader: list  # leader [q, dq, tau] (collection only)
+    object_pos: list
+    held: list
+    contact: list  # held object touching the board (wiping) or the table (pick-and-place)
+    hand_pos: list
+
+    @staticmethod
+    def empty() -> "Record":
+        return Record([], [], [], [], [], [], [])
+
+    def arrays(self) -> dict:
+        out = {
+            "time_s": np.asarray(self.time_s, np.float64),
+            "state": np.asarray(self.state, np.float32).reshape(-1, 24),
+            "object_pos": np.asarray(self.object_pos, np.float32).reshape(-1, 3),
+            "held": np.asarray(self.held, bool),
+            "contact": np.asarray(self.contact, bool),
+            "hand_pos": np.asarray(self.hand_pos, np.float32).reshape(-1, 3),
+        }
+        if self.leader:
+            out["leader_state"] = np.asarray(self.leader, np.float32).reshape(-1, 24)
+        return out
+
+
+class Simulator:
+    """One task scene with the follower (and the leader for bilateral collection)."""
+
+    def __init__(self, task: str, with_leader: bool, gains: Gains = Gains()):
+        self.task = task
+        self.scene = robot.build_scene(task, with_leader)
+        self.m, self.d = self.scene.model, self.scene.data
+        self.gains = gains
+        self.grasp = robot.Grasp(self.scene)
+        self.n = 8 * self.scene.n_arms
+        self.qadr, self.dadr = self.scene.qadr, self.scene.dadr
+        # The arms come first in the tree, so their joints are qpos[:n] and qvel[:n]: slices
+        # instead of index arrays keep the 2 ms loop cheap.
+        assert (self.qadr == np.arange(self.n)).all() and (self.dadr == np.arange(self.n)).all()
+        self.jn = self._nominal_inertia()
+        self.ctrl = Controller(self.jn, gains, self.scene.n_arms)
+        self.contact_geom = self.scene.board_geom if task == "wiping" else self.m.geom("table").id
+        self.step_count = 0
+
+    def _nominal_inertia(self) -> np.ndarray:
+        """J_n: the diagonal of the joint-space inertia at the home pose (with armature)."""
+        self.d.qpos[self.qadr] = np.tile(op.HOME_Q, self.scene.n_arms)
+        mujoco.mj_forward(self.m, self.d)
+        full = np.zeros((self.m.nv, self.m.nv))
+        mujoco.mj_fullM(self.m, self.d, full)
+        return np.diag(full)[self.dadr].copy()
+
+    def reset(self, q_follower: np.ndarray, object_xy: np.ndarray) -> None:
+        m, d = self.m, self.d
+        mujoco.mj_resetData(m, d)
+        d.qpos[self.qadr] = np.tile(q_follower, self.scene.n_arms)
+        oq = self.scene.obj_qadr
+        d.qpos[oq:oq + 2] = object_xy
+        d.qpos[oq + 2] = m.qpos0[oq + 2]
+        self.grasp.reset()
+        mujoco.mj_forward(m, d)
+        self.ctrl.reset(np.zeros(self.n), d.qfrc_bias[: self.n].copy())
+        self.step_count = 0
+
+    # ---- measurements -------------------------------------------------------------------------
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.d.qpos[self.qadr].copy(), self.d.qvel[self.dadr].copy()
+
+    def object_contact(self) -> bool:
+        obj, other = self.scene.object_geom, self.contact_geom
+        for c in self.d.contact[: self.d.ncon]:
+            if (c.geom1 == obj and c.geom2 == other) or (c.geom1 == other and c.geom2 == obj):
+                return True
+        return False
+
+    def record(self, rec: Record, t: float) -> None:
+        q, dq = self.joint_state()
+        rec.time_s.append(t)
+        rec.state.append(np.concatenate([q[:8], dq[:8], self.ctrl.tau_res[:8]]))
+        if self.n == 16:
+            rec.leader.append(np.concatenate([q[8:], dq[8:], self.ctrl.tau_res[8:]]))
+        rec.object_pos.append(self.d.xpos[self.m.body("object").id].copy())
+        rec.held.append(self.grasp.held)
+        rec.contact.append(self.object_contact())
+        rec.hand_pos.append(self.d.site_xpos[self.scene.grasp_site].copy())
+
+    # ---- one 2 ms control step ----------------------------------------------------------------
+    def _step(self, cmd: np.ndarray | None) -> None:
+        m, d, n = self.m, self.d, self.n
+        d.ctrl[:n] = self.ctrl.step(d.qpos[:n], d.qvel[:n], d.qfrc_bias[:n], cmd)
+        self.grasp.update(d.qpos[7])
+        mujoco.mj_step(m, d)
+        self.step_count += 1
+        if self.step_count % DOWNSAMPLE == 0 and not (np.abs(d.qvel).max() < UNSTABLE_QVEL):
+            raise Unstable(f"simulation unstable at t={self.step_count * CONTROL_PERIOD_S:.2f}s")
+
+    def step_bilateral(self, tau_human: np.ndarray) -> None:
+        """One 2 ms step of the 4-channel pair with the operator's torque on the leader."""
+        self.d.qfrc_applied[8:16] = tau_human
+        self._step(None)
+
+    def step_follow(self, cmd: np.ndarray) -> None:
+        """One 2 ms step of the follower tracking a commanded state cmd = [q, dq, tau] (24,)."""
+        self._step(cmd)
+
+
+class Operator:
+    """The simulated person's hand on the leader, following a Plan."""
+
+    def __init__(self, sim: Simulator, plan: op.Plan, gains: op.HandGains = op.HandGains()):
+        self.sim, self.plan, self.g = sim, plan, gains
+        m = sim.m
+        self.site = m.site("l_grasp").id
+        self.ldofs = sim.dadr[8:]
+        self.offset = np.array([0.0, robot.LEADER_OFFSET_Y, 0.0])
+        self.jacp = np.zeros((3, m.nv))
+        self.jacr = np.zeros((3, m.nv))
+        self.tau = np.zeros(8)
+
+    def torque(self, t: float) -> np.ndarray:
+        g, d, m = self.g, self.sim.d, self.sim.m
+        p_d, v_d, grip_d, press = self.plan.at(t)
+        mujoco.mj_jacSite(m, d, self.jacp, self.jacr, self.site)
+        jp = self.jacp[:, self.ldofs[:7]]
+        jr = self.jacr[:, self.ldofs[:7]]
+        q, dq = self.sim.joint_state()
+        ql, dql = q[8:], dq[8:]
+        x = d.site_xpos[self.site] - self.offset
+        v = jp @ dql[:7]
+        force = g.k_pos * (p_d - x) + g.d_pos * (v_d - v)
+        force[2] -= press
+        z_hand = d.site_xmat[self.site].reshape(3, 3)[:, 2]
+        w = jr @ dql[:7]
+        rot_err = np.array([-z_hand[1], z_hand[0], 0.0])  # z_hand x (0, 0, -1)
+        torque_rot = g.k_rot * rot_err - g.d_rot * w
+        tau = np.zeros(8)
+        tau[:7] = jp.T @ force + jr.T @ torque_rot
+        posture = op.HOME_Q[:7].copy()
+        posture[0] = np.arctan2(p_d[1], p_d[0])  # the base pan follows the target's direction
+        tau[:7] += g.k_posture * (posture - ql[:7]) - g.d_posture * dql[:7]
+        tau[7] = g.k_grip * (grip_d - ql[7]) - g.d_grip * dql[7]
+        return tau
+
+
+def hand_position(sim: Simulator, q: np.ndarray) -> np.ndarray:
+    """Forward kinematics of the follower's grasp point for joint angles q (restores nothing)."""
+    sim.d.qpos[sim.qadr[:8]] = q
+    mujoco.mj_kinematics(sim.m, sim.d)
+    return sim.d.site_xpos[sim.scene.grasp_site].copy()
+
+
+def run_demo(sim: Simulator, levels: tuple[float, float], rng: np.random.Generator) -> dict:
+    """Simulate one bilateral demonstration at the given directive levels."""
+    var = op.Variation.draw(rng)
+    q0 = op.HOME_Q + var.start_dq
+    base_xy = np.array(robot.BOARD_CENTER if sim.task == "wiping" else robot.PICK_XY, float)
+    obj_xy = base_xy + np.asarray(var.object_dxy)
+    start_p = hand_position(sim, q0)
+    if sim.task == "wiping":
+        plan = op.wiping_plan(levels[0], levels[1], var, start_p, obj_xy)
+    else:
+        plan = op.pick_and_place_plan(levels[0], levels[1], var, start_p, obj_xy)
+    sim.reset(q0, obj_xy)
+    hand = Operator(sim, plan)
+    rec = Record.empty()
+    n_steps = int(round(plan.duration_s / CONTROL_PERIOD_S))
+    error = ""
+    tau_h = np.zeros(8)
+    try:
+        for k in range(n_steps):
+            t = k * CONTROL_PERIOD_S
+            if k % DOWNSAMPLE == 0:
+                sim.record(rec, t)
+            if k % HUMAN_UPDATE_STEPS == 0:
+                tau_h = hand.torque(t)
+            sim.step_bilateral(tau_h)
+    except Unstable as err:
+        error = str(err)
+    out = rec.arrays()
+    out["directive"] = np.tile(np.asarray(levels, np.float32), (len(out["time_s"]), 1))
+    out["unstable"] = error
+    out["variation"] = np.array([var.timing, var.amplitude, var.force, *var.object_dxy])
+    return out

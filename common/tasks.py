@@ -1,0 +1,172 @@
+"""Success checks (TSR) and directive features (MDE) of both tasks, shared by demos and rollouts.
+
+Appendix "Task Success Rate": wiping succeeds when the robot grasps the eraser from its initial
+pose and wipes back and forth on the board; it fails if the eraser is not grasped, dropped,
+lifted off the board, or the motion stops. Pick-and-place succeeds when the block is grasped
+and placed onto a designated area; it fails if the block is missed, the gripper opens mid-air,
+the gripper does not open, or the motion stops.
+
+Appendix "Evaluation Metrics Details" fixes the features: wiping temporal = time to complete three
+wiping cycles; wiping physical = per-cycle minimum of tau4, averaged over three cycles;
+pick-and-place temporal = time from motion start to placing; spatial = final angle of the joint
+that carries the placement. Everything here reads the episode arrays recorded by common.sim
+(`state`, `time_s`, `held`, `contact`, `object_pos`), never the simulator itself.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from common import paper, robot
+
+TAU4 = 2 * paper.N_JOINTS + 3  # column of tau4 in s = [q, dq, tau] (DESIGN.md: 19)
+Q1 = 0
+WIPE_HYSTERESIS_RAD = 0.04  # a half-cycle counts when q1 swings this far past the centre
+LIFT_TOLERANCE_S = 0.2  # longer than this without eraser-board contact while held = lifted
+MOTION_START_RAD_S = 0.05  # joint speed that marks the start of the motion
+MIDAIR_HEIGHT_M = 0.02  # block bottom above the table at release = opened mid-air
+# Choice: "joint 2" in the paper is read as Dynamixel ID 2, which is the CRANE-X7's base joint
+# (IDs run 2..9 for joints 1..7 and the hand), and its angles (2.8..3.5 rad) as raw servo angles,
+# i.e. q1 + pi. This reading reproduces the paper's spatial reference line almost exactly.
+SPATIAL_OFFSET_RAD = np.pi
+
+
+def half_cycle_crossings(t: np.ndarray, x: np.ndarray, hysteresis: float) -> np.ndarray:
+    """Times at which x crosses its mean, counting a crossing only after a swing past +-hysteresis."""
+    if len(x) < 3:
+        return np.zeros(0)
+    c = 0.5 * (x.max() + x.min())
+    side = 0
+    times = []
+    last_mid = None
+    for k in range(1, len(x)):
+        a, b = x[k - 1] - c, x[k] - c
+        if a <= 0 < b or b <= 0 < a:
+            last_mid = t[k - 1] + (t[k] - t[k - 1]) * (a / (a - b))
+        if b > hysteresis and side != 1:
+            if side == -1 and last_mid is not None:
+                times.append(last_mid)
+            side = 1
+        elif b < -hysteresis and side != -1:
+            if side == 1 and last_mid is not None:
+                times.append(last_mid)
+            side = -1
+    return np.asarray(times)
+
+
+def wiping_phase(ep: dict) -> np.ndarray:
+    """Sample indices from the first grasp on (the eraser rests on the board when grasped)."""
+    held = np.asarray(ep["held"], bool)
+    if not held.any():
+        return np.zeros(0, int)
+    return np.arange(int(np.argmax(held)), len(held))
+
+
+def wiping_features(ep: dict) -> dict:
+    """{'physical': mean per-cycle tau4 minimum (N m), 'temporal': seconds for three cycles}."""
+    idx = wiping_phase(ep)
+    out = {"physical": np.nan, "temporal": np.nan}
+    if len(idx) < 10:
+        return out
+    t, s = np.asarray(ep["time_s"])[idx], np.asarray(ep["state"])[idx]
+    cross = half_cycle_crossings(t, s[:, Q1], WIPE_HYSTERESIS_RAD)
+    n_half = 2 * paper.WIPING_CYCLES
+    if len(cross) < n_half + 1:
+        return out
+    out["temporal"] = float(cross[n_half] - cross[0])
+    minima = []
+    for k in range(paper.WIPING_CYCLES):
+        sel = (t >= cross[2 * k]) & (t < cross[2 * k + 2])
+        minima.append(s[sel, TAU4].min())
+    out["physical"] = float(np.mean(minima))
+    return out
+
+
+def wiping_check(ep: dict) -> str:
+    """'' on success, else the failure reason."""
+    if ep.get("unstable"):
+        return "simulation unstable"
+    held = np.asarray(ep["held"], bool)
+    if not held.any():
+        return "eraser not grasped"
+    first = int(np.argmax(held))
+    if not held[first:].all():
+        return "eraser dropped"
+    contact = np.asarray(ep["contact"], bool)[first:]
+    dt = float(np.median(np.diff(ep["time_s"])))
+    run = longest_run(~contact)
+    if run * dt > LIFT_TOLERANCE_S:
+        return "eraser lifted off the board"
+    if np.isnan(wiping_features(ep)["temporal"]):
+        return "stopped before three wiping cycles"
+    return ""
+
+
+def longest_run(mask: np.ndarray) -> int:
+    best = cur = 0
+    for v in mask:
+        cur = cur + 1 if v else 0
+        best = max(best, cur)
+    return best
+
+
+def release_index(ep: dict) -> int | None:
+    """First sample at which a held object is let go, or None."""
+    held = np.asarray(ep["held"], bool)
+    if not held.any():
+        return None
+    first = int(np.argmax(held))
+    after = np.where(~held[first:])[0]
+    return None if len(after) == 0 else first + int(after[0])
+
+
+def pick_and_place_features(ep: dict) -> dict:
+    """{'temporal': seconds from motion start to placing, 'spatial': q1 + pi at placing (rad)}."""
+    out = {"temporal": np.nan, "spatial": np.nan}
+    r = release_index(ep)
+    if r is None:
+        return out
+    t, s = np.asarray(ep["time_s"]), np.asarray(ep["state"])
+    moving = np.where(np.abs(s[:, 8:15]).max(axis=1) > MOTION_START_RAD_S)[0]
+    start = t[moving[0]] if len(moving) else t[0]
+    out["temporal"] = float(t[r] - start)
+    out["spatial"] = float(s[r, Q1] + SPATIAL_OFFSET_RAD)
+    return out
+
+
+def placement_area(xy: np.ndarray) -> float | None:
+    """The spatial level (0, .5, 1) of the area that contains xy, or None."""
+    for level in paper.WEAK_LABEL_LEVELS:
+        cx, cy = robot.place_xy(level)
+        if max(abs(xy[0] - cx), abs(xy[1] - cy)) <= robot.PLACE_AREA_HALF:
+            return level
+    return None
+
+
+def pick_and_place_check(ep: dict) -> str:
+    if ep.get("unstable"):
+        return "simulation unstable"
+    held = np.asarray(ep["held"], bool)
+    if not held.any():
+        return "block missed"
+    r = release_index(ep)
+    if r is None:
+        return "gripper did not open (stopped)"
+    obj = np.asarray(ep["object_pos"])
+    if obj[r, 2] - robot.BLOCK_HALF[2] > MIDAIR_HEIGHT_M:
+        return "gripper opened mid-air"
+    if held[r:].any():
+        return "block grasped again after placing"
+    if placement_area(obj[-1, :2]) is None:
+        return "block not placed in an area"
+    return ""
+
+
+def check(task: str, ep: dict) -> str:
+    """The task's success check: '' on success, else why it failed."""
+    return wiping_check(ep) if task == "wiping" else pick_and_place_check(ep)
+
+
+def features(task: str, ep: dict) -> dict:
+    """The task's directive features, keyed by directive name (NaN when not produced)."""
+    return wiping_features(ep) if task == "wiping" else pick_and_place_features(ep)
