@@ -1,0 +1,136 @@
+"""03_train.py on a tiny synthetic WindowDataset: artefacts, resume == uninterrupted, skip, CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))  # import common/ from the checkout
+
+from common import models, paper  # noqa: E402
+from common.dataset import WindowDataset, dataset_path, save_dataset  # noqa: E402
+from common.io import StageError  # noqa: E402
+
+spec = importlib.util.spec_from_file_location("train_stage", ROOT / "03_train.py")
+train_stage = importlib.util.module_from_spec(spec)
+sys.modules["train_stage"] = train_stage  # dataclasses look their module up here
+spec.loader.exec_module(train_stage)
+W = paper.WINDOW
+
+
+def synthetic_dataset(task="wiping", n_episodes=4, length=90, seed=0) -> WindowDataset:
+    """Episodes whose speed follows label 1 and offset follows label 2 (so latents can separate)."""
+    rng = np.random.default_rng(seed)
+    states, row_ep, starts, episode, labels = [], [], [], [], []
+    row = 0
+    for e in range(n_episodes):
+        y = np.array([paper.WEAK_LABEL_LEVELS[e % 3], paper.WEAK_LABEL_LEVELS[(e // 3) % 3]])
+        t = np.arange(length)[:, None] * (0.05 + 0.1 * y[0])
+        s = np.sin(t + np.arange(paper.STATE_DIM)) + y[1] + 0.01 * rng.normal(size=(length, 24))
+        states.append(s.astype(np.float32))
+        row_ep.append(np.full(length, e))
+        for k in range(0, length - W + 1, 4):
+            starts.append(row + k), episode.append(e), labels.append(y)
+        row += length
+    states = np.concatenate(states)
+    episode = np.array(episode, np.int64)
+    return WindowDataset(task=task, states=states, starts=np.array(starts, np.int64),
+                         episode=episode, labels=np.array(labels, np.float32),
+                         is_train=episode != n_episodes - 1, mean=states.mean(0),
+                         std=states.std(0), label_names=paper.DIRECTIVES[task], window=W,
+                         stride=4, meta={"seed": seed}, row_episode=np.concatenate(row_ep))
+
+
+def config(tmp_path, **kw) -> "train_stage.TrainConfig":
+    base = dict(run_dir=str(tmp_path), profile="smoke", task="wiping", model="act_proposed",
+                steps=4, batch_size=8, save_every=2, log_every=1, val_every=2, device="cpu", jobs=1)
+    base.update(kw)
+    return train_stage.TrainConfig(**base)
+
+
+@pytest.fixture(scope="module")
+def ds():
+    return synthetic_dataset()
+
+
+def test_training_writes_self_describing_artefacts(tmp_path, ds):
+    save_dataset(dataset_path(tmp_path, "wiping"), ds)
+    cfg = config(tmp_path)
+    train_stage.main(cfg)
+    out = tmp_path / "checkpoints" / "wiping" / "act_proposed"
+    for name in ("model.pt", "log.jsonl", "curves.png", "latents.png", "latents.json"):
+        assert (out / name).exists(), name
+    ckpt = torch.load(out / "model.pt", weights_only=True)
+    assert ckpt["step"] == ckpt["budget"] == 4 and ckpt["seed"] == 0
+    assert ckpt["label_names"] == list(paper.DIRECTIVES["wiping"])
+    np.testing.assert_array_equal(ckpt["mean"].numpy(), ds.mean)
+    rows = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
+    assert {r["split"] for r in rows} == {"train", "val"}
+    assert all({"rec", "kl", "modi", "total"} <= set(r) for r in rows)
+    lat = json.loads((out / "latents.json").read_text())
+    assert set(lat) == {"z1", "z2"} and "spearman" in lat["z1"] and "per_level" in lat["z1"]
+    policy = models.load_policy(out / "model.pt")
+    assert policy.predict(ds.states[:3], np.zeros((3, 3), np.float32)).shape == (3, W, 24)
+
+
+def test_finished_checkpoint_is_skipped_and_unfinished_needs_resume(tmp_path, ds, capsys):
+    save_dataset(dataset_path(tmp_path, "wiping"), ds)
+    train_stage.main(config(tmp_path, model="act", steps=2))
+    capsys.readouterr()
+    train_stage.main(config(tmp_path, model="act", steps=2))
+    assert "skipping" in capsys.readouterr().out
+    train_stage.main(config(tmp_path, model="act", steps=4, stop_at=2, force=True))
+    with pytest.raises(StageError, match="--resume"):
+        train_stage.main(config(tmp_path, model="act", steps=4))
+
+
+@pytest.mark.parametrize("model", ["act_proposed", "cvae_lstm"])
+def test_resume_is_bit_identical_to_uninterrupted(tmp_path, ds, model):
+    kw = dict(model=model, steps=5, save_every=2)
+    if model == "cvae_lstm":
+        kw.update(batch_size=4, steps=3, save_every=1)
+    for run in ("full", "split"):
+        save_dataset(dataset_path(tmp_path / run, "wiping"), ds)
+    train_stage.main(config(tmp_path / "full", **kw))
+    train_stage.main(config(tmp_path / "split", stop_at=2, **kw))
+    train_stage.main(config(tmp_path / "split", resume=True, **kw))
+    a, b = (torch.load(tmp_path / r / "checkpoints/wiping" / model / "model.pt", weights_only=True)
+            for r in ("full", "split"))
+    assert a["step"] == b["step"] == kw["steps"]
+    assert all(torch.equal(a["state_dict"][k], b["state_dict"][k]) for k in a["state_dict"])
+    logs = [(tmp_path / r / "checkpoints/wiping" / model / "log.jsonl").read_text()
+            for r in ("full", "split")]
+    assert logs[0] == logs[1]
+
+
+def test_same_seed_same_training(tmp_path, ds):
+    for run in ("a", "b"):
+        save_dataset(dataset_path(tmp_path / run, "wiping"), ds)
+        train_stage.main(config(tmp_path / run, steps=2, seed=3))
+    a, b = (torch.load(tmp_path / r / "checkpoints/wiping/act_proposed/model.pt",
+                       weights_only=True)["state_dict"] for r in ("a", "b"))
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_cli_smoke_and_missing_dataset(tmp_path, ds):
+    save_dataset(dataset_path(tmp_path, "pick_and_place"), synthetic_dataset("pick_and_place"))
+    run = subprocess.run([sys.executable, str(ROOT / "03_train.py"), "--profile", "smoke",
+                          "--run-dir", str(tmp_path), "--task", "pick_and_place",
+                          "--model", "act_proposed", "--batch-size", "8"],
+                         capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert "03_train:" in run.stdout and "pick_and_place/act_proposed" in run.stdout
+    run = subprocess.run([sys.executable, str(ROOT / "03_train.py"), "--profile", "smoke",
+                          "--run-dir", str(tmp_path), "--task", "wiping"],
+                         capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert run.returncode == 2 and "missing dataset" in run.stderr
+    assert "Traceback" not in run.stderr
