@@ -1,0 +1,236 @@
+"""The simulated CRANE-X7, the 4-channel controller and the demo loop (issue 2).
+
+- the scene compiles for both tasks, with and without the leader, and carries the published
+  CRANE-X7 numbers (DESIGN.md, "The robot"), checked against the table written out here;
+- Controller.step (the compiled matrix) equals Controller.law plus friction model and clipping;
+- a bilateral demo tracks: leader-follower joint error small, tau_l + tau_f ~ 0 while pressing;
+- replaying a demo's follower states as commands (no leader) redoes the task and passes its check;
+- same seed -> identical episode, different seed -> different.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from common import robot, tasks
+from common.bilateral import Controller, Gains
+from common.paper import CONTROL_PERIOD_S, DOWNSAMPLE
+from common.sim import Record, Simulator, Unstable, run_demo
+
+DEG = np.pi / 180.0
+# DESIGN.md's table, typed in independently of common/robot.py:
+# offset z (m), axis, range (deg), effort (N m), child link mass (kg).
+DESIGN_TABLE = [
+    (0.041, (0, 0, 1), (-157, 157), 10.0, 0.253),
+    (0.064, (0, -1, 0), (-90, 90), 10.0, 0.136),
+    (0.065, (0, 0, 1), (-157, 157), 4.0, 0.321),
+    (0.185, (0, -1, 0), (-161, 0), 4.0, 0.222),
+    (0.121, (0, 0, 1), (-157, 157), 4.0, 0.207),
+    (0.129, (0, -1, 0), (-90, 90), 4.0, 0.140),
+    (0.019, (0, 0, 1), (-167, 167), 4.0, 0.121),
+]
+GRIPPER_RANGE_DEG = (-5, 90)
+BASE_MASS, FINGER_MASS, JAW_MASS = 0.388, 0.0158, 0.0139
+
+# Bounds, each a little above what was measured (seed [0, 0, 1]) when the test was written.
+JOINT_ERROR_MAX_RAD = 0.02  # measured max 0.006 (fast, strong wiping)
+ACTION_REACTION_RATIO = 0.25  # sum_j |tau_l + tau_f| / sum_j |tau_f| in contact; measured 0.09-0.12
+REPLAY_ERROR_MAX_RAD = 0.05  # measured max 0.028 (q1, fast wiping, 40 ms zero-order hold)
+
+
+@pytest.fixture(scope="module")
+def demos():
+    """A few bilateral demos, simulated once for the module (task, levels) -> episode."""
+    out = {}
+    for task, levels in (("wiping", (1.0, 1.0)), ("wiping", (0.0, 0.5)), ("pick_and_place", (1.0, 0.0))):
+        sim = Simulator(task, with_leader=True)
+        out[task, levels] = run_demo(sim, levels, np.random.default_rng([0, 0, 1]))
+    return out
+
+
+# ---- the model ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("task", ["wiping", "pick_and_place"])
+@pytest.mark.parametrize("with_leader", [False, True])
+def test_scene_compiles_and_steps(task, with_leader):
+    scene = robot.build_scene(task, with_leader)
+    m, d = scene.model, scene.data
+    n_arms = 2 if with_leader else 1
+    assert scene.n_arms == n_arms and m.nu == 8 * n_arms
+    assert m.nq == 8 * n_arms + 7 and m.nv == 8 * n_arms + 6  # arms + the object's free joint
+    assert (scene.board_geom >= 0) == (task == "wiping")
+    for _ in range(50):
+        mujoco.mj_step(m, d)
+    assert np.isfinite(d.qpos).all()
+
+
+def test_unknown_task_is_rejected():
+    with pytest.raises(ValueError):
+        robot.build_scene("juggling")
+
+
+@pytest.mark.parametrize("prefix", ["f_", "l_"])
+def test_model_matches_published_numbers(prefix):
+    m = robot.build_scene("wiping", with_leader=True).model
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)  # q = 0: every joint frame sits straight above the previous one
+    mount = d.xpos[m.body(f"{prefix}base").id] - np.array([0, 0, robot.MOUNT_HEIGHT])
+    z = 0.0
+    for k, (dz, axis, (lo, hi), effort, mass) in enumerate(DESIGN_TABLE):
+        j = m.joint(f"{prefix}joint{k + 1}")
+        body = m.body(f"{prefix}link{k + 1}").id
+        z += dz
+        np.testing.assert_allclose(d.xpos[body] - mount, [0, 0, z], atol=1e-9, err_msg=f"joint {k + 1} offset")
+        np.testing.assert_allclose(m.jnt_axis[j.id], axis, err_msg=f"joint {k + 1} axis")
+        np.testing.assert_allclose(m.jnt_range[j.id], np.array([lo, hi]) * DEG, atol=1e-9)
+        assert m.jnt_limited[j.id]
+        np.testing.assert_allclose(m.actuator(f"{prefix}joint{k + 1}").ctrlrange, [-effort, effort])
+        np.testing.assert_allclose(m.dof_frictionloss[m.jnt_dofadr[j.id]], 0.2)
+        expected = mass + (JAW_MASS if k == 6 else 0.0)  # the fixed jaw rides on the hand
+        assert m.body_mass[body] == pytest.approx(expected, abs=1e-9)
+        np.testing.assert_allclose(m.body_quat[body], [1, 0, 0, 0])  # zero rotation
+    finger = m.body(f"{prefix}finger").id
+    np.testing.assert_allclose(m.body_pos[finger], [-0.012, 0, 0.024], atol=1e-9)
+    assert m.body_mass[finger] == pytest.approx(FINGER_MASS)
+    assert m.body_mass[m.body(f"{prefix}base").id] == pytest.approx(BASE_MASS)
+    g = m.joint(f"{prefix}gripper").id
+    np.testing.assert_allclose(m.jnt_range[g], np.array(GRIPPER_RANGE_DEG) * DEG, atol=1e-9)
+    np.testing.assert_allclose(m.actuator(f"{prefix}gripper").ctrlrange, [-4.0, 4.0])
+    np.testing.assert_allclose(robot.EFFORTS, [t[3] for t in DESIGN_TABLE] + [4.0])
+    assert (m.actuator_ctrllimited[:]).all()
+
+
+def test_upper_arm_and_forearm_are_025_m():
+    """DESIGN.md: upper arm and forearm each 0.25 m (joint 2 -> 4 and joint 4 -> 6)."""
+    dz = [t[0] for t in DESIGN_TABLE]
+    assert dz[2] + dz[3] == pytest.approx(0.25) and dz[4] + dz[5] == pytest.approx(0.25)
+
+
+# ---- the controller ------------------------------------------------------------------------------
+@pytest.mark.parametrize("n_arms", [2, 1])
+def test_controller_step_equals_law(n_arms):
+    rng = np.random.default_rng(7)
+    n = 8 * n_arms
+    ctrl = Controller(rng.uniform(0.01, 0.1, n), Gains(), n_arms)
+    for trial in range(20):
+        q, dq, bias = rng.normal(0, 1, n), rng.normal(0, 0.5, n), rng.normal(0, 2, n)
+        if trial % 4 == 0:
+            dq[:3] = 0.0  # tanh friction model at zero speed
+        cmd = rng.normal(0, 1, 24) if n_arms == 1 else None
+        ctrl.y_dob, ctrl.b_f, ctrl.tau_m = rng.normal(0, 3, n), rng.normal(0, 3, n), rng.normal(0, 3, n)
+        y0, b0, m0 = ctrl.y_dob.copy(), ctrl.b_f.copy(), ctrl.tau_m.copy()
+        y, b, tau_res, u = ctrl.law(q, dq, y0, b0, m0, ctrl.model_torque(dq, bias), cmd)
+        u_step = ctrl.step(q, dq, bias, cmd)
+        np.testing.assert_allclose(ctrl.y_dob, y, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(ctrl.b_f, b, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(ctrl.tau_res, tau_res, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(u_step, np.clip(u, -ctrl.effort, ctrl.effort), rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(ctrl.tau_m, u_step)
+        assert (np.abs(u_step) <= ctrl.effort + 1e-12).all()
+    big = ctrl.step(np.full(n, 5.0), np.zeros(n), np.zeros(n), np.zeros(24) if n_arms == 1 else None)
+    assert (np.abs(big) <= ctrl.effort).all()
+
+
+def test_controller_model_torque_is_bias_plus_smoothed_coulomb():
+    ctrl = Controller(np.full(16, 0.05), Gains(), 2)
+    dq = np.r_[np.full(8, 1.0), np.full(8, -1.0)]
+    np.testing.assert_allclose(ctrl.model_torque(dq, np.zeros(16)), np.sign(dq) * ctrl.friction, rtol=1e-6)
+    np.testing.assert_allclose(ctrl.model_torque(np.zeros(16), np.ones(16)), np.ones(16))
+
+
+def test_four_channel_law_is_symmetric_and_quiet_at_rest():
+    """Swapping leader and follower swaps the outputs; at rest with the model torque applied,
+    the reaction estimate is 0 and the motor torque is the model torque."""
+    rng = np.random.default_rng(3)
+    ctrl = Controller(np.full(16, 0.05), Gains(), 2)
+    x = [rng.normal(0, 1, 16) for _ in range(6)]
+    swap = np.r_[8:16, 0:8]
+    out = ctrl.law(*x, None)
+    out_sw = ctrl.law(*[v[swap] for v in x], None)
+    for a, b in zip(out, out_sw):
+        np.testing.assert_allclose(a[swap], b, atol=1e-12)
+    bias, q = rng.normal(0, 1, 16), np.tile(rng.normal(0, 1, 8), 2)
+    ctrl.reset(np.zeros(16), bias)
+    u = ctrl.step(q, np.zeros(16), bias)
+    np.testing.assert_allclose(ctrl.tau_res, 0, atol=1e-12)
+    np.testing.assert_allclose(u, np.clip(bias, -ctrl.effort, ctrl.effort), atol=1e-12)
+
+
+# ---- bilateral tracking --------------------------------------------------------------------------
+@pytest.mark.parametrize("key", [("wiping", (1.0, 1.0)), ("wiping", (0.0, 0.5)), ("pick_and_place", (1.0, 0.0))])
+def test_demo_tracks_leader(demos, key):
+    ep = demos[key]
+    task = key[0]
+    assert ep["unstable"] == "" and tasks.check(task, ep) == ""
+    s, lead = ep["state"], ep["leader_state"]
+    assert s.shape == lead.shape == (len(ep["time_s"]), 24)
+    np.testing.assert_allclose(np.diff(ep["time_s"]), DOWNSAMPLE * CONTROL_PERIOD_S, atol=1e-9)
+    err = np.abs(s[:, :7] - lead[:, :7])
+    assert err.max() < JOINT_ERROR_MAX_RAD, f"leader-follower error {err.max(axis=0)}"
+
+
+@pytest.mark.parametrize("key", [("wiping", (1.0, 1.0)), ("wiping", (0.0, 0.5))])
+def test_action_reaction_while_pressing(demos, key):
+    ep = demos[key]
+    press = ep["contact"] & ep["held"]
+    assert press.sum() > 100  # the eraser is on the board most of the demo
+    tau_f, tau_l = ep["state"][press, 16:23], ep["leader_state"][press, 16:23]
+    assert tau_f[:, 3].mean() < -0.5  # the follower's elbow carries the pressing force
+    ratio = np.abs(tau_l + tau_f).sum(axis=1) / np.abs(tau_f).sum(axis=1)
+    assert ratio.mean() < ACTION_REACTION_RATIO, f"mean |tau_l + tau_f| / |tau_f| = {ratio.mean():.3f}"
+    # joint 4 on its own, and the leader feels the board as the opposite torque
+    assert np.abs(tau_l[:, 3] + tau_f[:, 3]).mean() < 0.15 * np.abs(tau_f[:, 3]).mean()
+    assert np.corrcoef(tau_l[:, 3], tau_f[:, 3])[0, 1] < -0.9
+
+
+# ---- follower tracking commanded states (autonomous mode) ------------------------------------------
+def replay(task: str, ep: dict) -> dict:
+    """Replay a demo's 25 Hz follower states as commands, each held for 20 steps of 2 ms."""
+    sim = Simulator(task, with_leader=False)
+    states = np.asarray(ep["state"], np.float64)
+    sim.reset(states[0, :8], np.asarray(ep["object_pos"][0, :2], np.float64))
+    rec, error = Record.empty(), ""
+    try:
+        for k, cmd in enumerate(states):
+            sim.record(rec, k * DOWNSAMPLE * CONTROL_PERIOD_S)
+            for _ in range(DOWNSAMPLE):
+                sim.step_follow(cmd)
+    except Unstable as err:
+        error = str(err)
+    out = rec.arrays()
+    out["unstable"] = error
+    return out
+
+
+@pytest.mark.parametrize("key", [("wiping", (1.0, 1.0)), ("pick_and_place", (1.0, 0.0))])
+def test_replayed_demo_succeeds(demos, key):
+    task, ep = key[0], demos[key]
+    out = replay(task, ep)
+    assert tasks.check(task, out) == ""
+    # the follower reaches each command by the next sample (40 ms zero-order hold)
+    err = np.abs(out["state"][1:, :7] - ep["state"][:-1, :7])
+    assert err.max() < REPLAY_ERROR_MAX_RAD, f"replay tracking error {err.max(axis=0)}"
+    f_demo, f_replay = tasks.features(task, ep), tasks.features(task, out)
+    assert f_replay["temporal"] == pytest.approx(f_demo["temporal"], abs=0.1)
+    if task == "wiping":  # the force channel reproduces the pressing (measured within 0.03 N m)
+        assert f_replay["physical"] == pytest.approx(f_demo["physical"], abs=0.15)
+    else:
+        assert f_replay["spatial"] == pytest.approx(f_demo["spatial"], abs=0.02)
+
+
+# ---- determinism ---------------------------------------------------------------------------------
+def _same(a: dict, b: dict) -> bool:
+    return a.keys() == b.keys() and all(
+        np.array_equal(a[k], b[k]) for k in a if isinstance(a[k], np.ndarray)) and a["unstable"] == b["unstable"]
+
+
+def test_same_seed_same_demo_different_seed_different():
+    sim = Simulator("pick_and_place", with_leader=True)
+    a = run_demo(sim, (1.0, 0.5), np.random.default_rng([0, 0, 5]))
+    b = run_demo(sim, (1.0, 0.5), np.random.default_rng([0, 0, 6]))  # the same simulator, reused
+    c = run_demo(Simulator("pick_and_place", with_leader=True), (1.0, 0.5), np.random.default_rng([0, 0, 5]))
+    d = run_demo(sim, (1.0, 0.5), np.random.default_rng([0, 0, 5]))  # reset leaves nothing behind
+    assert _same(a, c) and _same(a, d)
+    assert not np.array_equal(a["variation"], b["variation"])
+    assert a["state"].shape != b["state"].shape or not np.array_equal(a["state"], b["state"])
