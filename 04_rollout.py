@@ -1,0 +1,228 @@
+"""Stage 4: closed-loop rollouts of every trained model for every z_cmd and weighting scheme.
+
+The follower alone in the task scene, the model in the leader's place (common/rollout.py): every
+40 ms one batched policy call across all rollouts of a model, eq. (WAC) per rollout, and the
+2 ms position/force controller on the resulting command. Each rollout is judged by the same
+success check as the demonstrations and yields the features the MDE needs.
+
+Rollouts per (task, model):
+  grid      the paper's z_cmd grid (9 settings for the proposed models, 13 for the baselines),
+            weighting 1/log(i+1) (eq. (WAC));
+  chunking  wiping, proposed models: 5 trials per weighting scheme (none, 1/(i+1), exp(-m i),
+            1/log(i+1)) in which z_cmd changes online (common/rollout.py SWITCH_SCHEDULES).
+
+Inputs:  DIR/checkpoints/<task>/<model>/model.pt
+Outputs: DIR/rollouts/<task>/<model>/rollouts.csv      one row per rollout (docs/INTERFACES.md)
+         DIR/rollouts/<task>/<model>/traces/<name>.npz  commanded and measured follower state
+         DIR/rollouts/<task>/<model>/frames_success.png, frames_failure.png, online_switch.png
+Each model's folder is written under a temporary name and renamed when complete.
+
+Usage:  python 04_rollout.py [--profile cpu] [--run-dir DIR] [--task wiping] [--model act]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+from tqdm import tqdm
+
+from common import paper, tasks
+from common.io import (PROFILES, StageError, default_run_dir, ensure_writable_dir, run_stage,
+                       save_figure, write_csv, write_json, write_npz)
+from common.models import load_policy
+from common.rollout import HORIZON_S, chunking_specs, grid_specs, run_batch
+
+# Evaluation seeds are distinct from the collection seeds (01_collect uses [seed, kind, k]).
+EVAL_SEED0 = 10_000
+SMOKE_HORIZON_S = 3.0  # smoke rollouts only check that the loop runs end to end
+
+
+@dataclass
+class Config:
+    profile: str = "cpu"
+    """smoke | cpu | paper"""
+    run_dir: Path | None = None
+    """run directory; default results/<profile>"""
+    tasks: tuple = paper.TASKS
+    """tasks to roll out"""
+    models: tuple = paper.MODELS
+    """models to roll out"""
+    seed: int = EVAL_SEED0
+    """first evaluation seed (initial pose and object jitter of each rollout)"""
+    threads: int = 1
+    """torch threads for the batched policy calls"""
+    overwrite: bool = False
+    """redo a (task, model) whose rollouts already exist"""
+
+    def __post_init__(self):
+        if self.profile not in PROFILES:
+            raise StageError(f"unknown profile {self.profile!r} (choose from {', '.join(PROFILES)})")
+        for t in self.tasks:
+            if t not in paper.TASKS:
+                raise StageError(f"unknown task {t!r} (choose from {', '.join(paper.TASKS)})")
+        for m in self.models:
+            if m not in paper.MODELS:
+                raise StageError(f"unknown model {m!r} (choose from {', '.join(paper.MODELS)})")
+        self.run_dir = Path(self.run_dir) if self.run_dir else default_run_dir(self.profile)
+
+
+def specs_for(cfg: Config, task: str, model: str) -> list:
+    specs = grid_specs(model, cfg.seed)
+    if task == "wiping" and model.endswith("_proposed"):
+        specs += chunking_specs(cfg.seed, 1 if cfg.profile == "smoke" else paper.CHUNKING_TRIALS)
+    if cfg.profile == "smoke":  # one rollout per kind: the all-zero grid setting and one chunking trial per scheme
+        specs = [s for s in specs if s.kind == "chunking" or s.axis == 0]
+    return specs
+
+
+def plot_online_switch(task: str, results: list, path: Path) -> None:
+    """Commanded z against the measured wiping coordinate and tau4 in the online-switch trials."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    chunk = [r for r in results if r["spec"].kind == "chunking"]
+    weightings = [w for w in paper.WEIGHTINGS if any(r["spec"].weighting == w for r in chunk)]
+    trials = sorted({r["spec"].trial for r in chunk})
+    if not chunk:
+        return
+    fig, axes = plt.subplots(3, len(trials), figsize=(3.6 * len(trials), 7), sharex=True, squeeze=False)
+    colors = {"none": "tab:gray", "inv": "tab:blue", "exp": "tab:green", "invlog": "tab:red"}
+    for j, k in enumerate(trials):
+        for r in chunk:
+            if r["spec"].trial != k:
+                continue
+            ep, w = r["episode"], r["spec"].weighting
+            ok = "ok" if not r["failure_reason"] else "fail"
+            axes[0, j].plot(ep["time_s"], ep["state"][:, tasks.Q1], color=colors[w], lw=0.9,
+                            label=f"{paper.WEIGHTING_LABELS[w]} ({ok})")
+            axes[1, j].plot(ep["time_s"], ep["state"][:, tasks.TAU4], color=colors[w], lw=0.9)
+        ref = next(r for r in chunk if r["spec"].trial == k)
+        zc = ref["episode"]["z_cmd"]
+        axes[2, j].plot(ref["episode"]["time_s"][:len(zc)], zc[:, 0], label="z1 (physical)")
+        axes[2, j].plot(ref["episode"]["time_s"][:len(zc)], zc[:, 1], label="z2 (temporal)")
+        axes[0, j].set_title(ref["spec"].schedule_text(), fontsize=8)
+        axes[2, j].set_xlabel("time (s)")
+    axes[0, 0].set_ylabel("q1 (rad), wiping coordinate")
+    axes[1, 0].set_ylabel("tau4 (N m)")
+    axes[2, 0].set_ylabel("z_cmd")
+    axes[0, 0].legend(fontsize=7)
+    axes[2, 0].legend(fontsize=7)
+    fig.suptitle(f"{task}: online directive changes, weightings {', '.join(weightings)}")
+    save_figure(path, fig)
+
+
+def render_frames(task: str, results: list, out: Path) -> None:
+    """A few rendered frames of one successful and one failed rollout (EGL)."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    try:
+        from common.render import render_states
+    except Exception as err:
+        print(f"warning: no rendering ({err})", file=sys.stderr)
+        return
+    for tag, pick in (("success", lambda r: not r["failure_reason"]), ("failure", lambda r: bool(r["failure_reason"]))):
+        r = next((r for r in results if pick(r)), None)
+        if r is None:
+            continue
+        ep = r["episode"]
+        idx = list(np.linspace(0, len(ep["time_s"]) - 1, 4).astype(int))
+        title = f"{r['spec'].name}: {r['failure_reason'] or 'success'}"
+        try:
+            render_states(task, ep, idx, out / f"frames_{tag}.png",
+                          titles=[f"{title}\nt = {ep['time_s'][i]:.1f} s" for i in idx])
+        except Exception as err:  # no GL here: the records are still complete
+            print(f"warning: no frames rendered ({type(err).__name__}: {err})", file=sys.stderr)
+            return
+
+
+def rollout_model(cfg: Config, task: str, model: str) -> dict:
+    ckpt = cfg.run_dir / "checkpoints" / task / model / "model.pt"
+    if not ckpt.exists():
+        raise StageError(f"missing checkpoint {ckpt} (run 03_train.py first)")
+    final = cfg.run_dir / "rollouts" / task / model
+    tmp = final.parent / f".{model}.partial"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    policy = load_policy(ckpt, device="cpu")
+    specs = specs_for(cfg, task, model)
+    horizon = SMOKE_HORIZON_S if cfg.profile == "smoke" else HORIZON_S[task]
+    n_learn = int(round(horizon / paper.LEARNING_PERIOD_S))
+    t0 = time.perf_counter()
+    with tqdm(total=n_learn, desc=f"rollout {task}/{model} x{len(specs)}", unit="step",
+              disable=not sys.stderr.isatty()) as bar:
+        results = run_batch(task, policy, specs, horizon_s=horizon, progress=bar)
+    wall = time.perf_counter() - t0
+    rows = []
+    for r in results:
+        s, ep = r["spec"], r["episode"]
+        trace = f"traces/{s.name}.npz"
+        write_npz(tmp / trace, **{k: v for k, v in ep.items() if k != "unstable"},
+                  unstable=np.str_(ep["unstable"]), failure_reason=np.str_(r["failure_reason"]),
+                  weighting=np.str_(s.weighting), seed=np.int64(s.seed))
+        row = {"task": task, "model": model, "kind": s.kind, "trial": s.trial, "axis": s.axis,
+               "z1": s.z[0], "z2": s.z[1], "z3": s.z[2], "z_schedule": s.schedule_text(),
+               "weighting": s.weighting, "seed": s.seed, "success": not r["failure_reason"],
+               "failure_reason": r["failure_reason"], "duration_s": round(r["duration_s"], 3)}
+        for d in paper.DIRECTIVES[task]:
+            row[f"feature_{d}"] = r["features"][d]
+        row["trace"] = trace
+        rows.append(row)
+    frame = pd.DataFrame(rows)
+    write_csv(tmp / "rollouts.csv", frame)
+    plot_online_switch(task, results, tmp / "online_switch.png")
+    render_frames(task, results, tmp)
+    sim_s = sum(r["duration_s"] for r in results)
+    info = {"stage": "04_rollout", "task": task, "model": model, "profile": cfg.profile,
+            "seed0": cfg.seed, "n_rollouts": len(results), "wall_s": wall, "sim_s": sim_s,
+            "sim_s_per_wall_s": sim_s / wall, "checkpoint": str(ckpt)}
+    write_json(tmp / "info.json", info)
+    if final.exists():
+        shutil.rmtree(final)
+    os.replace(tmp, final)
+    ok = int(frame["success"].sum())
+    reasons = frame.loc[~frame["success"], "failure_reason"].value_counts().to_dict()
+    print(f"04_rollout {task}/{model}: {ok}/{len(frame)} successful in {wall:.0f} s "
+          f"({sim_s / wall:.1f} sim-s per wall-s)" + (f"; failures: {reasons}" if reasons else ""))
+    return info
+
+
+def main(cfg: Config) -> None:
+    torch.set_num_threads(cfg.threads)
+    ensure_writable_dir(cfg.run_dir / "rollouts")
+    t0 = time.perf_counter()
+    n = 0
+    for task in cfg.tasks:
+        for model in cfg.models:
+            done = cfg.run_dir / "rollouts" / task / model / "rollouts.csv"
+            if done.exists() and not cfg.overwrite:
+                print(f"04_rollout {task}/{model}: already done ({done}); --overwrite to redo")
+                continue
+            n += rollout_model(cfg, task, model)["n_rollouts"]
+    print(f"04_rollout: {n} rollouts in {time.perf_counter() - t0:.0f} s -> {cfg.run_dir / 'rollouts'}")
+
+
+def parse_args(argv=None) -> Config:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--profile", default="cpu")
+    p.add_argument("--run-dir", type=Path, default=None)
+    p.add_argument("--task", action="append", default=None)
+    p.add_argument("--model", action="append", default=None)
+    p.add_argument("--seed", type=int, default=EVAL_SEED0)
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--overwrite", action="store_true")
+    a = p.parse_args(argv)
+    return Config(profile=a.profile, run_dir=a.run_dir, tasks=tuple(a.task) if a.task else paper.TASKS,
+                  models=tuple(a.model) if a.model else paper.MODELS, seed=a.seed, threads=a.threads,
+                  overwrite=a.overwrite)
+
+
+if __name__ == "__main__":
+    run_stage(lambda: main(parse_args()))

@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# Reproduce the paper's tables: collect -> label -> train -> roll out -> tables.
+#   bash reproduce_all.sh [--profile smoke|cpu|paper] [--run-dir DIR]
+# Sets up .venv on first use, prints each command before it runs it, stops at the first failing
+# stage (and names it), and skips stages whose outputs are already complete, so a rerun after an
+# interruption continues where it stopped.
+set -euo pipefail
+cd "$(dirname "$0")"
+profile=cpu
+run_dir=""
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --profile) profile="$2"; shift 2 ;;
+        --run-dir) run_dir="$2"; shift 2 ;;
+        -h|--help) sed -n 2,6p "$0"; exit 0 ;;
+        *) echo "reproduce_all: unknown argument $1" >&2; exit 2 ;;
+    esac
+done
+case "$profile" in smoke|cpu|paper) ;; *) echo "reproduce_all: unknown profile $profile" >&2; exit 2 ;; esac
+run_dir=${run_dir:-results/$profile}
+bash scripts/setup_venv.sh
+export MUJOCO_GL=${MUJOCO_GL:-egl} PYTHONPATH=.
+PY=.venv/bin/python
+timings="$run_dir/timings.txt"
+mkdir -p "$run_dir"
+
+stage() {  # stage NAME CMD...: print, run, time, and name the stage on failure
+    local name=$1; shift
+    echo "+ $*"
+    local t0=$SECONDS
+    if ! "$@"; then
+        echo "reproduce_all: stage '$name' failed (command: $*)" >&2
+        exit 1
+    fi
+    echo "$name $((SECONDS - t0)) s" >> "$timings"
+}
+
+for task in wiping pick_and_place; do
+    if [ -f "$run_dir/data/$task/meta.json" ]; then
+        echo "= 01_collect $task: done, skipped"
+    else
+        stage "01_collect $task" $PY 01_collect.py --profile "$profile" --run-dir "$run_dir" --task "$task"
+    fi
+done
+for task in wiping pick_and_place; do
+    if [ -f "$run_dir/datasets/$task.npz" ]; then
+        echo "= 02_label $task: done, skipped"
+    else
+        stage "02_label $task" $PY 02_label.py --profile "$profile" --run-dir "$run_dir" --task "$task"
+    fi
+done
+# 03_train skips finished checkpoints and resumes interrupted ones; 04_rollout skips finished models.
+stage "03_train" $PY 03_train.py --profile "$profile" --run-dir "$run_dir" --resume
+stage "04_rollout" $PY 04_rollout.py --profile "$profile" --run-dir "$run_dir"
+stage "05_tables" $PY 05_tables.py --profile "$profile" --run-dir "$run_dir"
+echo "reproduce_all: done; tables in $run_dir/tables, stage times in $timings"

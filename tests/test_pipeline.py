@@ -1,0 +1,43 @@
+"""End to end: `bash reproduce_all.sh --profile smoke` into a temporary folder, then a rerun that
+skips every finished stage and regenerates identical tables."""
+
+import subprocess
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _run(run_dir: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(["bash", "reproduce_all.sh", "--profile", "smoke", "--run-dir", str(run_dir)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=900)
+
+
+def test_smoke_pipeline_end_to_end(tmp_path):
+    run_dir = tmp_path / "smoke"
+    first = _run(run_dir)
+    assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
+    for task in ("wiping", "pick_and_place"):
+        assert (run_dir / "data" / task / "meta.json").exists()
+        assert (run_dir / "datasets" / f"{task}.npz").exists()
+        for model in ("act", "act_proposed", "cvae_lstm", "cvae_lstm_proposed"):
+            assert (run_dir / "checkpoints" / task / model / "model.pt").exists()
+            assert (run_dir / "rollouts" / task / model / "rollouts.csv").exists()
+    for name in ("wiping_results", "pick_and_place_results", "chunking", "reference_lines_wiping"):
+        assert (run_dir / "tables" / f"{name}.md").exists()
+        assert (run_dir / "tables" / f"{name}.csv").exists()
+    assert "+ .venv/bin/python 01_collect.py" in first.stdout  # each command is printed
+    tables = {p.name: p.read_bytes() for p in (run_dir / "tables").iterdir()}
+
+    second = _run(run_dir)
+    assert second.returncode == 0, second.stderr[-3000:]
+    assert "01_collect wiping: done, skipped" in second.stdout
+    assert "already done" in second.stdout  # 04_rollout skipped its finished models
+    assert {p.name: p.read_bytes() for p in (run_dir / "tables").iterdir()} == tables
+
+
+def test_failing_stage_is_named(tmp_path):
+    bad = tmp_path / "file"
+    bad.write_text("not a directory")
+    res = _run(bad / "run")
+    assert res.returncode != 0
+    assert "reproduce_all: stage '01_collect wiping' failed" in res.stderr
