@@ -22,7 +22,7 @@ bash scripts/setup_venv.sh
 export MUJOCO_GL=${MUJOCO_GL:-egl} PYTHONPATH=.
 PY=.venv/bin/python
 timings="$run_dir/timings.txt"
-mkdir -p "$run_dir"
+mkdir -p "$run_dir" 2>/dev/null || true  # an unwritable run dir is reported by the first stage
 
 stage() {  # stage NAME CMD...: print, run, time, and name the stage on failure
     local name=$1; shift
@@ -32,7 +32,7 @@ stage() {  # stage NAME CMD...: print, run, time, and name the stage on failure
         echo "reproduce_all: stage '$name' failed (command: $*)" >&2
         exit 1
     fi
-    echo "$name $((SECONDS - t0)) s" >> "$timings"
+    echo "$name $((SECONDS - t0)) s" >> "$timings" 2>/dev/null || true
 }
 
 for task in wiping pick_and_place; do

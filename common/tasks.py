@@ -95,7 +95,7 @@ def wiping_check(ep: dict) -> str:
     contact = np.asarray(ep["contact"], bool)[first:]
     dt = float(np.median(np.diff(ep["time_s"])))
     run = longest_run(~contact)
-    if run * dt > LIFT_TOLERANCE_S:
+    if run > int(round(LIFT_TOLERANCE_S / dt)):  # in samples: dt = 0.04 is inexact in floats
         return "eraser lifted off the board"
     if np.isnan(wiping_features(ep)["temporal"]):
         return "stopped before three wiping cycles"

@@ -111,8 +111,6 @@ def test_wiping_check_rejects_broken_demos(wiping):
     assert tasks.check("wiping", unstable) == "simulation unstable"
 
 
-@pytest.mark.xfail(reason="common/tasks.py: run * dt > LIFT_TOLERANCE_S rounds 5 * 0.04 s above 0.2 s",
-                   strict=False)
 def test_lift_tolerance_is_inclusive(wiping):
     """A contact gap of exactly LIFT_TOLERANCE_S (5 samples) is not 'longer than' it."""
     ep = _copy(wiping[0.5, 0.5])
