@@ -307,11 +307,13 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
                     if r["step"] <= step]
         print(f"{task}/{model_name}: resuming at step {step}/{budget}")
 
+    revision = git_revision()  # once per run: it spawns two git processes
+
     def save() -> None:
         ckpt = dict(format=models.CHECKPOINT_FORMAT, model_name=model_name, task=task,
                     model_args=margs, state_dict=net.state_dict(), config=dataclasses.asdict(cfg),
                     mean=torch.from_numpy(ds.mean.copy()), std=torch.from_numpy(ds.std.copy()),
-                    label_names=list(ds.label_names), seed=cfg.seed, git_revision=git_revision(),
+                    label_names=list(ds.label_names), seed=cfg.seed, git_revision=revision,
                     step=step, budget=budget, loss_weights=list(weights), bf16_autocast=autocast,
                     dataset_meta=json.dumps(ds.meta, sort_keys=True, default=str),
                     optimizer=opt.state_dict(),
