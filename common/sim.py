@@ -16,6 +16,10 @@ from common.paper import CONTROL_PERIOD_S, DOWNSAMPLE
 
 HUMAN_UPDATE_STEPS = 5  # the operator's hand updates its push every 10 ms (human bandwidth)
 UNSTABLE_QVEL = 60.0  # rad/s; beyond this (or NaN) the simulation has gone unstable
+# MuJoCo resets the state itself on NaN/inf controls, positions, velocities or accelerations and
+# counts a warning; any of these also marks the rollout unstable.
+BAD_STATE = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+             mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)
 
 
 class Unstable(Exception):
@@ -119,7 +123,8 @@ class Simulator:
         self.grasp.update(d.qpos[7])
         mujoco.mj_step(m, d)
         self.step_count += 1
-        if self.step_count % DOWNSAMPLE == 0 and not (np.abs(d.qvel).max() < UNSTABLE_QVEL):
+        if self.step_count % DOWNSAMPLE == 0 and (not (np.abs(d.qvel).max() < UNSTABLE_QVEL)
+                                                  or any(d.warning[w].number for w in BAD_STATE)):
             raise Unstable(f"simulation unstable at t={self.step_count * CONTROL_PERIOD_S:.2f}s")
 
     def step_bilateral(self, tau_human: np.ndarray) -> None:

@@ -1,0 +1,99 @@
+"""The closed loop of 04_rollout without a trained model: a policy that predicts a recorded demo's
+own future (so the loop, the ensembler and the checks are tested before any learning), a rollout
+that is deterministic for a fixed seed, and an unstable one that becomes a recorded failure."""
+
+import numpy as np
+import pytest
+
+from common import paper, rollout, tasks
+from common.sim import Simulator, run_demo
+
+
+class DemoPolicy:
+    """Predicts A_t as the demo's states t..t+W-1 (learning step t counted per call)."""
+    window = paper.WINDOW
+
+    def __init__(self, demo_state: np.ndarray):
+        pad = np.repeat(demo_state[-1:], self.window, axis=0)
+        self.future = np.concatenate([demo_state, pad])
+        self.t = 0
+
+    def predict(self, states, z):
+        chunk = self.future[self.t:self.t + self.window]
+        self.t += 1
+        return np.repeat(chunk[None], len(states), axis=0)
+
+
+class ConstantPolicy:
+    """Predicts 'stay where you are' with a z-dependent offset: enough for determinism checks."""
+    window = paper.WINDOW
+
+    def predict(self, states, z):
+        chunk = np.repeat(np.asarray(states, float)[:, None, :], self.window, axis=1)
+        chunk[:, :, 1] += 0.05 * np.asarray(z)[:, :1]
+        return chunk
+
+
+class ExplodingPolicy:
+    window = paper.WINDOW
+
+    def predict(self, states, z):
+        chunk = np.repeat(np.asarray(states, float)[:, None, :], self.window, axis=1)
+        chunk[:, 5:, 8:16] = np.nan  # a diverged network: the command turns NaN after t = 0
+        return chunk
+
+
+@pytest.fixture(scope="module")
+def wiping_demo():
+    sim = Simulator("wiping", with_leader=True)
+    return run_demo(sim, (1.0, 1.0), np.random.default_rng([0, 0, 9]))
+
+
+def test_replayed_demo_passes_through_the_rollout_loop(wiping_demo, monkeypatch):
+    assert tasks.check("wiping", wiping_demo) == ""
+    # Start the rollout where the demo started.
+    q0 = wiping_demo["state"][0, :8].astype(float)
+    obj = wiping_demo["object_pos"][0, :2].astype(float)
+    monkeypatch.setattr(rollout, "initial_conditions", lambda task, seed: (q0, obj))
+    spec = rollout.RolloutSpec("replay", "grid", 0, (0.0, 0.0, 0.0), "invlog", seed=1)
+    (res,) = rollout.run_batch("wiping", DemoPolicy(wiping_demo["state"]), [spec],
+                               horizon_s=float(wiping_demo["time_s"][-1]))
+    assert res["failure_reason"] == ""
+    assert abs(res["features"]["temporal"] - tasks.features("wiping", wiping_demo)["temporal"]) < 0.3
+
+
+def test_rollout_is_deterministic_for_a_fixed_seed():
+    specs = [rollout.RolloutSpec("a", "grid", 1, (1.0, 0.0, 0.0), "invlog", seed=3),
+             rollout.RolloutSpec("b", "chunking", 0, (0.0, 0.0, 0.0), "exp", seed=4,
+                                 schedule=((0.5, (0.0, 1.0, 0.0)),))]
+    first = rollout.run_batch("pick_and_place", ConstantPolicy(), specs, horizon_s=1.2)
+    second = rollout.run_batch("pick_and_place", ConstantPolicy(), specs, horizon_s=1.2)
+    for r1, r2 in zip(first, second):
+        for key in ("state", "command", "z_cmd", "object_pos"):
+            assert np.array_equal(r1["episode"][key], r2["episode"][key])
+    other = rollout.run_batch("pick_and_place", ConstantPolicy(),
+                              [rollout.RolloutSpec("a", "grid", 1, (1.0, 0.0, 0.0), "invlog", seed=5)],
+                              horizon_s=1.2)
+    assert not np.array_equal(other[0]["episode"]["state"], first[0]["episode"]["state"])
+    # The schedule switched z_cmd at 0.5 s.
+    z = first[1]["episode"]["z_cmd"]
+    assert z[0, 1] == 0.0 and z[-1, 1] == 1.0
+
+
+def test_unstable_simulation_is_a_recorded_failure():
+    specs = [rollout.RolloutSpec("boom", "grid", 0, (0.0, 0.0, 0.0), "none", seed=1)]
+    (res,) = rollout.run_batch("wiping", ExplodingPolicy(), specs, horizon_s=2.0)
+    assert res["failure_reason"] == "simulation unstable"
+    assert res["episode"]["unstable"]
+
+
+def test_grids_match_the_paper():
+    proposed = rollout.grid_specs("act_proposed", 0)
+    baseline = rollout.grid_specs("cvae_lstm", 0)
+    assert len(proposed) == 9 and len(baseline) == 13
+    assert {s.axis for s in proposed} == {0, 1, 2}
+    assert all(sum(v != 0 for v in s.z) <= 1 for s in baseline)
+    assert len({s.seed for s in baseline}) == 13
+    chunk = rollout.chunking_specs(0)
+    assert len(chunk) == 4 * paper.CHUNKING_TRIALS
+    assert all(s.schedule for s in chunk)
