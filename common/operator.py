@@ -64,6 +64,7 @@ class Plan:
     segments: list = field(default_factory=list)
     duration_s: float = 0.0
     levels: tuple = (0.5, 0.5)
+    _current: int = 0  # index of the segment the last query fell in
 
     def add(self, duration: float, p1, gripper: float, **kw) -> None:
         t0 = self.duration_s
@@ -75,10 +76,13 @@ class Plan:
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray, float, float]:
         """(target position, target velocity, gripper target, pressing force) at time t."""
         seg = self.segments[-1]
-        for s in self.segments:
+        for s in self.segments[self._current:]:  # time only moves forward: resume the search
             if t < s.t1:
                 seg = s
                 break
+            self._current += 1
+        else:
+            self._current = len(self.segments) - 1
         if seg.wipe is not None:
             amp, period, _ = seg.wipe
             tau = t - seg.t0

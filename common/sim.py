@@ -72,6 +72,7 @@ class Simulator:
         self.jn = self._nominal_inertia()
         self.ctrl = Controller(self.jn, gains, self.scene.n_arms)
         self.contact_geom = self.scene.board_geom if task == "wiping" else self.m.geom("table").id
+        self.object_body = self.m.body("object").id
         self.step_count = 0
 
     def _nominal_inertia(self) -> np.ndarray:
@@ -99,22 +100,23 @@ class Simulator:
         return self.d.qpos[self.qadr].copy(), self.d.qvel[self.dadr].copy()
 
     def object_contact(self) -> bool:
+        """Is the object touching the board (wiping) or the table (pick-and-place)?"""
+        pairs = self.d.contact.geom[: self.d.ncon]
         obj, other = self.scene.object_geom, self.contact_geom
-        for c in self.d.contact[: self.d.ncon]:
-            if (c.geom1 == obj and c.geom2 == other) or (c.geom1 == other and c.geom2 == obj):
-                return True
-        return False
+        return bool((((pairs[:, 0] == obj) & (pairs[:, 1] == other))
+                     | ((pairs[:, 0] == other) & (pairs[:, 1] == obj))).any())
 
     def record(self, rec: Record, t: float) -> None:
-        q, dq = self.joint_state()
+        d, n = self.d, self.n
+        q, dq, tau = d.qpos[:n], d.qvel[:n], self.ctrl.tau_res
         rec.time_s.append(t)
-        rec.state.append(np.concatenate([q[:8], dq[:8], self.ctrl.tau_res[:8]]))
-        if self.n == 16:
-            rec.leader.append(np.concatenate([q[8:], dq[8:], self.ctrl.tau_res[8:]]))
-        rec.object_pos.append(self.d.xpos[self.m.body("object").id].copy())
+        rec.state.append(np.concatenate([q[:8], dq[:8], tau[:8]]))
+        if n == 16:
+            rec.leader.append(np.concatenate([q[8:], dq[8:], tau[8:]]))
+        rec.object_pos.append(d.xpos[self.object_body].copy())
         rec.held.append(self.grasp.held)
         rec.contact.append(self.object_contact())
-        rec.hand_pos.append(self.d.site_xpos[self.scene.grasp_site].copy())
+        rec.hand_pos.append(d.site_xpos[self.scene.grasp_site].copy())
 
     # ---- one 2 ms control step ----------------------------------------------------------------
     def _step(self, cmd: np.ndarray | None) -> None:
@@ -127,9 +129,11 @@ class Simulator:
                                                   or any(d.warning[w].number for w in BAD_STATE)):
             raise Unstable(f"simulation unstable at t={self.step_count * CONTROL_PERIOD_S:.2f}s")
 
-    def step_bilateral(self, tau_human: np.ndarray) -> None:
-        """One 2 ms step of the 4-channel pair with the operator's torque on the leader."""
-        self.d.qfrc_applied[8:16] = tau_human
+    def step_bilateral(self, tau_human: np.ndarray | None = None) -> None:
+        """One 2 ms step of the 4-channel pair; tau_human, when given, is the operator's new
+        torque on the leader's joints (it stays applied until the next one)."""
+        if tau_human is not None:
+            self.d.qfrc_applied[8:16] = tau_human
         self._step(None)
 
     def step_follow(self, cmd: np.ndarray) -> None:
@@ -148,16 +152,16 @@ class Operator:
         self.offset = np.array([0.0, robot.LEADER_OFFSET_Y, 0.0])
         self.jacp = np.zeros((3, m.nv))
         self.jacr = np.zeros((3, m.nv))
-        self.tau = np.zeros(8)
+        self.posture = op.HOME_Q[:7].copy()
+        assert (self.ldofs == np.arange(8, 16)).all()  # leader dofs follow the follower's
 
     def torque(self, t: float) -> np.ndarray:
         g, d, m = self.g, self.sim.d, self.sim.m
         p_d, v_d, grip_d, press = self.plan.at(t)
         mujoco.mj_jacSite(m, d, self.jacp, self.jacr, self.site)
-        jp = self.jacp[:, self.ldofs[:7]]
+        jp = self.jacp[:, self.ldofs[:7]]  # (3, 7); indexing kept as it was so the demos stay bit-identical
         jr = self.jacr[:, self.ldofs[:7]]
-        q, dq = self.sim.joint_state()
-        ql, dql = q[8:], dq[8:]
+        ql, dql = d.qpos[8:16], d.qvel[8:16]
         x = d.site_xpos[self.site] - self.offset
         v = jp @ dql[:7]
         force = g.k_pos * (p_d - x) + g.d_pos * (v_d - v)
@@ -168,7 +172,7 @@ class Operator:
         torque_rot = g.k_rot * rot_err - g.d_rot * w
         tau = np.zeros(8)
         tau[:7] = jp.T @ force + jr.T @ torque_rot
-        posture = op.HOME_Q[:7].copy()
+        posture = self.posture
         posture[0] = np.arctan2(p_d[1], p_d[0])  # the base pan follows the target's direction
         tau[:7] += g.k_posture * (posture - ql[:7]) - g.d_posture * dql[:7]
         tau[7] = g.k_grip * (grip_d - ql[7]) - g.d_grip * dql[7]
@@ -198,15 +202,12 @@ def run_demo(sim: Simulator, levels: tuple[float, float], rng: np.random.Generat
     rec = Record.empty()
     n_steps = int(round(plan.duration_s / CONTROL_PERIOD_S))
     error = ""
-    tau_h = np.zeros(8)
     try:
         for k in range(n_steps):
             t = k * CONTROL_PERIOD_S
             if k % DOWNSAMPLE == 0:
                 sim.record(rec, t)
-            if k % HUMAN_UPDATE_STEPS == 0:
-                tau_h = hand.torque(t)
-            sim.step_bilateral(tau_h)
+            sim.step_bilateral(hand.torque(t) if k % HUMAN_UPDATE_STEPS == 0 else None)
     except Unstable as err:
         error = str(err)
     out = rec.arrays()
