@@ -40,15 +40,22 @@ from common.io import (PROFILES, StageError, default_run_dir, ensure_writable_di
 # scripts/bench_models.py on this 2-core machine (torch 2.13 CPU, batch 256, machine shared with
 # other work, so +-20%), s per training step:
 #                       1 thread   2 threads   2 concurrent 1-thread processes (each / aggregate)
-#   ACT                 0.89       0.68        0.99 / 515 samples/s (vs 378 at 2 threads)
+#   ACT (dropout 0.1)   0.89       0.68        0.99 / 515 samples/s (vs 378 at 2 threads)
+#   ACT (dropout 0)     ~0.55                  ~0.6  (dropout's mask generation was 46% of a step)
 #   CVAE-LSTM (fp32)    2.93       1.62        3.06 / 166 samples/s (vs 158 at 2 threads)
 # bf16 autocast is not available for the LSTM here: this CPU has no AVX512-BF16, oneDNN refuses
 # the bf16 LSTM primitive and the non-oneDNN path is 30x slower, so everything trains in fp32.
+# The LSTM step is compute-bound (95% in oneDNN's LSTM forward/backward, ~80 GFLOP/s on one core).
 # So the two tasks train in parallel, one process each with 1 thread (`jobs`), and per task
-#   2 x 450 ACT steps x 0.99 s + 2 x 220 LSTM steps x 3.06 s = 891 + 1346 s = 37 min, plus about
-#   1-2 min of validation and checkpoints: all eight trainings in ~40 min wall.
-# That is ~7.7 epochs (ACT) and ~3.8 epochs (LSTM) of ~15k windows: far below the paper's epochs.
-CPU_STEPS = {"act": 450, "cvae_lstm": 220}
+#   2 x 1400 ACT steps x 0.6 s + 2 x 280 LSTM steps x 3.06 s = 1680 + 1714 s = 57 min, plus about
+#   2 min of validation and checkpoints: all eight trainings in about 60 min wall (the cap).
+# That is ~40 epochs (ACT) and ~8 epochs (LSTM) of ~8.9k training windows: far below the paper's
+# 5000 / 1000 epochs, the main reason our models are weaker than the paper's (README).
+CPU_STEPS = {"act": 1400, "cvae_lstm": 280}
+# Choice: the paper gives no dropout for ACT; the `paper` profile keeps the original ACT's 0.1.
+# The `cpu` and `smoke` profiles train far too few epochs to overfit, and dropout's random masks
+# cost 40% of an ACT step on this CPU, so they train ACT without dropout.
+CPU_ACT_DROPOUT = 0.0
 SMOKE_STEPS = 2
 SMOKE_VAL_WINDOWS = 64
 
@@ -288,6 +295,8 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
     margs = models.default_model_args(model_name)
+    if cfg.profile != "paper" and "dropout" in margs:
+        margs["dropout"] = CPU_ACT_DROPOUT
     net = models.build_model(model_name, **margs).to(device).train()
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, betas=paper.ADAM_BETAS)
     train, val = Windows(ds, train_idx, device), Windows(ds, val_idx, device)

@@ -191,3 +191,39 @@ PAPER_CHUNKING = {
     "cvae_lstm_proposed": {"none": (0, 5), "inv": (5, 5), "exp": (0, 5), "invlog": (5, 5)},
     "act_proposed": {"none": (0, 5), "inv": (0, 5), "exp": (5, 5), "invlog": (5, 5)},
 }
+
+# --------------------------------------------------------------------------------------------
+# Choices made where the paper is silent (each also commented where it is implemented)
+# --------------------------------------------------------------------------------------------
+CHOICES = {
+    "weak_labels": "y_s of a window = the operator's declared level at the window's first step "
+                   "(02_label.py); the paper's demonstrator annotates intent, not measured features.",
+    "label_mlp_input": "each weak-label MLP reads mu_s (the posterior mean), not the sample, so the "
+                       "label shapes the mean that z_cmd sets at run time (common/models.py).",
+    "loss_reductions": "L_rec = mean over batch, W and the 24 normalised state dims; L_kl = sum over "
+                       "latent dims, mean over batch; L_modi = sum over the 2 constrained latents of "
+                       "each one's batch-mean BCE-with-logits (common/models.py).",
+    "decoder_output": "both decoders predict A_t as an offset from s_t (A_t starts at s_t).",
+    "lstm_conditioning": "[z, s_t] sets the initial (h, c) of every decoder LSTM layer through a "
+                         "linear map and is also the input at every step (non-autoregressive).",
+    "act_layers": "'Encoder layers = 2' is used for both the CVAE encoder and the policy encoder; "
+                  "all 3 decoder layers are used (the original ACT code returns only the first).",
+    "mde_points": "MDE lines are fitted to successful grid rollouts only; for latent axis k the points "
+                  "are the rollouts with z_j = 0 for j != k, so the all-zero setting belongs to every "
+                  "axis; fewer than MDE_MIN_POINTS points, or a single z value, gives '--'.",
+    "mde_reference": "MDE is measured against this run's reference lines (its own reference trials), "
+                     "not the paper's REFERENCE_LINES, which are compared with ours separately.",
+    "no_weight": "'No weight' = one-hot weights (1, 0, ...): the newest chunk's next step alone, "
+                 "through the same eq. (WAC) code path as the other schemes.",
+    "spatial_joint": "'joint 2' of the paper is read as Dynamixel ID 2 = the base joint q1, and its "
+                     "angles as raw servo angles q1 + pi (common/tasks.py SPATIAL_OFFSET_RAD).",
+    "online_switch_trials": "the 5 action-chunking trials per (model, weighting) switch z_cmd at 7 s "
+                            "(and back at 13 s in the fifth): slow->fast, fast->slow, weak->strong, "
+                            "strong->weak, neutral->fast+strong->neutral (common/rollout.py).",
+    "command_hold": "the ensembled command s_{t+1} is held for the 20 control steps until the next "
+                    "model query ('command values ... updated every 20 steps', Appendix).",
+    "claims": "'proposed higher TSR than baselines' = each proposed >= its baseline and one strictly "
+              "higher; 'mostly > 1.00' = more than half of the evaluable cells; 'entangled' = all six "
+              "baseline CVAE-LSTM wiping MDEs >= 0.90 (the paper's text says > 1.00, its table has "
+              "0.92); 'high TSR' = >= 90% (05_tables.py).",
+}
