@@ -1,18 +1,24 @@
 #!/usr/bin/env bash
 # Reproduce the paper's tables: collect -> label -> train -> roll out -> tables.
-#   bash reproduce_all.sh [--profile smoke|cpu|paper] [--run-dir DIR]
+#   bash reproduce_all.sh [--profile smoke|cpu|paper] [--run-dir DIR] [--seeds N]
 # Sets up .venv on first use, prints each command before it runs it, stops at the first failing
 # stage (and names it), and skips stages whose outputs are already complete, so a rerun after an
 # interruption continues where it stopped.
+# --seeds N (N > 1) also trains and rolls out the wiping task's four models with training seeds
+# 1..N-1 on the same data (DIR/seeds/seed<k>, two seeds at a time, one thread each) and adds a
+# mean +- spread table; a long run (about 60 min per pair of seeds on 2 cores) that continues
+# across invocations.
 set -euo pipefail
 cd "$(dirname "$0")"
 profile=cpu
 run_dir=""
+seeds=1
 while [ $# -gt 0 ]; do
     case "$1" in
         --profile) profile="$2"; shift 2 ;;
         --run-dir) run_dir="$2"; shift 2 ;;
-        -h|--help) sed -n 2,6p "$0"; exit 0 ;;
+        --seeds) seeds="$2"; shift 2 ;;
+        -h|--help) sed -n 2,10p "$0"; exit 0 ;;
         *) echo "reproduce_all: unknown argument $1" >&2; exit 2 ;;
     esac
 done
@@ -52,5 +58,28 @@ done
 # 03_train skips finished checkpoints and resumes interrupted ones; 04_rollout skips finished models.
 stage "03_train" $PY 03_train.py --profile "$profile" --run-dir "$run_dir" --resume
 stage "04_rollout" $PY 04_rollout.py --profile "$profile" --run-dir "$run_dir"
-stage "05_tables" $PY 05_tables.py --profile "$profile" --run-dir "$run_dir"
+extra=()
+if [ "$seeds" -gt 1 ]; then
+    pids=()
+    for ((k = 1; k < seeds; k++)); do
+        sdir="$run_dir/seeds/seed$k"
+        extra+=("$sdir")
+        mkdir -p "$sdir"
+        # Same demonstrations and datasets (hard links), another training seed.
+        [ -e "$sdir/data" ] || cp -al "$run_dir/data" "$sdir/data"
+        [ -e "$sdir/datasets" ] || cp -al "$run_dir/datasets" "$sdir/datasets"
+        (
+            stage "03_train seed $k" $PY 03_train.py --profile "$profile" --run-dir "$sdir" \
+                --task wiping --seed "$k" --threads 1 --resume
+            stage "04_rollout seed $k" $PY 04_rollout.py --profile "$profile" --run-dir "$sdir" --task wiping
+        ) &
+        pids+=($!)
+        if [ ${#pids[@]} -eq 2 ] || [ $((k + 1)) -eq "$seeds" ]; then
+            for p in "${pids[@]}"; do wait "$p" || exit 1; done
+            pids=()
+        fi
+    done
+fi
+stage "05_tables" $PY 05_tables.py --profile "$profile" --run-dir "$run_dir" \
+    ${extra[@]+--extra-run-dirs "${extra[@]}"}
 echo "reproduce_all: done; tables in $run_dir/tables, stage times in $timings"
