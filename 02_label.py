@@ -292,7 +292,7 @@ def label_task(cfg: Config, task: str) -> str:
     train_rows = ~np.isin(row_episode, sorted(val_eps))
     mean = states[train_rows].mean(axis=0).astype(np.float32)
     std = states[train_rows].std(axis=0).astype(np.float32)
-    std = np.where(std < STD_FLOOR, 1.0, std).astype(np.float32)
+    std = np.maximum(std, STD_FLOOR).astype(np.float32)
     train_combos = {c for c, v in zip(combos, is_val_ep) if not v}
     combos_without_train = sorted(set(combos) - train_combos)
 
@@ -309,7 +309,7 @@ def label_task(cfg: Config, task: str) -> str:
         split="by episode, stratified by the directive combination at the episode's first step",
         combos_without_train_episode=[list(c) for c in combos_without_train],
         label_rule="y_s = directive[t] at the window's first step (operator's declared intent)",
-        std_floor=f"std < {STD_FLOOR} replaced by 1.0", flagged_demos=flagged,
+        std_floor=STD_FLOOR.tolist(), flagged_demos=flagged,
     )
     ds = WindowDataset(task=task, states=states, starts=starts, episode=episode, labels=labels,
                        is_train=is_train, mean=mean, std=std, label_names=names,

@@ -57,6 +57,7 @@ CPU_STEPS = {"act": 1400, "cvae_lstm": 280}
 # cost 40% of an ACT step on this CPU, so they train ACT without dropout.
 CPU_ACT_DROPOUT = 0.0
 SMOKE_STEPS = 2
+SMOKE_BATCH = 16  # the smoke profile checks plumbing only; a paper-size batch would cost minutes
 SMOKE_VAL_WINDOWS = 64
 
 
@@ -392,6 +393,8 @@ def main(cfg: TrainConfig) -> None:
         if m not in paper.MODELS:
             raise StageError(f"unknown model {m!r}; expected one of {', '.join(paper.MODELS)}")
     cfg.run_dir = str(cfg.run_dir or default_run_dir(cfg.profile))
+    if cfg.profile == "smoke" and cfg.batch_size == paper.BATCH_SIZE:
+        cfg.batch_size = SMOKE_BATCH
     if cfg.device == "auto":
         cfg.device = "cuda" if torch.cuda.is_available() else "cpu"
     device = torch.device(cfg.device)

@@ -33,10 +33,15 @@ from common import paper
 from common.io import StageError, write_npz
 
 SCHEMA_VERSION = 1
-# A state dimension whose training std is below this (e.g. a joint that never moves in the demos)
-# is given std = 1.0 instead: normalisation then only centres it, rather than amplifying noise
-# (or dividing by zero) when that joint moves slightly at rollout time.
-STD_FLOOR = 1e-4
+# Per-dimension floor of the normalisation std, by quantity: q (rad), dq (rad/s), tau (N m).
+# Choice: a dimension that barely moves in the demos (the twist joints 3, 5, 7 in pick-and-place
+# have std ~0.005 rad, 0.007 rad/s, 0.005 N m) would otherwise be scaled up to unit variance, so
+# its sensor-level noise dominates L_rec and the model fits that noise: on the first cpu run the
+# pick-and-place ACT's validation L_rec was 0.96 against 0.17 on training windows, 10.0 of it in
+# dq3 alone. The floors are the scale below which these signals carry no task information
+# (0.02 rad is 6 mm at the hand).
+STD_FLOOR = np.array([0.02] * paper.N_JOINTS + [0.05] * paper.N_JOINTS + [0.05] * paper.N_JOINTS,
+                     dtype=np.float32)
 
 _KEYS = ("schema_version", "task", "states", "row_episode", "starts", "episode", "labels",
          "is_train", "mean", "std", "label_names", "window", "stride", "meta_json")
@@ -53,7 +58,7 @@ class WindowDataset:
     labels: np.ndarray  # (M, 2) float32 weak labels, columns in paper.DIRECTIVES[task] order
     is_train: np.ndarray  # (M,) bool, split by episode
     mean: np.ndarray  # (24,) float32, from training episodes only
-    std: np.ndarray  # (24,) float32, from training episodes only (std < STD_FLOOR -> 1.0)
+    std: np.ndarray  # (24,) float32, from training episodes only (floored at STD_FLOOR)
     label_names: tuple[str, ...]
     window: int  # W = paper.WINDOW
     stride: int

@@ -4,5 +4,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup_venv.sh
-export MUJOCO_GL=${MUJOCO_GL:-egl} PYTHONPATH=. OMP_NUM_THREADS=${OMP_NUM_THREADS:-2}
+export MUJOCO_GL=${MUJOCO_GL:-egl} PYTHONPATH=. OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
 exec .venv/bin/python -m pytest -q tests "$@"

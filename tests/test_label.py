@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # the repo has no package config; import common/ from the checkout
 
 from common import paper  # noqa: E402
-from common.dataset import SCHEMA_VERSION, dataset_path, load_dataset  # noqa: E402
+from common.dataset import SCHEMA_VERSION, STD_FLOOR, dataset_path, load_dataset  # noqa: E402
 from common.io import StageError  # noqa: E402
 
 W = paper.WINDOW
@@ -123,7 +123,7 @@ def test_stats_from_training_rows_only(built):
     train_eps = np.unique(ds.episode[ds.is_train])
     rows = np.isin(ds.row_episode, train_eps)
     np.testing.assert_allclose(ds.mean, ds.states[rows].mean(0), rtol=1e-5, atol=1e-5)
-    np.testing.assert_allclose(ds.std, ds.states[rows].std(0), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(ds.std, np.maximum(ds.states[rows].std(0), STD_FLOOR), rtol=1e-5, atol=1e-5)
     assert not np.allclose(ds.mean, ds.states.mean(0), rtol=1e-5, atol=1e-5)
 
 
