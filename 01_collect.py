@@ -35,8 +35,8 @@ import pandas as pd
 from tqdm import tqdm
 
 from common import paper, tasks
-from common.io import (PROFILES, StageError, default_run_dir, ensure_writable_dir, run_stage,
-                       save_figure, write_csv, write_json, write_npz)
+from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
+                       run_stage, save_figure, write_csv, write_json, write_npz)
 from common.sim import Simulator, run_demo
 
 # Demonstrations per 3x3 level combination. The paper does not give its demo count; 4 per
@@ -62,11 +62,9 @@ class Config:
     """replace an existing task folder"""
 
     def __post_init__(self):
-        if self.profile not in PROFILES:
-            raise StageError(f"unknown profile {self.profile!r} (choose from {', '.join(PROFILES)})")
+        check_choice("profile", self.profile, PROFILES)
         for t in self.tasks:
-            if t not in paper.TASKS:
-                raise StageError(f"unknown task {t!r} (choose from {', '.join(paper.TASKS)})")
+            check_choice("task", t, paper.TASKS)
         self.run_dir = Path(self.run_dir) if self.run_dir else default_run_dir(self.profile)
 
 
@@ -151,8 +149,6 @@ def snapshot(task: str, ep: dict, path: Path) -> bool:
 
 def collect_task(cfg: Config, task: str) -> dict:
     final = cfg.run_dir / "data" / task
-    if final.exists() and not cfg.overwrite:
-        raise StageError(f"{final} already exists (use --overwrite to replace it)")
     tmp = cfg.run_dir / "data" / f".{task}.partial"
     if tmp.exists():
         shutil.rmtree(tmp)

@@ -36,8 +36,8 @@ import torch
 from tqdm import tqdm
 
 from common import paper, tasks
-from common.io import (PROFILES, StageError, default_run_dir, ensure_writable_dir, run_stage,
-                       save_figure, write_csv, write_json, write_npz)
+from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
+                       run_stage, save_figure, write_csv, write_json, write_npz)
 from common.models import load_policy
 from common.rollout import HORIZON_S, chunking_specs, grid_specs, run_batch
 
@@ -64,14 +64,11 @@ class Config:
     """redo a (task, model) whose rollouts already exist"""
 
     def __post_init__(self):
-        if self.profile not in PROFILES:
-            raise StageError(f"unknown profile {self.profile!r} (choose from {', '.join(PROFILES)})")
+        check_choice("profile", self.profile, PROFILES)
         for t in self.tasks:
-            if t not in paper.TASKS:
-                raise StageError(f"unknown task {t!r} (choose from {', '.join(paper.TASKS)})")
+            check_choice("task", t, paper.TASKS)
         for m in self.models:
-            if m not in paper.MODELS:
-                raise StageError(f"unknown model {m!r} (choose from {', '.join(paper.MODELS)})")
+            check_choice("model", m, paper.MODELS)
         self.run_dir = Path(self.run_dir) if self.run_dir else default_run_dir(self.profile)
 
 

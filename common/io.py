@@ -36,6 +36,12 @@ def run_stage(main: Callable[[], Any]) -> None:
         sys.exit(130)
 
 
+def check_choice(kind: str, value: str, allowed) -> None:
+    """Raise a one-line StageError unless value is one of allowed (e.g. a task or model name)."""
+    if value not in allowed:
+        raise StageError(f"unknown {kind} {value!r} (choose from {', '.join(allowed)})")
+
+
 def default_run_dir(profile: str) -> Path:
     return Path("results") / profile
 

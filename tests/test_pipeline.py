@@ -1,5 +1,5 @@
-"""End to end: `bash reproduce_all.sh --profile smoke` into a temporary folder, then a rerun that
-skips every finished stage and regenerates identical tables."""
+"""End to end: `bash reproduce_all.sh --profile smoke` into a temporary folder, a rerun that
+skips every finished stage and regenerates identical tables, and a `--seeds 2` run."""
 
 import subprocess
 from pathlib import Path
@@ -7,9 +7,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _run(run_dir: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(["bash", "reproduce_all.sh", "--profile", "smoke", "--run-dir", str(run_dir)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=900)
+def _run(run_dir: Path, *extra: str) -> subprocess.CompletedProcess:
+    return subprocess.run(["bash", "reproduce_all.sh", "--profile", "smoke", "--run-dir", str(run_dir),
+                           *extra], cwd=ROOT, capture_output=True, text=True, timeout=900)
 
 
 def test_smoke_pipeline_end_to_end(tmp_path):
@@ -33,6 +33,14 @@ def test_smoke_pipeline_end_to_end(tmp_path):
     assert "01_collect wiping: done, skipped" in second.stdout
     assert "already done" in second.stdout  # 04_rollout skipped its finished models
     assert {p.name: p.read_bytes() for p in (run_dir / "tables").iterdir()} == tables
+
+    # --seeds 2: one more training seed of the wiping models on the same data, and the spread table.
+    third = _run(run_dir, "--seeds", "2")
+    assert third.returncode == 0, third.stdout[-3000:] + third.stderr[-3000:]
+    seed_dir = run_dir / "seeds" / "seed1"
+    assert (seed_dir / "checkpoints" / "wiping" / "act" / "model.pt").exists()
+    assert not (seed_dir / "checkpoints" / "pick_and_place").exists()
+    assert (run_dir / "tables" / "wiping_results_seeds.md").exists()
 
 
 def test_failing_stage_is_named(tmp_path):
