@@ -21,8 +21,8 @@ def render_states(task: str, ep: dict, indices, path: Path, titles=None) -> Path
     scene = robot.build_scene(task, with_leader=False)
     m, d = scene.model, scene.data
     cam = mujoco.MjvCamera()
-    cam.lookat[:] = (0.25, 0.0, 0.1)
-    cam.distance, cam.azimuth, cam.elevation = 1.0, 200.0, -25.0
+    cam.lookat[:] = (0.25, 0.0, 0.08)
+    cam.distance, cam.azimuth, cam.elevation = 0.8, 200.0, -30.0
     frames = []
     with mujoco.Renderer(m, 360, 480) as r:
         for i in indices:
