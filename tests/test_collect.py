@@ -76,14 +76,10 @@ def _longest_gap_samples(ep: dict) -> int:
 def test_good_demos_pass(wiping, pick):
     for levels, ep in wiping.items():
         reason = tasks.check("wiping", ep)
-        # Weak pressing at fast wiping lets the eraser hop: gaps of up to 5 samples (0.2 s) occur.
-        # Known bug (common/tasks.py wiping_check): 5 * dt = 0.20000000000000018 > 0.2, so a gap of
-        # exactly the tolerance fails; see test_lift_tolerance_is_inclusive.
+        # Weak pressing at fast wiping lets the eraser hop: gaps of up to 5 samples (0.2 s) occur,
+        # far below the lift tolerance.
         assert _longest_gap_samples(ep) <= 5, levels
-        if _longest_gap_samples(ep) < 5:
-            assert reason == "", (levels, reason)
-        else:
-            assert reason in ("", "eraser lifted off the board"), (levels, reason)
+        assert reason == "", (levels, reason)
     for ep in pick.values():
         assert tasks.check("pick_and_place", ep) == ""
 
@@ -95,10 +91,16 @@ def test_wiping_check_rejects_broken_demos(wiping):
     dropped["held"][n // 2:] = False
     assert tasks.check("wiping", dropped) == "eraser dropped"
     lifted = _copy(good)
-    lifted["contact"][n // 2: n // 2 + 25] = False  # 1 s at 25 Hz
+    lifted["contact"][n // 2: n // 2 + 38] = False  # 1.5 s at 25 Hz
     assert tasks.check("wiping", lifted) == "eraser lifted off the board"
+    raised = _copy(good)
+    raised["object_pos"][n // 2, 2] += 0.01  # 1 cm above the board, for one sample
+    assert tasks.check("wiping", raised) == "eraser lifted off the board"
+    hovering = _copy(good)
+    hovering["contact"][n // 3::2] = False  # in contact only half of the time from a third on
+    assert tasks.check("wiping", hovering) == "eraser lifted off the board"
     blip = _copy(good)
-    blip["contact"][n // 2: n // 2 + 3] = False  # 0.12 s: a bounce, not a lift
+    blip["contact"][n // 2: n // 2 + 12] = False  # 0.48 s hovering: pressing lapsed, not a lift
     assert tasks.check("wiping", blip) == ""
     missed = _copy(good)
     missed["held"][:] = False
@@ -112,11 +114,11 @@ def test_wiping_check_rejects_broken_demos(wiping):
 
 
 def test_lift_tolerance_is_inclusive(wiping):
-    """A contact gap of exactly LIFT_TOLERANCE_S (5 samples) is not 'longer than' it."""
+    """A contact gap of exactly LIFT_TOLERANCE_S (25 samples) is not 'longer than' it."""
     ep = _copy(wiping[0.5, 0.5])
     first = int(np.argmax(ep["held"]))
     ep["contact"][first:] = True
-    ep["contact"][first + 40: first + 45] = False
+    ep["contact"][first + 40: first + 65] = False
     assert tasks.check("wiping", ep) == ""
 
 
