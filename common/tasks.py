@@ -23,14 +23,13 @@ TAU4 = 2 * paper.N_JOINTS + 3  # column of tau4 in s = [q, dq, tau] (DESIGN.md: 
 Q1 = 0
 WIPE_HYSTERESIS_RAD = 0.04  # a half-cycle counts when q1 swings this far past the centre
 # "Lifting the eraser off the whiteboard" (Appendix, TSR). Choice: lifted = the held eraser rises
-# more than LIFT_HEIGHT_M above the board, or loses contact for longer than LIFT_TOLERANCE_S, or is
-# in contact for less than MIN_CONTACT_FRACTION of the wiping phase. The first cpu run used "no
-# contact for more than 0.2 s"; it failed rollouts whose eraser hovered 0.1-2.5 mm over the board
-# for 0.3-0.5 s while the force controller modulated the pressing, which no observer of a real
-# robot would call lifting; the README gives the TSRs under that stricter rule too.
+# more than LIFT_HEIGHT_M above the board, or loses contact for longer than LIFT_TOLERANCE_S. The
+# first cpu run used "no contact for more than 0.2 s"; it failed rollouts whose eraser hovered
+# 0.1-2.5 mm over the board for 0.3-0.5 s while the force controller modulated the pressing, which
+# no observer of a real robot would call lifting. (A minimum contact fraction is no good rule
+# either: the weak/fast demos themselves bounce, 0.2 mm high, 22% of the time.)
 LIFT_HEIGHT_M = 0.005
 LIFT_TOLERANCE_S = 1.0
-MIN_CONTACT_FRACTION = 0.8
 MOTION_START_RAD_S = 0.05  # joint speed that marks the start of the motion
 MIDAIR_HEIGHT_M = 0.02  # block bottom above the table at release = opened mid-air
 # Choice: "joint 2" in the paper is read as Dynamixel ID 2, which is the CRANE-X7's base joint
@@ -103,8 +102,7 @@ def wiping_check(ep: dict) -> str:
     contact = np.asarray(ep["contact"], bool)[first:]
     dt = float(np.median(np.diff(ep["time_s"])))
     height = np.asarray(ep["object_pos"])[first:, 2] - (robot.BOARD_TOP + robot.ERASER_HALF[2])
-    if (height.max() > LIFT_HEIGHT_M or contact.mean() < MIN_CONTACT_FRACTION
-            or longest_run(~contact) > int(round(LIFT_TOLERANCE_S / dt))):  # samples: 0.04 s is inexact
+    if height.max() > LIFT_HEIGHT_M or longest_run(~contact) > int(round(LIFT_TOLERANCE_S / dt)):
         return "eraser lifted off the board"
     if np.isnan(wiping_features(ep)["temporal"]):
         return "stopped before three wiping cycles"

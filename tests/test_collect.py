@@ -96,9 +96,6 @@ def test_wiping_check_rejects_broken_demos(wiping):
     raised = _copy(good)
     raised["object_pos"][n // 2, 2] += 0.01  # 1 cm above the board, for one sample
     assert tasks.check("wiping", raised) == "eraser lifted off the board"
-    hovering = _copy(good)
-    hovering["contact"][n // 3::2] = False  # in contact only half of the time from a third on
-    assert tasks.check("wiping", hovering) == "eraser lifted off the board"
     blip = _copy(good)
     blip["contact"][n // 2: n // 2 + 12] = False  # 0.48 s hovering: pressing lapsed, not a lift
     assert tasks.check("wiping", blip) == ""
