@@ -41,20 +41,20 @@ stage() {  # stage NAME CMD...: print, run, time, and name the stage on failure
     echo "$name $((SECONDS - t0)) s" >> "$timings" 2>/dev/null || true
 }
 
-for task in wiping pick_and_place; do
-    if [ -f "$run_dir/data/$task/meta.json" ]; then
-        echo "= 01_collect $task: done, skipped"
-    else
-        stage "01_collect $task" $PY 01_collect.py --profile "$profile" --run-dir "$run_dir" --task "$task"
-    fi
-done
-for task in wiping pick_and_place; do
-    if [ -f "$run_dir/datasets/$task.npz" ]; then
-        echo "= 02_label $task: done, skipped"
-    else
-        stage "02_label $task" $PY 02_label.py --profile "$profile" --run-dir "$run_dir" --task "$task"
-    fi
-done
+per_task() {  # per_task SCRIPT OUTPUT: run SCRIPT for each task whose OUTPUT (with TASK) is missing
+    local script=$1 output=$2 task
+    for task in wiping pick_and_place; do
+        if [ -f "${output//TASK/$task}" ]; then
+            echo "= ${script%.py} $task: done, skipped"
+        else
+            stage "${script%.py} $task" $PY "$script" --profile "$profile" --run-dir "$run_dir" --task "$task"
+        fi
+    done
+}
+
+# A task's folder or dataset appears only when complete (written under a temporary name).
+per_task 01_collect.py "$run_dir/data/TASK/meta.json"
+per_task 02_label.py "$run_dir/datasets/TASK.npz"
 # 03_train skips finished checkpoints and resumes interrupted ones; 04_rollout skips finished models.
 stage "03_train" $PY 03_train.py --profile "$profile" --run-dir "$run_dir" --resume
 stage "04_rollout" $PY 04_rollout.py --profile "$profile" --run-dir "$run_dir"
