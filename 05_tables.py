@@ -431,6 +431,15 @@ def _all(vals: dict) -> bool:
     return all(v is not None for v in vals.values())
 
 
+def _all_hold(vals: dict, pred) -> bool | None:
+    """An 'all cells' claim: False as soon as one known cell fails it (the unknown ones cannot save
+    it), None while some cell is unknown, else True."""
+    known = [x for x in vals.values() if x is not None]
+    if not all(pred(x) for x in known):
+        return False
+    return None if len(known) < len(vals) else True
+
+
 def claim_constrained_lower(L: Lookup):
     v = {"MDE z2-temp proposed": L.mde("wiping", "cvae_lstm_proposed", 2, "temporal"),
          "MDE z2-temp baseline": L.mde("wiping", "cvae_lstm", 2, "temporal"),
@@ -471,13 +480,13 @@ def claim_proposed_higher_tsr(L: Lookup):
 def claim_chunk(w: str, target: float):
     def check(L: Lookup):
         v = {f"TSR {paper.MODEL_LABELS[m]} [{w}]": L.chunk(m, w) for m in PROPOSED}
-        return (None if not _all(v) else all(x == target for x in v.values())), v
+        return _all_hold(v, lambda x: x == target), v
     return check
 
 
 def claim_pp_high_tsr(L: Lookup):
     v = {f"TSR {paper.MODEL_LABELS[m]}": L.tsr("pick_and_place", m) for m in ROW_ORDER}
-    return (None if not _all(v) else all(x >= PP_HIGH_TSR for x in v.values())), v
+    return _all_hold(v, lambda x: x >= PP_HIGH_TSR), v
 
 
 def claim_pp_mde_mostly_high(L: Lookup):
@@ -494,7 +503,7 @@ def claim_pp_mde_mostly_high(L: Lookup):
 def claim_baseline_entangled(L: Lookup):
     v = {f"MDE z{a}-{ABBREV[d]}": L.mde("wiping", "cvae_lstm", a, d) for a in AXES
          for d in column_directives("wiping")}
-    return (None if not _all(v) else all(x >= ENTANGLED_MDE_MIN for x in v.values())), v
+    return _all_hold(v, lambda x: x >= ENTANGLED_MDE_MIN), v
 
 
 def claim_act_proposed_z1_temp(L: Lookup):

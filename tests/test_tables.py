@@ -235,3 +235,10 @@ def test_seeds_aggregate(run_dir, tmp_path):
 def test_missing_run_dir(tmp_path):
     with pytest.raises(StageError, match="does not exist"):
         run(tmp_path / "nowhere")
+
+
+def test_an_all_cells_claim_fails_on_one_known_cell():
+    at_least = lambda x: x >= 0.9  # noqa: E731
+    assert tables._all_hold({"a": 1.0, "b": None}, at_least) is None  # cannot tell yet
+    assert tables._all_hold({"a": 0.5, "b": None}, at_least) is False  # already falsified
+    assert tables._all_hold({"a": 1.0, "b": 0.95}, at_least) is True
