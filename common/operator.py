@@ -8,9 +8,8 @@ bilateral coupling. Directive levels (0, 0.5, 1) set the wiping period and press
 the pick-and-place speed and placement area; each demonstration draws its own timing,
 amplitude, force and start-pose variations from the generator it is given.
 
-Calibration (see `calibrate` in 01_collect.py's README section): the level -> period/force maps
-below were set so that the reference trials reproduce the paper's reference lines
-(common/paper.py REFERENCE_LINES) within about 15%.
+Calibration: the level -> period/force/time maps below were set so that the reference trials
+reproduce the paper's reference lines (common/paper.py REFERENCE_LINES) within about 15%.
 """
 
 from __future__ import annotations
@@ -143,7 +142,6 @@ def pick_and_place_plan(temporal: float, spatial: float, var: Variation, start_p
     plan = Plan(levels=(temporal, spatial))
     total = _lerp(PLACE_TIME_S, temporal) * var.timing
     px, py = robot.place_xy(spatial)
-    place_angle = np.arctan2(py, px)
     # Fractions of the time to placing spent in each phase (reach, descend, close, lift, carry,
     # lower); the remainder of the episode opens the hand and retreats.
     frac = np.array([0.22, 0.12, 0.08, 0.10, 0.30, 0.18])
@@ -162,7 +160,6 @@ def pick_and_place_plan(temporal: float, spatial: float, var: Variation, start_p
     plan.add(d[5], down, robot.GRIPPER_CLOSED)
     plan.add(0.6, down, robot.GRIPPER_OPEN)
     plan.add(1.0, over, robot.GRIPPER_OPEN)
-    plan.place_angle = place_angle
     return plan
 
 

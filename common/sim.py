@@ -96,9 +96,6 @@ class Simulator:
         self.step_count = 0
 
     # ---- measurements -------------------------------------------------------------------------
-    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.d.qpos[self.qadr].copy(), self.d.qvel[self.dadr].copy()
-
     def object_contact(self) -> bool:
         """Is the object touching the board (wiping) or the table (pick-and-place)?"""
         pairs = self.d.contact.geom[: self.d.ncon]
