@@ -59,9 +59,17 @@ class Controller:
         assert len(self.jn) == self.n and gains.g_dob == gains.g_rfob
         self.friction = np.tile(FRICTION, n_arms)
         self.effort = np.tile(EFFORTS, n_arms)
+        self.neg_effort = -self.effort
         n_in = 6 * self.n + (24 if n_arms == 1 else 0)
         basis = np.eye(n_in)
         self.matrix = np.stack([np.concatenate(self.law(*self._split(col))) for col in basis], axis=1)
+        # step() works in place on two preallocated vectors (no temporaries in the 2 ms loop):
+        # x = [q, dq, y_dob, b_f, tau_m, model torque, (cmd)] is what the matrix multiplies, and
+        # out = [y_dob', b_f', tau_res, tau_motor] what it returns. The controller's state
+        # (y_dob, b_f, tau_m) lives in x and tau_res in out; the properties below are views.
+        self._x = np.zeros(n_in)
+        self._out = np.zeros(4 * self.n)
+        self._tmp = np.zeros(self.n)
         self.reset(np.zeros(self.n))
 
     def _split(self, x: np.ndarray):
@@ -96,28 +104,45 @@ class Controller:
         tau_motor = self.jn * ddq_ref + force + tau_dis
         return y_dob, b_f, tau_res, tau_motor
 
+    # The controller's state, as views into the step's buffers (assignment copies in).
+    y_dob = property(lambda self: self._x[2 * self.n:3 * self.n],
+                     lambda self, v: self._x.__setitem__(slice(2 * self.n, 3 * self.n), v))
+    b_f = property(lambda self: self._x[3 * self.n:4 * self.n],
+                   lambda self, v: self._x.__setitem__(slice(3 * self.n, 4 * self.n), v))
+    tau_m = property(lambda self: self._x[4 * self.n:5 * self.n],
+                     lambda self, v: self._x.__setitem__(slice(4 * self.n, 5 * self.n), v))
+    tau_res = property(lambda self: self._out[2 * self.n:3 * self.n],
+                       lambda self, v: self._out.__setitem__(slice(2 * self.n, 3 * self.n), v))
+
     def reset(self, dq: np.ndarray, bias: np.ndarray | None = None) -> None:
         """Start at rest: disturbance = model torque, reaction = 0."""
         b = np.zeros(self.n) if bias is None else np.asarray(bias, float)
         self.y_dob = b + self.gains.g_dob * self.jn * dq
-        self.b_f = b.copy()
-        self.tau_m = b.copy()
-        self.tau_res = np.zeros(self.n)
+        self.b_f = b
+        self.tau_m = b
+        self.tau_res = 0.0
 
-    def model_torque(self, dq: np.ndarray, bias: np.ndarray) -> np.ndarray:
-        """Gravity + Coriolis (MuJoCo's qfrc_bias) plus a smoothed Coulomb friction model."""
-        return bias + self.friction * np.tanh(dq * (1.0 / FRICTION_VEL))
+    def model_torque(self, dq: np.ndarray, bias: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Gravity + Coriolis (MuJoCo's qfrc_bias) plus a smoothed Coulomb friction model:
+        bias + friction * tanh(dq / FRICTION_VEL), written into out when given."""
+        t = np.multiply(dq, 1.0 / FRICTION_VEL, out=self._tmp)
+        np.tanh(t, out=t)
+        np.multiply(self.friction, t, out=t)
+        return np.add(bias, t, out=out)
 
     def step(self, q, dq, bias, cmd=None) -> np.ndarray:
-        """Advance one period; returns the clipped motor torque (tau_res is kept on self)."""
-        n = self.n
-        parts = [q, dq, self.y_dob, self.b_f, self.tau_m, self.model_torque(dq, bias)]
+        """Advance one period; returns the clipped motor torque (a view: copy it to keep it;
+        tau_res is kept on self)."""
+        n, x, out = self.n, self._x, self._out
+        x[:n] = q
+        x[n:2 * n] = dq
+        self.model_torque(dq, bias, out=x[5 * n:6 * n])
         if cmd is not None:
-            parts.append(cmd)
-        out = self.matrix @ np.concatenate(parts)
-        self.y_dob, self.b_f, self.tau_res = out[:n], out[n:2 * n], out[2 * n:3 * n]
+            x[6 * n:] = cmd
+        np.matmul(self.matrix, x, out=out)
+        x[2 * n:4 * n] = out[:2 * n]  # y_dob, b_f for the next period
         u = out[3 * n:]
         np.minimum(u, self.effort, out=u)
-        np.maximum(u, -self.effort, out=u)
-        self.tau_m = u
+        np.maximum(u, self.neg_effort, out=u)
+        x[4 * n:5 * n] = u  # tau_m
         return u

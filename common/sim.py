@@ -69,6 +69,11 @@ class Simulator:
         # The arms come first in the tree, so their joints are qpos[:n] and qvel[:n]: slices
         # instead of index arrays keep the 2 ms loop cheap.
         assert (self.qadr == np.arange(self.n)).all() and (self.dadr == np.arange(self.n)).all()
+        # Views of the arms' slices of MjData, made once (MjData's buffers never move): the
+        # 2 ms loop then does no attribute lookups or slicing.
+        self.q_arms, self.dq_arms = self.d.qpos[:self.n], self.d.qvel[:self.n]
+        self.bias_arms, self.ctrl_arms = self.d.qfrc_bias[:self.n], self.d.ctrl[:self.n]
+        self.tau_human = self.d.qfrc_applied[8:16] if self.n == 16 else None  # the leader
         self.jn = self._nominal_inertia()
         self.ctrl = Controller(self.jn, gains, self.scene.n_arms)
         self.contact_geom = self.scene.board_geom if task == "wiping" else self.m.geom("table").id
@@ -117,20 +122,21 @@ class Simulator:
 
     # ---- one 2 ms control step ----------------------------------------------------------------
     def _step(self, cmd: np.ndarray | None) -> None:
-        m, d, n = self.m, self.d, self.n
-        d.ctrl[:n] = self.ctrl.step(d.qpos[:n], d.qvel[:n], d.qfrc_bias[:n], cmd)
-        self.grasp.update(d.qpos[7])
-        mujoco.mj_step(m, d)
+        q = self.q_arms
+        self.ctrl_arms[:] = self.ctrl.step(q, self.dq_arms, self.bias_arms, cmd)
+        self.grasp.update(q[7])
+        mujoco.mj_step(self.m, self.d)
         self.step_count += 1
-        if self.step_count % DOWNSAMPLE == 0 and (not (np.abs(d.qvel).max() < UNSTABLE_QVEL)
-                                                  or any(d.warning[w].number for w in BAD_STATE)):
-            raise Unstable(f"simulation unstable at t={self.step_count * CONTROL_PERIOD_S:.2f}s")
+        if self.step_count % DOWNSAMPLE == 0:
+            d = self.d
+            if not (np.abs(d.qvel).max() < UNSTABLE_QVEL) or any(d.warning[w].number for w in BAD_STATE):
+                raise Unstable(f"simulation unstable at t={self.step_count * CONTROL_PERIOD_S:.2f}s")
 
     def step_bilateral(self, tau_human: np.ndarray | None = None) -> None:
         """One 2 ms step of the 4-channel pair; tau_human, when given, is the operator's new
         torque on the leader's joints (it stays applied until the next one)."""
         if tau_human is not None:
-            self.d.qfrc_applied[8:16] = tau_human
+            self.tau_human[:] = tau_human
         self._step(None)
 
     def step_follow(self, cmd: np.ndarray) -> None:
@@ -151,27 +157,37 @@ class Operator:
         self.jacr = np.zeros((3, m.nv))
         self.posture = op.HOME_Q[:7].copy()
         assert (self.ldofs == np.arange(8, 16)).all()  # leader dofs follow the follower's
+        # Made once, used every 10 ms: buffers for the arm dofs' columns of the Jacobians
+        # (Fortran-ordered, the layout jacp[:, dofs] gives, so the products round exactly as they
+        # did), and views of the leader's joints and of its grasp site.
+        self.arm_dofs = self.ldofs[:7].copy()
+        self.jp, self.jr = np.zeros((3, 7), order="F"), np.zeros((3, 7), order="F")
+        d = sim.d
+        self.ql, self.dql = d.qpos[8:16], d.qvel[8:16]
+        self.dql7 = self.dql[:7]
+        self.site_pos, self.site_mat = d.site_xpos[self.site], d.site_xmat[self.site]
+        self.rot_err = np.zeros(3)
 
     def torque(self, t: float) -> np.ndarray:
-        g, d, m = self.g, self.sim.d, self.sim.m
+        g, jp, jr, ql, dql, dql7 = self.g, self.jp, self.jr, self.ql, self.dql, self.dql7
         p_d, v_d, grip_d, press = self.plan.at(t)
-        mujoco.mj_jacSite(m, d, self.jacp, self.jacr, self.site)
-        jp = self.jacp[:, self.ldofs[:7]]  # (3, 7); indexing kept as it was so the demos stay bit-identical
-        jr = self.jacr[:, self.ldofs[:7]]
-        ql, dql = d.qpos[8:16], d.qvel[8:16]
-        x = d.site_xpos[self.site] - self.offset
-        v = jp @ dql[:7]
+        mujoco.mj_jacSite(self.sim.m, self.sim.d, self.jacp, self.jacr, self.site)
+        np.take(self.jacp, self.arm_dofs, axis=1, out=jp)  # (3, 7)
+        np.take(self.jacr, self.arm_dofs, axis=1, out=jr)
+        x = self.site_pos - self.offset
+        v = jp @ dql7
         force = g.k_pos * (p_d - x) + g.d_pos * (v_d - v)
         force[2] -= press
-        z_hand = d.site_xmat[self.site].reshape(3, 3)[:, 2]
-        w = jr @ dql[:7]
-        rot_err = np.array([-z_hand[1], z_hand[0], 0.0])  # z_hand x (0, 0, -1)
+        z_hand = self.site_mat[2::3]  # third column of the site's rotation matrix
+        w = jr @ dql7
+        rot_err = self.rot_err  # z_hand x (0, 0, -1)
+        rot_err[0], rot_err[1] = -z_hand[1], z_hand[0]
         torque_rot = g.k_rot * rot_err - g.d_rot * w
-        tau = np.zeros(8)
+        tau = np.empty(8)
         tau[:7] = jp.T @ force + jr.T @ torque_rot
         posture = self.posture
         posture[0] = np.arctan2(p_d[1], p_d[0])  # the base pan follows the target's direction
-        tau[:7] += g.k_posture * (posture - ql[:7]) - g.d_posture * dql[:7]
+        tau[:7] += g.k_posture * (posture - ql[:7]) - g.d_posture * dql7
         tau[7] = g.k_grip * (grip_d - ql[7]) - g.d_grip * dql[7]
         return tau
 

@@ -89,16 +89,15 @@ def step_split(task: str, reps: int = 4000) -> dict:
     restore()
     out["mj_step"] = _per_call_us(lambda: mujoco.mj_step(m, d), reps)
     restore()
-    q, dq, bias = d.qpos[:n], d.qvel[:n], d.qfrc_bias[:n]
+    q, dq, bias = sim.q_arms, sim.dq_arms, sim.bias_arms
     out["Controller.step"] = _per_call_us(lambda: sim.ctrl.step(q, dq, bias), reps)
-    out["  of which model_torque (tanh)"] = _per_call_us(lambda: sim.ctrl.model_torque(dq, bias), reps)
-    x = np.concatenate([q, dq, sim.ctrl.y_dob, sim.ctrl.b_f, sim.ctrl.tau_m, bias])
-    out["  of which matrix @ x"] = _per_call_us(lambda: sim.ctrl.matrix @ x, reps)
-    out["  of which concatenate(6 parts)"] = _per_call_us(
-        lambda: np.concatenate([q, dq, sim.ctrl.y_dob, sim.ctrl.b_f, sim.ctrl.tau_m, bias]), reps)
+    x, y = sim.ctrl._x, sim.ctrl._out
+    out["  of which model_torque (tanh)"] = _per_call_us(
+        lambda: sim.ctrl.model_torque(dq, bias, out=x[5 * n:6 * n]), reps)
+    out["  of which matmul(matrix, x)"] = _per_call_us(lambda: np.matmul(sim.ctrl.matrix, x, out=y), reps)
     out["Grasp.update"] = _per_call_us(lambda: sim.grasp.update(d.qpos[7]), reps)
-    out["d.ctrl[:n] = u"] = _per_call_us(lambda: d.ctrl.__setitem__(slice(0, n), sim.ctrl.tau_m), reps)
-    out["qfrc_applied[8:16] = tau_h"] = _per_call_us(lambda: d.qfrc_applied.__setitem__(slice(8, 16), tau_h), reps)
+    out["ctrl_arms[:] = u"] = _per_call_us(lambda: sim.ctrl_arms.__setitem__(slice(None), sim.ctrl.tau_m), reps)
+    out["tau_human[:] = tau_h"] = _per_call_us(lambda: sim.tau_human.__setitem__(slice(None), tau_h), reps)
     out["Operator.torque (per call)"] = _per_call_us(lambda: hand.torque(t_mid), reps // 4)
     out["Operator.torque / 5 (per step)"] = out["Operator.torque (per call)"] / HUMAN_UPDATE_STEPS
     rec = Record.empty()
