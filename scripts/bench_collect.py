@@ -3,6 +3,7 @@
 Prints, for both tasks, in one process on one thread (as 01_collect.py runs on the 2-core machine):
   * the real-time factor (simulated s / wall s) of run_demo with both arms and the full
     controller, over a few demos per task at different directive levels;
+  * MuJoCo's own timers averaged over those demos (the physics' share of a step);
   * the cost of one 2 ms step split into its parts, each timed alone over many repetitions at a
     pressing / carrying pose: mj_step, Controller.step, Grasp.update, the rest of
     Simulator._step, the operator's torque (every 5th step) and the recording (every 20th);
@@ -38,15 +39,26 @@ from common.sim import HUMAN_UPDATE_STEPS, Operator, Record, Simulator, hand_pos
 LEVELS = ((0.0, 0.0), (0.5, 0.5), (1.0, 1.0), (0.0, 1.0), (1.0, 0.0))
 
 
-def real_time_factor(task: str, n_demos: int) -> tuple[float, float, float]:
+TIMERS = ("STEP", "CONSTRAINT", "POSITION", "VELOCITY", "ADVANCE")
+
+
+def real_time_factor(task: str, n_demos: int) -> tuple[float, float, float, dict]:
+    """Simulated s, wall s, their ratio, and MuJoCo's own timers (mean us per mj_step call, over
+    the whole demos: the cost of the physics alone, whatever the contacts of each phase)."""
     sim = Simulator(task, with_leader=True)
     sim_s = wall = 0.0
+    timers = {name: [0.0, 0] for name in TIMERS}
     for k in range(n_demos):
         t0 = time.perf_counter()
         ep = run_demo(sim, LEVELS[k % len(LEVELS)], np.random.default_rng([0, 0, k]))
         wall += time.perf_counter() - t0
         sim_s += float(ep["time_s"][-1]) + DOWNSAMPLE * CONTROL_PERIOD_S
-    return sim_s, wall, sim_s / wall
+        for name in TIMERS:  # read before the next reset clears them
+            tm = sim.d.timer[int(getattr(mujoco.mjtTimer, f"mjTIMER_{name}"))]
+            timers[name][0] += tm.duration
+            timers[name][1] += tm.number
+    mean_us = {name: dur / max(num, 1) * 1e6 for name, (dur, num) in timers.items()}
+    return sim_s, wall, sim_s / wall, mean_us
 
 
 def _per_call_us(fn, reps: int) -> float:
@@ -126,10 +138,16 @@ def main() -> None:
     a = p.parse_args()
     print(f"numpy {np.__version__}, mujoco {mujoco.__version__}, one thread")
     for task in ("wiping", "pick_and_place"):
-        sim_s, wall, rtf = real_time_factor(task, a.demos)
+        sim_s, wall, rtf, mj_us = real_time_factor(task, a.demos)
         steps_per_s = sim_s / CONTROL_PERIOD_S / wall
         print(f"\n{task}: {a.demos} demos, {sim_s:.1f} s simulated in {wall:.2f} s wall -> "
               f"{rtf:.1f}x real time ({steps_per_s / 1e3:.1f}k steps/s, {1e6 / steps_per_s:.1f} us/step)")
+        print(f"  MuJoCo's timers over these demos, per mj_step: step {mj_us['STEP']:.1f} us "
+              f"(constraint solver {mj_us['CONSTRAINT']:.1f}, position {mj_us['POSITION']:.1f}, "
+              f"velocity {mj_us['VELOCITY']:.1f}, integration {mj_us['ADVANCE']:.1f}); the physics alone "
+              f"caps the real-time factor at {CONTROL_PERIOD_S * 1e6 / mj_us['STEP']:.0f}x")
+        print("  each part alone, repeated from one mid-task state (mj_step here can differ from the "
+              "demo average above):")
         for name, us in step_split(task).items():
             print(f"  {name:34s} {us:7.2f} us")
     if a.profile:
