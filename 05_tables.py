@@ -15,7 +15,10 @@ Outputs, under DIR/tables/ (Markdown, CSV and LaTeX in the paper's layout unless
   chunking.{md,csv,tex}                  TSR [k/5] per weighting, proposed models, wiping
   reference_lines_<task>.{md,csv,tex}    slope and intercept per directive
   claims.{md,json}                       each claim of the paper: paper numbers, ours, verdict
-  wiping_results_seeds.{md,csv}          mean +- std (n) over run dirs, only with --extra-run-dirs
+  wiping_results_seeds.{md,csv}          mean +- std (n) over run dirs, only with --extra-run-dirs;
+                                         the .md also has the chunking TSRs and the wiping claims
+                                         per run dir, whose CSVs are chunking_seeds.csv and
+                                         claims_seeds.csv
   manifest.json                          config, inputs found / missing, rollout seeds, warnings
 
 Choices: MDE fits use only *successful* grid rollouts with a finite feature (a failed rollout's
@@ -511,25 +514,27 @@ def claim_act_proposed_z1_temp(L: Lookup):
     return (None if not _all(v) else v["MDE z1-temp"] < paper.MDE_BOLD_BELOW), v
 
 
-CLAIMS = [
-    ("CVAE-LSTM (Proposed) has a lower MDE than the baseline CVAE-LSTM on its constrained axes "
-     "(z2-temporal and z1-physical), wiping", claim_constrained_lower),
-    (f"CVAE-LSTM (Proposed) z2 temporal MDE is below {paper.MDE_BOLD_BELOW:.2f} (bold), wiping",
+CLAIMS = [  # (the task whose tables the claim reads, the claim, its check)
+    ("wiping", "CVAE-LSTM (Proposed) has a lower MDE than the baseline CVAE-LSTM on its constrained "
+     "axes (z2-temporal and z1-physical), wiping", claim_constrained_lower),
+    ("wiping", f"CVAE-LSTM (Proposed) z2 temporal MDE is below {paper.MDE_BOLD_BELOW:.2f} (bold), wiping",
      claim_z2_temp_bold),
-    ("The ACT baseline fails the wiping task (TSR 0%)", claim_act_fails),
-    ("ACT (Proposed) has a higher wiping TSR than ACT", claim_act_proposed_better),
-    ("The proposed models reach higher wiping TSR than the baselines (each proposed model >= its "
-     "baseline, at least one strictly higher)", claim_proposed_higher_tsr),
-    ("Without weighting (No weight) both proposed models reach 0% TSR in action chunking",
+    ("wiping", "The ACT baseline fails the wiping task (TSR 0%)", claim_act_fails),
+    ("wiping", "ACT (Proposed) has a higher wiping TSR than ACT", claim_act_proposed_better),
+    ("wiping", "The proposed models reach higher wiping TSR than the baselines (each proposed model "
+     ">= its baseline, at least one strictly higher)", claim_proposed_higher_tsr),
+    ("wiping", "Without weighting (No weight) both proposed models reach 0% TSR in action chunking",
      claim_chunk("none", 0.0)),
-    ("With w_i = 1/log(i+1) both proposed models reach 100% TSR in action chunking",
+    ("wiping", "With w_i = 1/log(i+1) both proposed models reach 100% TSR in action chunking",
      claim_chunk("invlog", 100.0)),
-    (f"Pick-and-place: all four models reach a high TSR (>= {PP_HIGH_TSR:.0f}%)", claim_pp_high_tsr),
-    (f"Pick-and-place: most MDEs exceed {PP_MDE_ABOVE:.2f} (more than half of all evaluable "
-     "model x axis x directive cells), i.e. the directives are not captured", claim_pp_mde_mostly_high),
-    (f"Baseline CVAE-LSTM is entangled on wiping: all six MDEs >= {ENTANGLED_MDE_MIN:.2f}",
+    ("pick_and_place", f"Pick-and-place: all four models reach a high TSR (>= {PP_HIGH_TSR:.0f}%)",
+     claim_pp_high_tsr),
+    ("pick_and_place", f"Pick-and-place: most MDEs exceed {PP_MDE_ABOVE:.2f} (more than half of all "
+     "evaluable model x axis x directive cells), i.e. the directives are not captured",
+     claim_pp_mde_mostly_high),
+    ("wiping", f"Baseline CVAE-LSTM is entangled on wiping: all six MDEs >= {ENTANGLED_MDE_MIN:.2f}",
      claim_baseline_entangled),
-    (f"ACT (Proposed) z1 temporal MDE is below {paper.MDE_BOLD_BELOW:.2f} (bold), wiping",
+    ("wiping", f"ACT (Proposed) z1 temporal MDE is below {paper.MDE_BOLD_BELOW:.2f} (bold), wiping",
      claim_act_proposed_z1_temp),
 ]
 
@@ -547,12 +552,12 @@ def fmt_number(name: str, v) -> str:
 def check_claims(results: dict[str, pd.DataFrame], chunking: pd.DataFrame | None) -> list[dict]:
     ours_l, paper_l = Lookup(results, chunking), Lookup(None, None)
     out = []
-    for i, (text, fn) in enumerate(CLAIMS, start=1):
+    for i, (task, text, fn) in enumerate(CLAIMS, start=1):
         held, ours = fn(ours_l)
         in_paper, pap = fn(paper_l)
         verdict = {None: "not evaluable", True: "reproduced", False: "not reproduced"}[held]
-        out.append({"id": i, "claim": text, "paper": pap, "ours": ours, "holds_in_paper": in_paper,
-                    "verdict": verdict})
+        out.append({"id": i, "task": task, "claim": text, "paper": pap, "ours": ours,
+                    "holds_in_paper": in_paper, "verdict": verdict})
     return out
 
 
@@ -574,45 +579,96 @@ def claims_markdown(claims: list[dict], run_dir: Path) -> str:
 
 
 # ------------------------------------------------------------------------------------ seeds
-def seeds_frame(frames: list[pd.DataFrame]) -> pd.DataFrame:
-    """Mean, sample std and n per wiping cell over run dirs (cells without a value are skipped)."""
-    keys = ["model", "model_label", "metric", "axis", "directive"]
-    allf = pd.concat([f[keys + ["ours"]] for f in frames], ignore_index=True)
+def spread_frame(frames: list[pd.DataFrame], keys: list[str]) -> pd.DataFrame:
+    """Mean, sample std, n and the values themselves (one per run dir, "nan" where the cell has
+    none) of `ours` per cell over run dirs; mean/std/n skip cells without a value."""
+    allf = pd.concat([f[keys + ["ours"]].assign(run=i) for i, f in enumerate(frames)], ignore_index=True)
     rows = []
-    for key, g in allf.groupby(keys, sort=False):
-        vals = g["ours"].to_numpy(float)
-        vals = vals[np.isfinite(vals)]
-        rows.append(dict(zip(keys, key), mean=vals.mean() if vals.size else math.nan,
-                         std=vals.std(ddof=1) if vals.size > 1 else math.nan, n=int(vals.size),
-                         run_dirs=len(frames)))
+    for key, g in allf.groupby(keys, sort=False, dropna=False):
+        vals = g.sort_values("run")["ours"].to_numpy(float)
+        ok = vals[np.isfinite(vals)]
+        rows.append(dict(zip(keys, key), mean=ok.mean() if ok.size else math.nan,
+                         std=ok.std(ddof=1) if ok.size > 1 else math.nan, n=int(ok.size),
+                         run_dirs=len(frames), values=" ".join(f"{v:.4g}" for v in vals)))
     return pd.DataFrame.from_records(rows)
 
 
-def seeds_markdown(frame: pd.DataFrame, run_dirs: list[Path]) -> str:
+def seeds_frame(frames: list[pd.DataFrame]) -> pd.DataFrame:
+    """The wiping results table's cells over run dirs (other training seeds)."""
+    return spread_frame(frames, ["model", "model_label", "metric", "axis", "directive"])
+
+
+def chunking_seeds_frame(frames: list[pd.DataFrame]) -> pd.DataFrame:
+    """The action-chunking table's TSR cells over run dirs."""
+    return spread_frame(frames, ["model", "model_label", "weighting"])
+
+
+def claims_by_run(claims: list[list[dict]], run_dirs: list[Path]) -> pd.DataFrame:
+    """The wiping claims' verdicts in each run dir (the seeds train wiping only)."""
+    rows = []
+    for i, c in enumerate(claims[0]):
+        if c["task"] != "wiping":
+            continue
+        verdicts = [cl[i]["verdict"] for cl in claims]
+        rows.append({"id": c["id"], "claim": c["claim"],
+                     **{f"run{j}": v for j, v in enumerate(verdicts)},
+                     "reproduced_in": sum(v == "reproduced" for v in verdicts),
+                     "evaluable_in": sum(v != "not evaluable" for v in verdicts)})
+    return pd.DataFrame.from_records(rows)
+
+
+def _spread_cell(r, digits: int) -> str:
+    if r["n"] == 0:
+        return "--"
+    if r["n"] == 1:
+        return f"{r['mean']:.{digits}f} (1)"
+    return f"{r['mean']:.{digits}f} ± {r['std']:.{digits}f} ({r['n']})"
+
+
+def _values(r, digits: int) -> str:
+    return " / ".join("--" if v == "nan" else f"{float(v):.{digits}f}" for v in r["values"].split())
+
+
+def seeds_markdown(frame: pd.DataFrame, chunking: pd.DataFrame | None, claims: pd.DataFrame,
+                   run_dirs: list[Path]) -> str:
     ds = column_directives("wiping")
-    head = ["Model", "TSR (%)"] + [f"z{a} {ABBREV[d]}" for a in AXES for d in ds]
+    head = ["Model", "TSR (%)", "TSR per run"] + [f"z{a} {ABBREV[d]}" for a in AXES for d in ds]
     lines = ["**Wiping: mean ± std (n) over training seeds**", "", "| " + " | ".join(head) + " |",
              "|" + "|".join("---" for _ in head) + "|"]
     for model in ROW_ORDER:
         f = frame[frame["model"] == model]
-        cells = [paper.MODEL_LABELS[model]]
-        for r in [f[f["metric"] == "tsr"].iloc[0]] + [
-                f[(f["metric"] == "mde") & (f["axis"] == a) & (f["directive"] == d)].iloc[0]
-                for a in AXES for d in ds]:
-            digits = 1 if r["metric"] == "tsr" else 2
-            if r["n"] == 0:
-                cells.append("--")
-            elif r["n"] == 1:
-                cells.append(f"{r['mean']:.{digits}f} (1)")
-            else:
-                cells.append(f"{r['mean']:.{digits}f} ± {r['std']:.{digits}f} ({r['n']})")
+        tsr = f[f["metric"] == "tsr"].iloc[0]
+        cells = [paper.MODEL_LABELS[model], _spread_cell(tsr, 1), _values(tsr, 1)]
+        for a in AXES:
+            for d in ds:
+                r = f[(f["metric"] == "mde") & (f["axis"] == a) & (f["directive"] == d)].iloc[0]
+                cells.append(_spread_cell(r, 2))
         lines.append("| " + " | ".join(cells) + " |")
+    if chunking is not None:
+        ws = list(paper.WEIGHTINGS)
+        lines += ["", "**Action chunking (wiping): TSR (%) mean ± std (n), and per run**", "",
+                  "| Model | " + " | ".join(paper.WEIGHTING_LABELS[w] for w in ws) + " |",
+                  "|---|" + "---|" * len(ws)]
+        for model in PROPOSED:
+            f = chunking[chunking["model"] == model]
+            cells = [paper.MODEL_LABELS[model]]
+            for w in ws:
+                r = f[f["weighting"] == w].iloc[0]
+                cells.append(f"{_spread_cell(r, 0)}: {_values(r, 0)}")
+            lines.append("| " + " | ".join(cells) + " |")
+    runs = [f"run{j}" for j in range(len(run_dirs))]
+    lines += ["", "**Wiping claims in each run**", "",
+              "| # | claim | " + " | ".join(runs) + " | reproduced in |", "|---|---|" + "---|" * (len(runs) + 1)]
+    for _, c in claims.iterrows():
+        lines.append(f"| {c['id']} | {c['claim']} | " + " | ".join(c[r] for r in runs)
+                     + f" | {c['reproduced_in']} of {c['evaluable_in']} evaluable |")
     lines += ["", f"Generated by {STAGE}.py over {len(run_dirs)} run dirs: "
-              + ", ".join(str(p) for p in run_dirs) + ". n = run dirs where the cell has a value.", ""]
+              + ", ".join(f"run{j} = {p}" for j, p in enumerate(run_dirs))
+              + ". n = run dirs where the cell has a value; the runs share the demonstrations, "
+              "datasets and rollout protocol and differ in the training seed.", ""]
     return "\n".join(lines)
 
 
-# ------------------------------------------------------------------------------------- main
 def rollout_seeds(run_dir: Path, tasks) -> dict[str, list[int]]:
     seeds = {}
     for task in tasks:
@@ -657,8 +713,12 @@ def main(cfg: Config) -> list[Path]:
     if cfg.extra_run_dirs and "wiping" in cfg.tasks:
         dirs = [run_dir, *cfg.extra_run_dirs]
         frames = [results["wiping"]] + [results_frame(cfg, d, "wiping") for d in cfg.extra_run_dirs]
-        seeds = seeds_frame(frames)
-        emit("wiping_results_seeds", {"md": seeds_markdown(seeds, dirs)}, seeds)
+        chunks = [chunking] + [chunking_frame(cfg, d) for d in cfg.extra_run_dirs]
+        seeds, chunk_seeds = seeds_frame(frames), chunking_seeds_frame(chunks)
+        by_run = claims_by_run([check_claims({"wiping": f}, c) for f, c in zip(frames, chunks)], dirs)
+        emit("wiping_results_seeds", {"md": seeds_markdown(seeds, chunk_seeds, by_run, dirs)}, seeds)
+        written.append(write_csv(out_dir / "chunking_seeds.csv", chunk_seeds))
+        written.append(write_csv(out_dir / "claims_seeds.csv", by_run))
 
     manifest = {"stage": STAGE, "config": {"run_dir": str(run_dir), "profile": cfg.profile,
                                            "tasks": list(cfg.tasks),

@@ -228,8 +228,24 @@ def test_seeds_aggregate(run_dir, tmp_path):
     assert tsr["mean"] == pytest.approx((800 / 9 + 100) / 2)
     assert tsr["std"] == pytest.approx(np.std([800 / 9, 100], ddof=1))
     assert tsr["n"] == 2
+    assert tsr["values"].split() == [f"{800 / 9:.4g}", "100"]
     md = (out / "wiping_results_seeds.md").read_text()
     assert f"{(800 / 9 + 100) / 2:.1f} ± {np.std([800 / 9, 100], ddof=1):.1f} (2)" in md
+    # The chunking rollouts are the same in both runs: every cell has two equal values.
+    chunk = pd.read_csv(out / "chunking_seeds.csv")
+    assert len(chunk) == 2 * 4 and (chunk["n"] == 2).all() and (chunk["std"] == 0).all()
+    main = pd.read_csv(out / "chunking.csv")
+    for _, r in chunk.iterrows():
+        assert r["mean"] == pytest.approx(main[(main.model == r.model) & (main.weighting == r.weighting)]
+                                          ["ours"].iloc[0])
+    # Per-run claims: wiping claims only; run0 has the main claims check's verdicts.
+    claims = pd.read_csv(out / "claims_seeds.csv")
+    main_claims = {c["id"]: c for c in json.loads((out / "claims.json").read_text())}
+    assert set(claims["id"]) == {i for i, c in main_claims.items() if c["task"] == "wiping"}
+    for _, c in claims.iterrows():
+        assert c["run0"] == main_claims[c["id"]]["verdict"]
+        assert c["reproduced_in"] == (c["run0"] == "reproduced") + (c["run1"] == "reproduced")
+    assert "Wiping claims in each run" in md
 
 
 def test_missing_run_dir(tmp_path):
