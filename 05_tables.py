@@ -589,7 +589,7 @@ def spread_frame(frames: list[pd.DataFrame], keys: list[str]) -> pd.DataFrame:
         ok = vals[np.isfinite(vals)]
         rows.append(dict(zip(keys, key), mean=ok.mean() if ok.size else math.nan,
                          std=ok.std(ddof=1) if ok.size > 1 else math.nan, n=int(ok.size),
-                         run_dirs=len(frames), values=" ".join(f"{v:.4g}" for v in vals)))
+                         run_dirs=len(frames), values=" ".join(f"{v:.6g}" for v in vals)))
     return pd.DataFrame.from_records(rows)
 
 

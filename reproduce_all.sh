@@ -29,6 +29,9 @@ export MUJOCO_GL=${MUJOCO_GL:-egl} PYTHONPATH=.
 PY=.venv/bin/python
 timings="$run_dir/timings.txt"
 mkdir -p "$run_dir" 2>/dev/null || true  # an unwritable run dir is reported by the first stage
+# One header line per invocation, so the stage times of a rerun (skipped stages take seconds) are
+# told apart from the run that did the work.
+echo "# reproduce_all $(date -u +%Y-%m-%dT%H:%M:%SZ) --profile $profile --seeds $seeds" >> "$timings" 2>/dev/null || true
 
 stage() {  # stage NAME CMD...: print, run, time, and name the stage on failure
     local name=$1; shift

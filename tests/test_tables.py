@@ -228,7 +228,7 @@ def test_seeds_aggregate(run_dir, tmp_path):
     assert tsr["mean"] == pytest.approx((800 / 9 + 100) / 2)
     assert tsr["std"] == pytest.approx(np.std([800 / 9, 100], ddof=1))
     assert tsr["n"] == 2
-    assert tsr["values"].split() == [f"{800 / 9:.4g}", "100"]
+    assert tsr["values"].split() == [f"{800 / 9:.6g}", "100"]
     md = (out / "wiping_results_seeds.md").read_text()
     assert f"{(800 / 9 + 100) / 2:.1f} ± {np.std([800 / 9, 100], ddof=1):.1f} (2)" in md
     # The chunking rollouts are the same in both runs: every cell has two equal values.
