@@ -91,10 +91,10 @@ def test_loss_terms_match_hand_computation():
             p = 1 / (1 + math.exp(-logit))
             vals.append(-(float(y[i, s]) * math.log(p) + (1 - float(y[i, s])) * math.log(1 - p)))
         modi += np.mean(vals)
-    assert float(terms["rec"]) == pytest.approx(rec, rel=1e-5)
-    assert float(terms["kl"]) == pytest.approx(kl, rel=1e-5)
-    assert float(terms["modi"]) == pytest.approx(modi, rel=1e-5)
-    assert float(terms["total"]) == pytest.approx(rec + 2 * kl + 5 * modi, rel=1e-5)
+    assert float(terms["rec"].detach()) == pytest.approx(rec, rel=1e-5)
+    assert float(terms["kl"].detach()) == pytest.approx(kl, rel=1e-5)
+    assert float(terms["modi"].detach()) == pytest.approx(modi, rel=1e-5)
+    assert float(terms["total"].detach()) == pytest.approx(rec + 2 * kl + 5 * modi, rel=1e-5)
     base = models.compute_losses(models.build_model("act").eval(), A, None, (1.0, 4.0, None))
     assert "modi" not in base
 
