@@ -40,6 +40,16 @@ FRICTION_VEL = 0.02  # rad/s, smoothing of the Coulomb friction model used by th
 SWAP = np.r_[8:16, 0:8]  # follower <-> leader
 
 
+def _block(buffer: str, k: int) -> property:
+    """Block k (of n joints) of one of the Controller's step buffers, as a property."""
+    def get(self):
+        return getattr(self, buffer)[k * self.n:(k + 1) * self.n]
+
+    def put(self, value):
+        getattr(self, buffer)[k * self.n:(k + 1) * self.n] = value
+    return property(get, put)
+
+
 class Controller:
     """Acceleration control with DOB and RFOB under the 4-channel law (or, with `n_arms=1`, the
     follower tracking a commanded state), for 8 joints per arm.
@@ -104,15 +114,11 @@ class Controller:
         tau_motor = self.jn * ddq_ref + force + tau_dis
         return y_dob, b_f, tau_res, tau_motor
 
-    # The controller's state, as views into the step's buffers (assignment copies in).
-    y_dob = property(lambda self: self._x[2 * self.n:3 * self.n],
-                     lambda self, v: self._x.__setitem__(slice(2 * self.n, 3 * self.n), v))
-    b_f = property(lambda self: self._x[3 * self.n:4 * self.n],
-                   lambda self, v: self._x.__setitem__(slice(3 * self.n, 4 * self.n), v))
-    tau_m = property(lambda self: self._x[4 * self.n:5 * self.n],
-                     lambda self, v: self._x.__setitem__(slice(4 * self.n, 5 * self.n), v))
-    tau_res = property(lambda self: self._out[2 * self.n:3 * self.n],
-                       lambda self, v: self._out.__setitem__(slice(2 * self.n, 3 * self.n), v))
+    # The controller's state: views of the step's buffers (assigning copies in).
+    y_dob = _block("_x", 2)
+    b_f = _block("_x", 3)
+    tau_m = _block("_x", 4)
+    tau_res = _block("_out", 2)
 
     def reset(self, dq: np.ndarray, bias: np.ndarray | None = None) -> None:
         """Start at rest: disturbance = model torque, reaction = 0."""
