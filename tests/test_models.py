@@ -131,9 +131,9 @@ def test_proposed_model_overfits_one_batch():
         opt.zero_grad()
         terms["total"].backward()
         opt.step()
-        first = first or {k: float(v) for k, v in terms.items() if k != "mu"}
-    assert float(terms["rec"]) < 0.5 * first["rec"]
-    assert float(terms["modi"]) < 0.5 * first["modi"]
+        first = first or {k: float(v.detach()) for k, v in terms.items() if k != "mu"}
+    assert float(terms["rec"].detach()) < 0.5 * first["rec"]
+    assert float(terms["modi"].detach()) < 0.5 * first["modi"]
 
 
 def test_same_seed_same_weights():
