@@ -23,6 +23,8 @@ Usage:  python 04_rollout.py [--profile cpu] [--run-dir DIR] [--task wiping] [--
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
 import os
 import shutil
 import sys
@@ -140,6 +142,28 @@ def render_frames(task: str, results: list, out: Path) -> None:
             return
 
 
+def file_sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def not_done_reason(final: Path, ckpt: Path) -> str:
+    """Why the rollouts in `final` must be (re)done; "" when they are complete for `ckpt`.
+
+    Complete means: rollouts.csv, every trace it lists (a fresh clone has the committed records but
+    not the traces), and, when info.json recorded it, the same checkpoint as now."""
+    table = final / "rollouts.csv"
+    if not table.exists():
+        return "not run"
+    traces = pd.read_csv(table)["trace"]
+    if not all((final / t).exists() for t in traces):
+        return "records without their traces"
+    info_path = final / "info.json"
+    info = json.loads(info_path.read_text()) if info_path.exists() else {}
+    if "checkpoint_sha256" in info and ckpt.exists() and info["checkpoint_sha256"] != file_sha256(ckpt):
+        return "the checkpoint changed since"
+    return ""
+
+
 def rollout_model(cfg: Config, task: str, model: str) -> dict:
     ckpt = cfg.run_dir / "checkpoints" / task / model / "model.pt"
     if not ckpt.exists():
@@ -179,7 +203,8 @@ def rollout_model(cfg: Config, task: str, model: str) -> dict:
     sim_s = sum(r["duration_s"] for r in results)
     info = {"stage": "04_rollout", "task": task, "model": model, "profile": cfg.profile,
             "seed0": cfg.seed, "n_rollouts": len(results), "wall_s": wall, "sim_s": sim_s,
-            "sim_s_per_wall_s": sim_s / wall, "checkpoint": str(ckpt)}
+            "sim_s_per_wall_s": sim_s / wall, "checkpoint": str(ckpt),
+            "checkpoint_sha256": file_sha256(ckpt)}
     write_json(tmp / "info.json", info)
     if final.exists():
         shutil.rmtree(final)
@@ -198,10 +223,13 @@ def main(cfg: Config) -> None:
     n = 0
     for task in cfg.tasks:
         for model in cfg.models:
-            done = cfg.run_dir / "rollouts" / task / model / "rollouts.csv"
-            if done.exists() and not cfg.overwrite:
-                print(f"04_rollout {task}/{model}: already done ({done}); --overwrite to redo")
+            final = cfg.run_dir / "rollouts" / task / model
+            reason = not_done_reason(final, cfg.run_dir / "checkpoints" / task / model / "model.pt")
+            if not reason and not cfg.overwrite:
+                print(f"04_rollout {task}/{model}: already done ({final}); --overwrite to redo")
                 continue
+            if reason not in ("", "not run"):
+                print(f"04_rollout {task}/{model}: redoing ({reason})")
             n += rollout_model(cfg, task, model)["n_rollouts"]
     print(f"04_rollout: {n} rollouts in {time.perf_counter() - t0:.0f} s -> {cfg.run_dir / 'rollouts'}")
 

@@ -44,19 +44,23 @@ stage() {  # stage NAME CMD...: print, run, time, and name the stage on failure
     echo "$name $((SECONDS - t0)) s" >> "$timings" 2>/dev/null || true
 }
 
-per_task() {  # per_task SCRIPT OUTPUT: run SCRIPT for each task whose OUTPUT (with TASK) is missing
+per_task() {  # per_task SCRIPT OUTPUT [ARGS]: run SCRIPT [ARGS] for each task whose OUTPUT is missing
     local script=$1 output=$2 task
+    shift 2
     for task in wiping pick_and_place; do
         if [ -f "${output//TASK/$task}" ]; then
             echo "= ${script%.py} $task: done, skipped"
         else
-            stage "${script%.py} $task" $PY "$script" --profile "$profile" --run-dir "$run_dir" --task "$task"
+            stage "${script%.py} $task" $PY "$script" --profile "$profile" --run-dir "$run_dir" --task "$task" "$@"
         fi
     done
 }
 
-# A task's folder or dataset appears only when complete (written under a temporary name).
-per_task 01_collect.py "$run_dir/data/TASK/meta.json"
+# A task's folder or dataset appears only when complete (written under a temporary name). The
+# markers are files git does not keep: a fresh clone has the committed records of results/cpu
+# (meta.json, figures, rollouts.csv, logs) but not the demos, datasets, checkpoints or traces, so
+# there every stage runs again (01_collect replacing the records of its folder).
+per_task 01_collect.py "$run_dir/data/TASK/demos/episode_0000.npz" --overwrite
 per_task 02_label.py "$run_dir/datasets/TASK.npz"
 # 03_train skips finished checkpoints and resumes interrupted ones; 04_rollout skips finished models.
 stage "03_train" $PY 03_train.py --profile "$profile" --run-dir "$run_dir" --resume
@@ -68,9 +72,13 @@ if [ "$seeds" -gt 1 ]; then
         sdir="$run_dir/seeds/seed$k"
         extra+=("$sdir")
         mkdir -p "$sdir"
-        # Same demonstrations and datasets (hard links), another training seed.
-        [ -e "$sdir/data" ] || cp -al "$run_dir/data" "$sdir/data"
-        [ -e "$sdir/datasets" ] || cp -al "$run_dir/datasets" "$sdir/datasets"
+        # Same demonstrations and datasets (hard links), another training seed. (Linked again
+        # when the dataset is missing, as in a fresh clone, which has only the committed features.)
+        if [ ! -f "$sdir/datasets/wiping.npz" ]; then
+            rm -rf "$sdir/data" "$sdir/datasets"
+            cp -al "$run_dir/data" "$sdir/data"
+            cp -al "$run_dir/datasets" "$sdir/datasets"
+        fi
         (
             stage "03_train seed $k" $PY 03_train.py --profile "$profile" --run-dir "$sdir" \
                 --task wiping --seed "$k" --threads 1 --resume

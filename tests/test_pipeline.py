@@ -1,5 +1,6 @@
 """End to end: `bash reproduce_all.sh --profile smoke` into a temporary folder, a rerun that
-skips every finished stage and regenerates identical tables, and a `--seeds 2` run."""
+skips every finished stage and regenerates identical tables, a rerun over only what git keeps of a
+run (as in a fresh clone) that redoes every stage and gives the same tables, and a `--seeds 2` run."""
 
 import subprocess
 from pathlib import Path
@@ -32,6 +33,20 @@ def test_smoke_pipeline_end_to_end(tmp_path):
     assert second.returncode == 0, second.stderr[-3000:]
     assert "01_collect wiping: done, skipped" in second.stdout
     assert "already done" in second.stdout  # 04_rollout skipped its finished models
+    assert {p.name: p.read_bytes() for p in (run_dir / "tables").iterdir()} == tables
+
+    # What a fresh clone has of a committed run: everything but the files .gitignore leaves out.
+    kept = [p for p in run_dir.rglob("*") if p.is_file() and p.suffix not in (".npz", ".pt")]
+    for p in run_dir.rglob("*"):
+        if p.is_file() and p.suffix in (".npz", ".pt"):
+            p.unlink()
+    assert kept and (run_dir / "data" / "wiping" / "meta.json").exists()
+    clone = _run(run_dir)
+    assert clone.returncode == 0, clone.stdout[-3000:] + clone.stderr[-3000:]
+    assert "01_collect wiping: done, skipped" not in clone.stdout
+    assert "redoing (records without their traces)" in clone.stdout
+    for task in ("wiping", "pick_and_place"):
+        assert (run_dir / "checkpoints" / task / "act" / "model.pt").exists()
     assert {p.name: p.read_bytes() for p in (run_dir / "tables").iterdir()} == tables
 
     # --seeds 2: one more training seed of the wiping models on the same data, and the spread table.

@@ -2,7 +2,13 @@
 own future (so the loop, the ensembler and the checks are tested before any learning), a rollout
 that is deterministic for a fixed seed, and an unstable one that becomes a recorded failure."""
 
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
 import numpy as np
+import pandas as pd
 import pytest
 
 from common import paper, rollout, tasks
@@ -97,3 +103,29 @@ def test_grids_match_the_paper():
     chunk = rollout.chunking_specs(0)
     assert len(chunk) == 4 * paper.CHUNKING_TRIALS
     assert all(s.schedule for s in chunk)
+
+
+def _rollout_stage():
+    path = Path(__file__).resolve().parent.parent / "04_rollout.py"
+    spec = importlib.util.spec_from_file_location("rollout_stage", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["rollout_stage"] = mod  # dataclasses look their module up here
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_rollouts_count_as_done_only_with_traces_and_the_same_checkpoint(tmp_path):
+    stage = _rollout_stage()
+    final, ckpt = tmp_path / "rollouts", tmp_path / "model.pt"
+    ckpt.write_bytes(b"weights v1")
+    assert stage.not_done_reason(final, ckpt) == "not run"
+    final.mkdir()
+    pd.DataFrame({"trace": ["traces/a.npz"]}).to_csv(final / "rollouts.csv", index=False)
+    assert stage.not_done_reason(final, ckpt) == "records without their traces"  # a fresh clone
+    (final / "traces").mkdir()
+    (final / "traces" / "a.npz").write_bytes(b"")
+    assert stage.not_done_reason(final, ckpt) == ""  # no fingerprint recorded: complete
+    (final / "info.json").write_text(json.dumps({"checkpoint_sha256": stage.file_sha256(ckpt)}))
+    assert stage.not_done_reason(final, ckpt) == ""
+    ckpt.write_bytes(b"weights v2")  # retrained since
+    assert stage.not_done_reason(final, ckpt) == "the checkpoint changed since"
