@@ -603,8 +603,9 @@ def chunking_seeds_frame(frames: list[pd.DataFrame]) -> pd.DataFrame:
     return spread_frame(frames, ["model", "model_label", "weighting"])
 
 
-def claims_by_run(claims: list[list[dict]], run_dirs: list[Path]) -> pd.DataFrame:
-    """The wiping claims' verdicts in each run dir (the seeds train wiping only)."""
+def claims_by_run(claims: list[list[dict]]) -> pd.DataFrame:
+    """The wiping claims' verdicts in each run dir, one check_claims list per run (the seeds train
+    wiping only)."""
     rows = []
     for i, c in enumerate(claims[0]):
         if c["task"] != "wiping":
@@ -715,7 +716,7 @@ def main(cfg: Config) -> list[Path]:
         frames = [results["wiping"]] + [results_frame(cfg, d, "wiping") for d in cfg.extra_run_dirs]
         chunks = [chunking] + [chunking_frame(cfg, d) for d in cfg.extra_run_dirs]
         seeds, chunk_seeds = seeds_frame(frames), chunking_seeds_frame(chunks)
-        by_run = claims_by_run([check_claims({"wiping": f}, c) for f, c in zip(frames, chunks)], dirs)
+        by_run = claims_by_run([check_claims({"wiping": f}, c) for f, c in zip(frames, chunks)])
         emit("wiping_results_seeds", {"md": seeds_markdown(seeds, chunk_seeds, by_run, dirs)}, seeds)
         written.append(write_csv(out_dir / "chunking_seeds.csv", chunk_seeds))
         written.append(write_csv(out_dir / "claims_seeds.csv", by_run))

@@ -73,7 +73,7 @@ class Simulator:
         # 2 ms loop then does no attribute lookups or slicing.
         self.q_arms, self.dq_arms = self.d.qpos[:self.n], self.d.qvel[:self.n]
         self.bias_arms, self.ctrl_arms = self.d.qfrc_bias[:self.n], self.d.ctrl[:self.n]
-        self.tau_human = self.d.qfrc_applied[8:16] if self.n == 16 else None  # the leader
+        self.leader_push = self.d.qfrc_applied[8:16] if self.n == 16 else None  # operator -> leader
         self.jn = self._nominal_inertia()
         self.ctrl = Controller(self.jn, gains, self.scene.n_arms)
         self.contact_geom = self.scene.board_geom if task == "wiping" else self.m.geom("table").id
@@ -136,7 +136,7 @@ class Simulator:
         """One 2 ms step of the 4-channel pair; tau_human, when given, is the operator's new
         torque on the leader's joints (it stays applied until the next one)."""
         if tau_human is not None:
-            self.tau_human[:] = tau_human
+            self.leader_push[:] = tau_human
         self._step(None)
 
     def step_follow(self, cmd: np.ndarray) -> None:

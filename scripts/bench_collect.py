@@ -109,7 +109,7 @@ def step_split(task: str, reps: int = 4000) -> dict:
     out["  of which matmul(matrix, x)"] = _per_call_us(lambda: np.matmul(sim.ctrl.matrix, x, out=y), reps)
     out["Grasp.update"] = _per_call_us(lambda: sim.grasp.update(d.qpos[7]), reps)
     out["ctrl_arms[:] = u"] = _per_call_us(lambda: sim.ctrl_arms.__setitem__(slice(None), sim.ctrl.tau_m), reps)
-    out["tau_human[:] = tau_h"] = _per_call_us(lambda: sim.tau_human.__setitem__(slice(None), tau_h), reps)
+    out["leader_push[:] = tau_h"] = _per_call_us(lambda: sim.leader_push.__setitem__(slice(None), tau_h), reps)
     out["Operator.torque (per call)"] = _per_call_us(lambda: hand.torque(t_mid), reps // 4)
     out["Operator.torque / 5 (per step)"] = out["Operator.torque (per call)"] / HUMAN_UPDATE_STEPS
     rec = Record.empty()
