@@ -231,11 +231,11 @@ def rollout_model(cfg: Config, task: str, model: str) -> dict:
                   unstable=np.str_(ep["unstable"]), failure_reason=np.str_(r["failure_reason"]),
                   weighting=np.str_(s.weighting), seed=np.int64(s.seed),
                   switch_times=np.asarray(r["switch_times"], np.float64))
-        dx, dy = object_offset(task, s.seed)
+        dx, dy = object_offset(task, s)
         row = {"task": task, "model": model, "kind": s.kind, "trial": s.trial, "axis": s.axis,
                "z1": s.z[0], "z2": s.z[1], "z3": s.z[2], "z_schedule": s.schedule_text(),
                "weighting": s.weighting, "exp_m": s.exp_m, "seed": s.seed,
-               "init_set": s.init_set, "init_seed": s.seed,
+               "init_set": s.init_set, "init_seed": s.seed, "zero_offset": s.zero_offset,
                "object_dx_mm": round(1000 * dx, 3), "object_dy_mm": round(1000 * dy, 3),
                "success": not r["failure_reason"],
                "failure_reason": r["failure_reason"], "duration_s": round(r["duration_s"], 3)}

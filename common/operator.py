@@ -30,6 +30,11 @@ WIPE_AMPLITUDE_M = 0.09
 WIPE_CYCLES = 3.6  # a little over three so that three full cycles can be measured
 # Pick-and-place: time from motion start to placing for temporal levels slow -> fast (s).
 PLACE_TIME_S = (17.7, 9.7)
+# The object's start position varies by up to this much (m) along x and y around its nominal
+# place, in demos and rollouts alike, as when a person puts it down by hand. The proprioceptive
+# policy cannot see it (common/paper.py CHOICES["object_offset"]); the rollouts also run one
+# matched set at zero offset to show what it costs (04_rollout.py, tables/offset_cost.md).
+OBJECT_OFFSET_M = 0.01
 
 GRASP_HEIGHT_ERASER = robot.BOARD_TOP + 2 * robot.ERASER_HALF[2]
 GRASP_HEIGHT_BLOCK = 2 * robot.BLOCK_HALF[2] - 0.015
@@ -116,7 +121,7 @@ class Variation:
     def draw(rng: np.random.Generator) -> "Variation":
         return Variation(timing=float(rng.normal(1.0, 0.03)), amplitude=float(rng.normal(1.0, 0.06)),
                          force=float(rng.normal(1.0, 0.04)),
-                         object_dxy=tuple(rng.uniform(-0.01, 0.01, size=2)),
+                         object_dxy=tuple(rng.uniform(-OBJECT_OFFSET_M, OBJECT_OFFSET_M, size=2)),
                          start_dq=np.concatenate([rng.uniform(-0.03, 0.03, size=7), [0.0]]))
 
 

@@ -259,6 +259,14 @@ CHOICES = {
                       "(object offset, start pose: common/rollout.py grid_specs), so z_cmd is the "
                       "only difference; the paper's table uses matched set 0 (one rollout per "
                       "setting), a robustness table pools INIT_SETS = 3 sets.",
+    "object_offset": "the eraser / block starts up to +-1 cm (common/operator.py OBJECT_OFFSET_M) "
+                     "from its nominal place along x and y, in demos and rollouts, as when a person "
+                     "puts it down; the paper does not say. The rollouts repeat matched set 0 at "
+                     "zero offset (tables/offset_cost.md) to show what the unseen offset costs.",
+    "grasp_model": "the fingers do not collide; what the closing jaws take follows the CRANE-X7 "
+                   "hand's published geometry (common/robot.py Grasp: the swept jaw region, "
+                   "centring, a closed hand takes nothing, opening releases), with the finger "
+                   "length and width derived from the published inertia.",
     "no_weight": "'No weight' = one-hot weights (1, 0, ...): the newest chunk's next step alone, "
                  "through the same eq. (WAC) code path as the other schemes.",
     "spatial_joint": "'joint 2' of the paper is read as Dynamixel ID 2 = the base joint q1, and its "

@@ -7,9 +7,10 @@ colliding with nothing), so one `mj_step` advances both arms of the bilateral pa
 
 Simplifications (all listed in the README, "Where the simulation differs"):
 - The gripper has one actuated finger and a fixed jaw (the real second finger mimics the first).
-- Fingers do not collide; a closed gripper holds an object through a weld constraint that is
-  switched on when the gripper closes around the object's grasp point and off when it opens
-  (`Grasp`). Contact between the held object and the board/table is fully simulated.
+- Fingers do not collide; what the closing jaws take follows the hand's published geometry
+  (`Grasp`: the region the open jaws sweep, pushed to the jaws' centre), and a weld constraint
+  holds it until the jaws open wider than the object. Contact between the held object and the
+  board/table is fully simulated.
 - Each joint has armature standing in for the servo's reflected rotor inertia.
 """
 
@@ -50,9 +51,34 @@ RANGES = np.array([j[3] for j in JOINTS] + [GRIPPER_RANGE])
 
 GRIPPER_OPEN = 1.0  # rad, finger angle of an open hand
 GRIPPER_CLOSED = 0.05  # rad, finger angle of a closed hand (fingers pass through objects)
-GRASP_CLOSE_BELOW = 0.25  # a weld starts when the finger is below this angle ...
-GRASP_RADIUS = 0.02  # ... and the object's grasp point is within this distance (m) of the hand's
-GRASP_OPEN_ABOVE = 0.45  # the weld ends when the finger opens past this angle
+
+# The hand's grasp geometry, from RT Corporation's crane_x7_description
+# (urdf/crane_x7_wide_two_finger_gripper.xacro; DESIGN.md "The robot"). Published: the two
+# finger pivots at (-/+0.012, 0, 0.024) in the hand's frame (x = the axis the jaws close along,
+# z = out of the palm), axes -/+y (finger B mimics A), range -5..90 deg, and each finger's mass,
+# centre of mass and inertia tensor. Not published as numbers: the finger's length and width
+# (they are in the STL meshes). We derive them from the published inertia (FINGER_INERTIA):
+# the uniform box with a finger's mass and principal moments is 66/58 mm long (A/B), 58/56 mm
+# wide and 20/21 mm thick, and the centres of mass lie 27/31 mm from the pivots (a uniform
+# finger twice that long: 54/62 mm). FINGER_LENGTH is the mean of the four length estimates,
+# FINGER_WIDTH of the two widths (tests/test_robot.py recomputes both).
+FINGER_PIVOT = (0.012, 0.024)  # (|x|, z) of the pivots in the hand's frame (m)
+FINGER_INERTIA = (  # (mass kg, ixx, iyy, izz kg m^2 in the frame rpy (90 deg, 0, 0), COM z m)
+    (0.0158, 1.01e-5, 4.95e-6, 6.24e-6, 0.0269),  # finger A
+    (0.0139, 7.48e-6, 4.09e-6, 4.37e-6, 0.0309),  # finger B
+)
+FINGER_LENGTH = 0.060  # m, pivot to fingertip (derived, above)
+FINGER_WIDTH = 0.057  # m, along the pivot axis (derived, above)
+# The jaws' inner faces meet at the fingertips at the lower limit (-5 deg): each inner face lies
+# JAW_FACE_X from the hand's axis at the pivot's height, and the half-gap between the faces at
+# height h above the pivots is JAW_FACE_X + h sin(finger angle) (jaw_half_gap).
+JAW_FACE_X = FINGER_LENGTH * np.sin(5 * DEG)
+GRASP_SITE_Z = 0.070  # the hand's grasp site (between the fingers), z in the hand's frame
+# Grasp attempts (tasks.grasp_attempts) are counted when the finger closes through this angle:
+# the open jaws are still wider than either object there (half-gap 31 mm at the grasp site's
+# height against the eraser's 25 mm and the block's 20 mm), so the offset recorded is the
+# hand's before any jaw touches the object.
+GRASP_ATTEMPT_BELOW = 0.6
 
 # Scene geometry (m). The board lies flat on the table in front of the robot; wiping is lateral
 # (along y), so joint 1 carries the wiping coordinate.
@@ -105,15 +131,19 @@ def _arm_xml(prefix: str, collide: bool, rgba: str) -> str:
         parts.append(f'<geom type="capsule" fromto="0 0 0 0 0 {max(next_dz, 0.01)}" size="{radius * 0.8}" '
                      f'rgba="{rgba}" {contype if k >= 3 else nocollide}/>')
         closing.append("</body>")
-    # Hand: fixed jaw and the moving finger; a site at the grasp point between the fingertips.
-    parts.append(f'<geom type="box" size="0.004 0.012 0.03" pos="0.012 0 0.054" rgba="0.2 0.2 0.2 1" '
-                 f'contype="0" conaffinity="0"/>')
-    parts.append(f'<site name="{prefix}grasp" pos="0 0 0.070" size="0.006" rgba="1 0 0 1"/>')
-    parts.append(f'<body name="{prefix}finger" pos="-0.012 0 0.024">')
-    parts.append(f'<joint name="{prefix}gripper" axis="0 1 0" range="{GRIPPER_RANGE[0]} {GRIPPER_RANGE[1]}" '
+    # Hand: the moving finger A and, fixed, the jaw of finger B (which mimics A on the robot);
+    # a site at the grasp point between them. Finger A opens away from the hand's axis (axis -y,
+    # as published); the fingers are visual only (Grasp models what they take).
+    px, pz = FINGER_PIVOT
+    half_l, half_w = FINGER_LENGTH / 2, FINGER_WIDTH / 2
+    parts.append(f'<geom type="box" size="0.004 {half_w} {half_l}" pos="{px} 0 {pz + half_l}" '
+                 f'rgba="0.2 0.2 0.2 1" contype="0" conaffinity="0"/>')
+    parts.append(f'<site name="{prefix}grasp" pos="0 0 {GRASP_SITE_Z}" size="0.006" rgba="1 0 0 1"/>')
+    parts.append(f'<body name="{prefix}finger" pos="{-px} 0 {pz}">')
+    parts.append(f'<joint name="{prefix}gripper" axis="0 -1 0" range="{GRIPPER_RANGE[0]} {GRIPPER_RANGE[1]}" '
                  f'limited="true" armature="{ARMATURE / 4}" frictionloss="{FINGER_FRICTION / 8}" damping="0.01"/>')
-    parts.append(f'<inertial pos="0 0 0.025" mass="{FINGER_MASS}" diaginertia="4e-6 4e-6 1e-6"/>')
-    parts.append(f'<geom type="box" size="0.004 0.012 0.03" pos="0 0 0.03" rgba="0.2 0.2 0.2 1" '
+    parts.append(f'<inertial pos="0 0 {FINGER_INERTIA[0][4]}" mass="{FINGER_MASS}" diaginertia="4e-6 4e-6 1e-6"/>')
+    parts.append(f'<geom type="box" size="0.004 {half_w} {half_l}" pos="0 0 {half_l}" rgba="0.2 0.2 0.2 1" '
                  f'contype="0" conaffinity="0"/>')
     parts.append("</body>")
     return "\n".join(parts + closing[::-1])
@@ -206,34 +236,81 @@ def build_scene(task: str, with_leader: bool = False) -> Scene:
                  weld=model.equality("grasp").id, n_arms=len(prefixes))
 
 
+def jaw_half_gap(finger_angle: float, h: float) -> float:
+    """Half the distance between the jaws' inner faces at height h (m) above the finger pivots."""
+    return JAW_FACE_X + h * np.sin(finger_angle)
+
+
 class Grasp:
-    """Switches the weld between hand and object as the gripper closes and opens."""
+    """What the closing jaws take, from the hand's geometry (the fingers themselves do not collide).
+
+    The region the jaws sweep: along the jaw axis between the open jaws' inner faces, across it
+    within the fingers' width, along the hand between the pivots and the fingertips. As the
+    finger closes, a jaw reaches the object's side when the half-gap between the jaws shrinks to
+    the object's reach (|offset along the jaw axis| + its half-width along that axis); from then
+    the jaws push it towards their centre, and once the half-gap is the object's half-width both
+    jaws hold it: a weld then takes it at the jaws' centre (the weld pulls it there, over its
+    ~20 ms time constant). Opening before that lets the object go untaken; a hand that is already
+    closed takes nothing; opening the jaws wider than the object releases it."""
 
     def __init__(self, scene: Scene):
         self.s = scene
-        self.held = False
+        m = scene.model
+        self.hand, self.obj = m.eq_obj1id[scene.weld], m.eq_obj2id[scene.weld]
+        self.obj_half = np.asarray(m.geom_size[scene.object_geom], float).copy()
+        self.reset()
 
     def reset(self) -> None:
         self.held = False
+        self.engaged = False  # a closing jaw has reached the object's side, both jaws not yet
         self.s.data.eq_active[self.s.weld] = 0
+        self.prev_angle = -np.inf  # no closing motion before the first update
+        self.half = 0.0  # the held object's half-width along the jaw axis
+        self.h = 0.0  # ... and its grasp point's height above the pivots
+
+    def relative(self) -> tuple[np.ndarray, float]:
+        """The object's grasp point in the hand's frame, relative to the grasp site (m), and the
+        object's half-width along the jaw axis."""
+        d, s = self.s.data, self.s
+        rot = d.site_xmat[s.grasp_site].reshape(3, 3)
+        gap = rot.T @ (d.site_xpos[s.object_site] - d.site_xpos[s.grasp_site])
+        obj_rot = d.xmat[self.obj].reshape(3, 3)
+        return gap, float(np.abs(rot[:, 0] @ obj_rot) @ self.obj_half)
 
     def update(self, finger_angle: float) -> None:
+        closing = finger_angle < self.prev_angle
+        prev, self.prev_angle = self.prev_angle, finger_angle
+        if self.held:
+            if not closing and jaw_half_gap(finger_angle, self.h) > self.half:
+                self.s.data.eq_active[self.s.weld] = 0  # the jaws opened wider than the object
+                self.held = False
+            return
+        if not (closing or self.engaged):
+            return
+        gap, half = self.relative()
+        h = GRASP_SITE_Z - FINGER_PIVOT[1] + gap[2]
+        if not (0.0 <= h <= FINGER_LENGTH and abs(gap[1]) <= FINGER_WIDTH / 2):
+            self.engaged = False  # the object is not (or no longer) between the fingers
+            return
+        jaws, reach = jaw_half_gap(finger_angle, h), abs(gap[0]) + half
+        if not self.engaged:
+            self.engaged = closing and jaws <= reach < jaw_half_gap(prev, h)
+        elif not closing and jaws > reach:
+            self.engaged = False  # reopened before both jaws reached it
+        if self.engaged and jaws <= half:
+            self._take(h, half, float(gap[0]))
+
+    def _take(self, h: float, half: float, x: float) -> None:
+        """Weld the object at its pose relative to the hand, moved to the jaws' centre."""
         m, d, s = self.s.model, self.s.data, self.s
-        if not self.held and finger_angle < GRASP_CLOSE_BELOW:
-            gap = np.linalg.norm(d.site_xpos[s.grasp_site] - d.site_xpos[s.object_site])
-            if gap < GRASP_RADIUS:
-                hand, obj = m.eq_obj1id[s.weld], m.eq_obj2id[s.weld]
-                # Weld at the current relative pose (object in the hand's frame): no jump.
-                rot_h = d.xmat[hand].reshape(3, 3)
-                m.eq_data[s.weld, 3:6] = rot_h.T @ (d.xpos[obj] - d.xpos[hand])
-                qinv = np.empty(4)
-                mujoco.mju_negQuat(qinv, d.xquat[hand])
-                rel = np.empty(4)
-                mujoco.mju_mulQuat(rel, qinv, d.xquat[obj])
-                m.eq_data[s.weld, 6:10] = rel
-                m.eq_data[s.weld, 0:3] = 0.0
-                d.eq_active[s.weld] = 1
-                self.held = True
-        elif self.held and finger_angle > GRASP_OPEN_ABOVE:
-            d.eq_active[s.weld] = 0
-            self.held = False
+        rot_h = d.xmat[self.hand].reshape(3, 3)
+        m.eq_data[s.weld, 3:6] = rot_h.T @ (d.xpos[self.obj] - d.xpos[self.hand])
+        m.eq_data[s.weld, 3] -= x  # grasp point onto the jaws' centre line
+        qinv = np.empty(4)
+        mujoco.mju_negQuat(qinv, d.xquat[self.hand])
+        rel = np.empty(4)
+        mujoco.mju_mulQuat(rel, qinv, d.xquat[self.obj])
+        m.eq_data[s.weld, 6:10] = rel
+        m.eq_data[s.weld, 0:3] = 0.0
+        d.eq_active[s.weld] = 1
+        self.held, self.engaged, self.half, self.h = True, False, half, h

@@ -51,6 +51,7 @@ class RolloutSpec:
     init_set: int = 0  # which matched set of initial conditions (grid)
     exp_m: float = paper.EXP_WEIGHT_M  # m of exp(-m i) (used by weighting 'exp' only)
     switch_from_grasp: bool = False  # schedule times count from the grasp, not from t = 0
+    zero_offset: bool = False  # the object at its nominal place (start pose as drawn from seed)
 
     def z_at(self, t: float, t0: float | None = 0.0) -> np.ndarray:
         """z_cmd at time t; schedule times are offsets from t0 (no switch while t0 is None)."""
@@ -74,17 +75,20 @@ def _fmt(z) -> str:
     return "(" + ",".join(f"{v:g}" for v in z) + ")"
 
 
-def grid_specs(model_name: str, seed0: int, n_sets: int = INIT_SETS) -> list:
+def grid_specs(model_name: str, seed0: int, n_sets: int = INIT_SETS,
+               zero_offset_set: bool = True) -> list:
     """The paper's z_cmd grid: one coordinate at +-1, +-2, the others 0, plus all-zero (Results).
 
     Every setting of matched set k starts from the same initial conditions (seed seed0 + k), so
-    z_cmd is the only difference between the settings of a set."""
+    z_cmd is the only difference between the settings of a set. zero_offset_set: set 0 once more
+    with the object at its nominal place (same start pose), to show what the offset costs."""
     axes = paper.GRID_AXES["proposed" if model_name.endswith("_proposed") else "baseline"]
+    sets = [(k, False) for k in range(n_sets)] + ([(0, True)] if zero_offset_set else [])
     specs = []
-    for k in range(n_sets):
-        tag = "" if k == 0 else f"_set{k}"
+    for k, zero in sets:
+        tag = ("" if k == 0 else f"_set{k}") + ("_zero_offset" if zero else "")
         specs.append(RolloutSpec(f"grid_zero{tag}", "grid", 0, (0.0, 0.0, 0.0),
-                                 paper.DEFAULT_WEIGHTING, seed0 + k, init_set=k))
+                                 paper.DEFAULT_WEIGHTING, seed0 + k, init_set=k, zero_offset=zero))
         for a in axes:
             for v in paper.Z_LEVELS:
                 if v == 0.0:
@@ -92,7 +96,8 @@ def grid_specs(model_name: str, seed0: int, n_sets: int = INIT_SETS) -> list:
                 z = [0.0, 0.0, 0.0]
                 z[a] = v
                 specs.append(RolloutSpec(f"grid_z{a + 1}_{v:+g}{tag}", "grid", a + 1, tuple(z),
-                                         paper.DEFAULT_WEIGHTING, seed0 + k, init_set=k))
+                                         paper.DEFAULT_WEIGHTING, seed0 + k, init_set=k,
+                                         zero_offset=zero))
     return specs
 
 
@@ -148,14 +153,22 @@ class _Env:
 def initial_conditions(task: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """Start pose and object position of a rollout, drawn from the rollout's own seed."""
     var = op.Variation.draw(np.random.default_rng([seed, 7]))
-    base = np.array(robot.BOARD_CENTER if task == "wiping" else robot.PICK_XY, float)
-    return op.HOME_Q + var.start_dq, base + np.asarray(var.object_dxy)
+    return op.HOME_Q + var.start_dq, nominal_object_xy(task) + np.asarray(var.object_dxy)
 
 
-def object_offset(task: str, seed: int) -> np.ndarray:
+def nominal_object_xy(task: str) -> np.ndarray:
+    return np.array(robot.BOARD_CENTER if task == "wiping" else robot.PICK_XY, float)
+
+
+def spec_start(task: str, spec: RolloutSpec) -> tuple[np.ndarray, np.ndarray]:
+    """A rollout's start pose and object position (initial_conditions, or the nominal place)."""
+    q0, obj = initial_conditions(task, spec.seed)
+    return q0, (nominal_object_xy(task) if spec.zero_offset else obj)
+
+
+def object_offset(task: str, spec: RolloutSpec) -> np.ndarray:
     """The object's start offset (m, x and y) from its nominal place, for the rollout records."""
-    base = np.array(robot.BOARD_CENTER if task == "wiping" else robot.PICK_XY, float)
-    return initial_conditions(task, seed)[1] - base
+    return spec_start(task, spec)[1] - nominal_object_xy(task)
 
 
 def run_batch(task: str, policy, specs: list, horizon_s: float | None = None,
@@ -167,7 +180,7 @@ def run_batch(task: str, policy, specs: list, horizon_s: float | None = None,
     envs = []
     for i, spec in enumerate(specs):
         sim = Simulator(task, with_leader=False)
-        q0, obj = initial_conditions(task, spec.seed) if starts is None else starts[i]
+        q0, obj = spec_start(task, spec) if starts is None else starts[i]
         sim.reset(q0, obj)
         envs.append(_Env(spec, sim))
     ensemblers = {}

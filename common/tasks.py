@@ -220,16 +220,17 @@ def pick_and_place_check(ep: dict) -> str:
     return ""
 
 
-def grasp_attempts(ep: dict, taken_within_s: float = 0.2) -> list[dict]:
-    """Every time the finger closes (q8 falls through robot.GRASP_CLOSE_BELOW): when, the finger
-    angle, the object's grasp point relative to the hand's grasp site in the hand's frame (mm;
-    jaw = the axis the jaws close along, across = the other horizontal one, along_hand = out of
-    the palm) and whether the object was held within `taken_within_s` after it."""
+def grasp_attempts(ep: dict, taken_within_s: float = 1.0) -> list[dict]:
+    """Every time the finger closes (q8 falls through robot.GRASP_ATTEMPT_BELOW, where the open
+    jaws are still wider than the object): when, the finger angle, the object's grasp point
+    relative to the hand's grasp site in the hand's frame (mm; jaw = the axis the jaws close
+    along, across = the other horizontal one, along_hand = out of the palm) and whether this
+    closing took the object (held within `taken_within_s`, not held before)."""
     if "grasp_gap" not in ep:
         return []
     t, q8 = np.asarray(ep["time_s"]), np.asarray(ep["state"])[:, 7]
     held, gap = np.asarray(ep["held"], bool), np.asarray(ep["grasp_gap"])
-    below = q8 < robot.GRASP_CLOSE_BELOW
+    below = q8 < robot.GRASP_ATTEMPT_BELOW
     out = []
     for k in np.flatnonzero(below[1:] & ~below[:-1]) + 1:
         window = (t >= t[k]) & (t <= t[k] + taken_within_s)

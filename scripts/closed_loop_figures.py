@@ -68,14 +68,30 @@ def finger_figure(run_dir: Path, task: str, demos: list[dict]) -> None:
             axes[0, j].plot(t[:n], ep["command"][:, 7], "--", color=color, lw=0.6)
             axes[1, j].plot(t, ep["state"][:, 23], color=color, lw=0.8)
             axes[1, j].plot(t[:n], ep["command"][:, 23], "--", color=color, lw=0.6)
-        axes[0, j].axhline(robot.GRASP_CLOSE_BELOW, color="k", lw=0.5, ls=":")
+        axes[0, j].axhline(robot.GRASP_ATTEMPT_BELOW, color="k", lw=0.5, ls=":")
         axes[0, j].set_title(paper.MODEL_LABELS[model])
         axes[1, j].set_xlabel("time (s)")
     axes[0, 0].set_ylabel("q8 finger (rad): measured -, commanded --")
     axes[1, 0].set_ylabel("tau8 (N m)")
     fig.suptitle(f"{task}: finger in closed loop (blue success, red failure; grey: the demos; "
-                 f"dotted: the closing threshold)", fontsize=10)
+                 f"dotted: a grasp attempt's threshold)", fontsize=10)
     save_figure(run_dir / "tables" / f"finger_{task}.png", fig)
+
+
+def capture_region(task: str, yk: str) -> np.ndarray:
+    """Outline (mm, relative to the grasp site) of where the object's grasp point must lie for the
+    open jaws (finger at GRIPPER_OPEN) to take an object aligned with them (robot.Grasp)."""
+    half = (robot.ERASER_HALF if task == "wiping" else robot.BLOCK_HALF)[0]
+    site_h = robot.GRASP_SITE_Z - robot.FINGER_PIVOT[1]
+    if yk == "across_mm":  # at the grasp site's height
+        x = robot.jaw_half_gap(robot.GRIPPER_OPEN, site_h) - half
+        y = robot.FINGER_WIDTH / 2
+        pts = [(-x, -y), (x, -y), (x, y), (-x, y)]
+    else:  # along the hand: from the pivots (h = 0) to the fingertips
+        hs = (0.0, robot.FINGER_LENGTH)
+        xs = [max(robot.jaw_half_gap(robot.GRIPPER_OPEN, h) - half, 0.0) for h in hs]
+        pts = [(-xs[0], -site_h), (xs[0], -site_h), (xs[1], hs[1] - site_h), (-xs[1], hs[1] - site_h)]
+    return 1000 * np.asarray(pts)
 
 
 def grasp_figure(run_dir: Path, task: str, demos: list[dict]) -> None:
@@ -97,15 +113,14 @@ def grasp_figure(run_dir: Path, task: str, demos: list[dict]) -> None:
                                facecolors="none" if ok else "tab:red",
                                edgecolors="tab:blue" if ok else "tab:red", s=28,
                                label=f"{paper.MODEL_LABELS[model]} ({'success' if ok else 'failure'})")
-        circle = plt.Circle((0, 0), 1000 * robot.GRASP_RADIUS, fill=False, ls=":", color="k")
-        ax.add_patch(circle)
+        ax.add_patch(plt.Polygon(capture_region(task, yk), fill=False, ls=":", color="k"))
         ax.set_xlabel(f"{xk.replace('_mm', '')} offset (mm)")
         ax.set_ylabel(f"{yk.replace('_mm', '')} offset (mm)")
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=6, loc="best")
     fig.suptitle(f"{task}: object grasp point relative to the hand when the fingers first close "
-                 f"(dotted: the capture radius)", fontsize=10)
+                 f"(dotted: the region the open jaws sweep, robot.Grasp)", fontsize=10)
     save_figure(run_dir / "tables" / f"grasp_offsets_{task}.png", fig)
 
 

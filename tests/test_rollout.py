@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from common import paper, rollout, tasks
+from common import operator as op, paper, robot, rollout, tasks
 from common.sim import Simulator, run_demo
 
 
@@ -100,8 +100,8 @@ def test_unstable_simulation_is_a_recorded_failure():
 
 
 def test_grids_match_the_paper():
-    proposed = rollout.grid_specs("act_proposed", 0, n_sets=1)
-    baseline = rollout.grid_specs("cvae_lstm", 0, n_sets=1)
+    proposed = rollout.grid_specs("act_proposed", 0, n_sets=1, zero_offset_set=False)
+    baseline = rollout.grid_specs("cvae_lstm", 0, n_sets=1, zero_offset_set=False)
     assert len(proposed) == 9 and len(baseline) == 13
     assert {s.axis for s in proposed} == {0, 1, 2}
     assert all(sum(v != 0 for v in s.z) <= 1 for s in baseline)
@@ -112,15 +112,22 @@ def test_grids_match_the_paper():
 
 
 def test_grid_settings_of_one_set_share_their_initial_conditions():
-    specs = rollout.grid_specs("cvae_lstm", 100)  # INIT_SETS matched sets of 13 settings
-    assert len(specs) == 13 * rollout.INIT_SETS
+    # INIT_SETS matched sets of 13 settings, and set 0 again at zero object offset.
+    specs = rollout.grid_specs("cvae_lstm", 100)
+    assert len(specs) == 13 * (rollout.INIT_SETS + 1)
     starts = {}
     for s in specs:
-        q0, obj = rollout.initial_conditions("wiping", s.seed)
-        starts.setdefault(s.init_set, set()).add((tuple(q0), tuple(obj)))
+        q0, obj = rollout.spec_start("wiping", s)
+        starts.setdefault((s.init_set, s.zero_offset), set()).add((tuple(q0), tuple(obj)))
     assert all(len(v) == 1 for v in starts.values())  # one start per set: z is the only difference
-    assert len({next(iter(v)) for v in starts.values()}) == rollout.INIT_SETS  # sets differ
-    assert {(s.z, s.init_set) for s in specs} == {(s.z, k) for s in specs for k in starts}
+    assert len({next(iter(v)) for v in starts.values()}) == rollout.INIT_SETS + 1  # sets differ
+    assert {(s.z, s.init_set, s.zero_offset) for s in specs} == {(s.z, *k) for s in specs for k in starts}
+    # The zero-offset set: set 0's start pose, the object at its nominal place.
+    (q_set0, obj_set0), = starts[(0, False)]
+    (q_zero, obj_zero), = starts[(0, True)]
+    assert q_zero == q_set0 and obj_zero != obj_set0
+    assert np.allclose(obj_zero, robot.BOARD_CENTER)
+    assert np.abs(np.asarray(obj_set0) - robot.BOARD_CENTER).max() <= op.OBJECT_OFFSET_M
 
 
 def test_chunking_switch_happens_after_the_grasp(wiping_demo, monkeypatch):
@@ -179,9 +186,10 @@ def test_grasp_attempts_record_the_hand_object_offset(wiping_demo):
     attempts = tasks.grasp_attempts(wiping_demo)
     assert len(attempts) == 1 and attempts[0]["taken"]  # the demo closes once, on the eraser
     a = attempts[0]
-    assert a["q8"] < 0.25 and abs(a["jaw_mm"]) < 10 and abs(a["across_mm"]) < 10
+    assert a["q8"] < robot.GRASP_ATTEMPT_BELOW and abs(a["jaw_mm"]) < 10 and abs(a["across_mm"]) < 10
     held = np.asarray(wiping_demo["held"], bool)
-    assert a["t_s"] <= wiping_demo["time_s"][np.argmax(held)] + 0.2
+    # Recorded as the fingers start to close, before the jaws reach the eraser and take it.
+    assert a["t_s"] <= wiping_demo["time_s"][np.argmax(held)] <= a["t_s"] + 1.0
     # A hand that closes 3 cm beside the object: an attempt, offset recorded, nothing taken.
     ep = dict(wiping_demo)
     ep["held"] = np.zeros_like(held)
