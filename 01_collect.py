@@ -21,10 +21,8 @@ Usage:  python 01_collect.py [--profile cpu] [--run-dir DIR] [--task wiping] [--
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import os
-import shutil
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -34,9 +32,9 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from common import paper, tasks
+from common import cli, paper, tasks
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
-                       run_stage, save_figure, write_csv, write_json, write_npz)
+                       folder_in_place, pyplot, run_stage, save_figure, write_csv, write_json, write_npz)
 from common.sim import Simulator, run_demo
 
 # Demonstrations per 3x3 level combination. The paper does not give its demo count; 4 per
@@ -65,7 +63,7 @@ class Config:
         check_choice("profile", self.profile, PROFILES)
         for t in self.tasks:
             check_choice("task", t, paper.TASKS)
-        self.run_dir = Path(self.run_dir) if self.run_dir else default_run_dir(self.profile)
+        self.run_dir = cli.as_path(self.run_dir, default_run_dir(self.profile))
 
 
 def episode_file(ep: dict, task: str, levels, seed_key) -> dict:
@@ -112,9 +110,7 @@ def tracking_figures(eps: list) -> dict:
 
 def plot_levels(task: str, eps: list, path: Path) -> None:
     """One demo per level of each directive: tau4 and the task coordinate over time."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     names = paper.DIRECTIVES[task]
     fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex="col")
     for di, name in enumerate(names):
@@ -148,10 +144,11 @@ def snapshot(task: str, ep: dict, path: Path) -> bool:
 
 
 def collect_task(cfg: Config, task: str) -> dict:
-    final = cfg.run_dir / "data" / task
-    tmp = cfg.run_dir / "data" / f".{task}.partial"
-    if tmp.exists():
-        shutil.rmtree(tmp)
+    with folder_in_place(cfg.run_dir / "data" / task) as tmp:
+        return _collect_into(cfg, task, tmp)
+
+
+def _collect_into(cfg: Config, task: str, tmp: Path) -> dict:
     sim = Simulator(task, with_leader=True)
     jobs = plan_episodes(cfg, task)
     rows, demos, n_ok, sim_s = [], [], 0, 0.0
@@ -189,9 +186,6 @@ def collect_task(cfg: Config, task: str) -> dict:
             "sim_seconds": sim_s, "wall_seconds": wall, "real_time_factor": sim_s / wall,
             "tracking": track}
     write_json(tmp / "meta.json", meta)
-    if final.exists():
-        shutil.rmtree(final)
-    os.replace(tmp, final)
     return meta
 
 
@@ -211,15 +205,8 @@ def main(cfg: Config) -> None:
 
 
 def parse_args(argv=None) -> Config:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--profile", default="cpu")
-    p.add_argument("--run-dir", type=Path, default=None)
-    p.add_argument("--task", action="append", default=None, help="wiping | pick_and_place (repeatable)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--overwrite", action="store_true")
-    a = p.parse_args(argv)
-    return Config(profile=a.profile, run_dir=a.run_dir, tasks=tuple(a.task) if a.task else paper.TASKS,
-                  seed=a.seed, overwrite=a.overwrite)
+    return cli.parse(Config, argv, __doc__.split("\n")[0],
+                     choices={"profile": PROFILES, "tasks": paper.TASKS}, repeat={"tasks": "task"})
 
 
 if __name__ == "__main__":

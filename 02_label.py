@@ -25,25 +25,24 @@ Usage:
 
 from __future__ import annotations
 
-import argparse
 import re
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-from tqdm import tqdm  # noqa: E402
-
-from common import paper  # noqa: E402
-from common.dataset import (STD_FLOOR, WindowDataset, dataset_path,  # noqa: E402
+from common import cli, paper
+from common.tables import markdown_rows
+from common.dataset import (STD_FLOOR, WindowDataset, dataset_path,
                             save_dataset)
-from common.io import (PROFILES, StageError, default_run_dir, ensure_writable_dir,  # noqa: E402
-                       git_revision, read_json, run_stage, save_figure, write_csv, write_text)
+from common.io import (PROFILES, StageError, check_choice, default_run_dir,
+                       ensure_writable_dir, git_revision, pyplot, read_json, run_stage,
+                       save_figure, write_csv, write_text)
+
+plt = pyplot()
 
 EPISODE_RE = re.compile(r"episode_(\d+)\.npz$")
 # Units of each directive's measured feature (DESIGN.md, "Features").
@@ -57,8 +56,8 @@ FEATURE_UNITS = {
 
 @dataclass
 class Config:
-    run_dir: Path = default_run_dir("cpu")
-    """run directory: reads DIR/data/<task>, writes DIR/datasets"""
+    run_dir: Path | None = None
+    """run directory: reads DIR/data/<task>, writes DIR/datasets; default results/<profile>"""
     profile: str = "cpu"
     """profile that made the data (smoke, cpu, paper); recorded in the dataset"""
     tasks: tuple[str, ...] = paper.TASKS
@@ -69,17 +68,15 @@ class Config:
     """fraction of episodes held out for validation (at least one when there are >= 2)"""
     seed: int = 0
     """seed of the train/validation split"""
-    window: int = paper.WINDOW
+    window: int = field(default=paper.WINDOW, metadata={"cli": False})
     """W, states per action sequence (Tables of hyperparameters)"""
 
     def __post_init__(self) -> None:
-        self.run_dir = Path(self.run_dir)
+        check_choice("profile", self.profile, PROFILES)
         self.tasks = tuple(self.tasks)
-        if self.profile not in PROFILES:
-            raise StageError(f"unknown profile {self.profile!r}; choose from {PROFILES}")
-        unknown = [t for t in self.tasks if t not in paper.TASKS]
-        if unknown:
-            raise StageError(f"unknown task(s) {unknown}; choose from {paper.TASKS}")
+        for t in self.tasks:
+            check_choice("task", t, paper.TASKS)
+        self.run_dir = cli.as_path(self.run_dir, default_run_dir(self.profile))
         if self.stride < 1 or self.window < 1:
             raise StageError(f"stride ({self.stride}) and window ({self.window}) must be >= 1")
         if not 0.0 <= self.val_fraction < 1.0:
@@ -211,13 +208,12 @@ def audit_markdown(task: str, table: pd.DataFrame, flagged: list[int]) -> str:
              "Measured feature per directive and weak-label level over the successful demos "
              "(level = the one held for most of the episode). A demo is flagged when its feature "
              "is closer to another level's mean than to its own. `windows` counts the windows whose "
-             "weak label (intent at the window's first step) is that level.", "",
-             "| directive | feature | level | name | n | mean | std | missing | windows | flagged |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
-    for r in table.itertuples():
-        lines.append(f"| {r.directive} | {FEATURE_UNITS[(task, r.directive)]} | {r.level:.1f} | "
-                     f"{r.level_name} | {r.n} | {r.mean:.4g} | {r.std:.3g} | {r.n_missing} | "
-                     f"{r.n_windows} | {r.flagged or '-'} |")
+             "weak label (intent at the window's first step) is that level.", ""]
+    rows = [[r.directive, FEATURE_UNITS[(task, r.directive)], f"{r.level:.1f}", r.level_name,
+             str(r.n), f"{r.mean:.4g}", f"{r.std:.3g}", str(r.n_missing), str(r.n_windows),
+             str(r.flagged or "-")] for r in table.itertuples()]
+    lines += markdown_rows(["directive", "feature", "level", "name", "n", "mean", "std", "missing",
+                            "windows", "flagged"], rows)
     lines.append("")
     for d, part in table.groupby("directive", sort=False):
         m = part["mean"].to_numpy()
@@ -345,22 +341,8 @@ def main(cfg: Config) -> None:
 
 
 def parse_args(argv: list[str] | None = None) -> Config:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--run-dir", type=Path, default=None,
-                   help="run directory (default results/<profile>)")
-    p.add_argument("--profile", choices=PROFILES, default="cpu",
-                   help="profile that made the data (default cpu)")
-    p.add_argument("--task", choices=paper.TASKS, default=None, help="default: both tasks")
-    p.add_argument("--stride", type=int, default=Config.stride,
-                   help="steps between consecutive windows' first states (default 1)")
-    p.add_argument("--val-fraction", type=float, default=Config.val_fraction,
-                   help="fraction of episodes for validation, at least one (default 0.2)")
-    p.add_argument("--seed", type=int, default=Config.seed,
-                   help="seed of the train/validation split (default 0)")
-    a = p.parse_args(argv)
-    return Config(run_dir=a.run_dir or default_run_dir(a.profile), profile=a.profile,
-                  tasks=(a.task,) if a.task else paper.TASKS, stride=a.stride,
-                  val_fraction=a.val_fraction, seed=a.seed)
+    return cli.parse(Config, argv, __doc__.splitlines()[0],
+                     choices={"profile": PROFILES, "tasks": paper.TASKS}, repeat={"tasks": "task"})
 
 
 if __name__ == "__main__":

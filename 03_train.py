@@ -20,7 +20,6 @@ Usage:   .venv/bin/python 03_train.py --profile cpu [--task wiping] [--model act
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import os
@@ -34,10 +33,11 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from common import models, paper
+from common import cli, models, paper
+from common.cli import as_path
 from common.dataset import WindowDataset, dataset_path, load_dataset
-from common.io import (PROFILES, StageError, default_run_dir, ensure_writable_dir, git_revision,
-                       run_stage, save_figure, write_json, write_text)
+from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
+                       git_revision, pyplot, run_stage, save_figure, write_json, write_text)
 
 # The `cpu` profile: a training protocol chosen by measurement for 2 cores (paper.py CHOICES
 # "cpu_protocol"; timings and the comparison in tables/ablation_latent.md). The paper's CVAE-LSTM
@@ -47,7 +47,8 @@ from common.io import (PROFILES, StageError, default_run_dir, ensure_writable_di
 # ACT keeps the paper's width (d = 48); batch 64 gives it 4x the steps of batch 256 in the same
 # time (0.12 against 0.49 s a step). Depth, W, latent size and heads are the paper's throughout;
 # the `paper` profile keeps every paper size and batch 256. Budgets: 3200 steps (~23 epochs of the
-# ~8.9k training windows) per model, 8-11 min on one core, so both tasks (two 1-thread processes,
+# ~8.9k training windows) per model, 8-11 min on one core (per-step timings of every size:
+# scripts/bench_models.py), so both tasks (two 1-thread processes,
 # `jobs`) train all eight models in about 40 min.
 CPU_STEPS = {"act": 3200, "cvae_lstm": 3200}
 CPU_BATCH = 64
@@ -61,11 +62,19 @@ SMOKE_BATCH = 16  # the smoke profile checks plumbing only; a paper-size batch w
 SMOKE_VAL_WINDOWS = 64
 
 
+# (what, field, allowed values) of TrainConfig's choice fields ("" = all, for task and model).
+CHOICES_OF = (("task", "task", paper.TASKS), ("model", "model", paper.MODELS),
+              ("label input", "label_input", paper.LABEL_INPUTS),
+              ("reduction", "rec_reduction", paper.REC_REDUCTIONS),
+              ("decoder output", "decoder_output", paper.DECODER_OUTPUTS),
+              ("compile mode", "compile", ("none", "default", "reduce-overhead")))
+
+
 @dataclass
 class TrainConfig:
     """Configuration of 03_train.py (every field is a CLI flag)."""
 
-    run_dir: str = ""
+    run_dir: Path | None = None
     """run directory (default results/<profile>)"""
     profile: str = "cpu"
     """smoke (a few steps), cpu (a step budget for 2 cores), paper (the paper's epochs)"""
@@ -119,6 +128,27 @@ class TrainConfig:
     """tasks trained at once in separate 1-thread processes (0 = 2 on CPU for cpu/paper, else 1)"""
     bar_position: int = 0
     """tqdm bar row (set for the per-task child processes)"""
+
+    def __post_init__(self) -> None:
+        check_choice("profile", self.profile, PROFILES)
+        for kind, value, allowed in CHOICES_OF:
+            if getattr(self, value):
+                check_choice(kind, getattr(self, value), allowed)
+        check_choice("device", self.device, ("auto", "cpu", "cuda"))
+        self.run_dir = as_path(self.run_dir, default_run_dir(self.profile))
+
+    @property
+    def tasks(self) -> list[str]:
+        return [self.task] if self.task else list(paper.TASKS)
+
+    @property
+    def models(self) -> list[str]:
+        return [self.model] if self.model else list(paper.MODELS)
+
+
+def checkpoint_config(cfg: TrainConfig) -> dict:
+    """The config as primitives (checkpoints load with weights_only=True)."""
+    return {k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(cfg).items()}
 
 
 def step_budget(cfg: TrainConfig, model_name: str, n_train: int) -> int:
@@ -317,9 +347,7 @@ def latent_summary(net, val: dict, labels: np.ndarray, names, dead_at_init) -> d
 
 def write_latents(out_dir: Path, net, val: dict, labels: np.ndarray, names, dead_at_init) -> dict:
     """latents.png (mu_s per label level, box + strip) and latents.json (latent_summary)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     summary = latent_summary(net, val, labels, names, dead_at_init)
     mu = val["_mu"]
     fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.6), squeeze=False)
@@ -345,9 +373,7 @@ def write_latents(out_dir: Path, net, val: dict, labels: np.ndarray, names, dead
 
 
 def write_curves(out_dir: Path, rows: list[dict], title: str) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     keys = [k for k in ("total", "rec", "kl", "modi") if any(k in r for r in rows)]
     fig, axes = plt.subplots(1, len(keys), figsize=(3.6 * len(keys), 3.2), squeeze=False)
     for ax, k in zip(axes[0], keys):
@@ -367,7 +393,7 @@ def write_curves(out_dir: Path, rows: list[dict], title: str) -> None:
 def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torch.device) -> dict:
     """Train (or resume / skip) one (task, model); returns the summary."""
     task = ds.task
-    out_dir = ensure_writable_dir(Path(cfg.run_dir) / "checkpoints" / task / model_name)
+    out_dir = ensure_writable_dir(cfg.run_dir / "checkpoints" / task / model_name)
     ckpt_path = out_dir / "model.pt"
     train_idx, val_idx = ds.split(True), ds.split(False)
     if len(train_idx) == 0:
@@ -432,7 +458,7 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
 
     def save() -> None:
         ckpt = dict(format=models.CHECKPOINT_FORMAT, model_name=model_name, task=task,
-                    model_args=margs, state_dict=net.state_dict(), config=dataclasses.asdict(cfg),
+                    model_args=margs, state_dict=net.state_dict(), config=checkpoint_config(cfg),
                     mean=torch.from_numpy(ds.mean.copy()), std=torch.from_numpy(ds.std.copy()),
                     label_names=list(ds.label_names), seed=cfg.seed, git_revision=revision,
                     step=step, budget=budget, loss_weights=list(weights), batch_size=batch,
@@ -496,38 +522,28 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
 
 
 def main(cfg: TrainConfig) -> None:
-    if cfg.profile not in PROFILES:
-        raise StageError(f"unknown profile {cfg.profile!r}; expected one of {', '.join(PROFILES)}")
-    tasks = [cfg.task] if cfg.task else list(paper.TASKS)
-    names = [cfg.model] if cfg.model else list(paper.MODELS)
-    for t in tasks:
-        if t not in paper.TASKS:
-            raise StageError(f"unknown task {t!r}; expected one of {', '.join(paper.TASKS)}")
-    for m in names:
-        if m not in paper.MODELS:
-            raise StageError(f"unknown model {m!r}; expected one of {', '.join(paper.MODELS)}")
-    cfg.run_dir = str(cfg.run_dir or default_run_dir(cfg.profile))
-    if cfg.device == "auto":
-        cfg.device = "cuda" if torch.cuda.is_available() else "cpu"
-    device = torch.device(cfg.device)
+    tasks, names = cfg.tasks, cfg.models
+    device = torch.device(("cuda" if torch.cuda.is_available() else "cpu") if cfg.device == "auto"
+                          else cfg.device)
     jobs = cfg.jobs or (2 if device.type == "cpu" and cfg.profile != "smoke" else 1)
     t0 = time.perf_counter()
     if jobs > 1 and len(tasks) > 1:
         # One process per task, 1 thread each: 1.1-1.4x the aggregate rate of one 2-thread
         # process on 2 cores (CPU_STEPS). Each child prints its own summary lines.
         for task in tasks:  # fail fast on a missing dataset before starting anything
-            load_dataset(dataset_path(Path(cfg.run_dir), task))
+            load_dataset(dataset_path(cfg.run_dir, task))
         procs = []
         for i, task in enumerate(tasks):
-            child = dataclasses.replace(cfg, task=task, jobs=1, threads=1, bar_position=i)
+            child = dataclasses.replace(cfg, task=task, jobs=1, threads=1, bar_position=i,
+                                        device=device.type)
             procs.append(subprocess.Popen([sys.executable, str(Path(__file__).resolve())]
-                                          + to_argv(child)))
+                                          + cli.to_argv(child)))
         codes = [p.wait() for p in procs]
         if any(codes):
             raise StageError(f"training failed for task(s) "
                              f"{[t for t, c in zip(tasks, codes) if c]} (see messages above)")
         print(f"03_train: {len(tasks)} tasks x {len(names)} models in "
-              f"{time.perf_counter() - t0:.0f} s -> {Path(cfg.run_dir) / 'checkpoints'}")
+              f"{time.perf_counter() - t0:.0f} s -> {cfg.run_dir / 'checkpoints'}")
         return
     torch.set_num_threads(max(1, cfg.threads))
     if cfg.deterministic:
@@ -540,55 +556,21 @@ def main(cfg: TrainConfig) -> None:
         torch.use_deterministic_algorithms(True, warn_only=True)
     done = []
     for task in tasks:
-        ds = load_dataset(dataset_path(Path(cfg.run_dir), task))
+        ds = load_dataset(dataset_path(cfg.run_dir, task))
         if ds.task != task:
-            raise StageError(f"{dataset_path(Path(cfg.run_dir), task)} holds task {ds.task!r}")
+            raise StageError(f"{dataset_path(cfg.run_dir, task)} holds task {ds.task!r}")
         for name in names:
             done.append(train_one(cfg, ds, name, device))
     trained = [d for d in done if not d.get("skipped")]
     print(f"03_train: {len(trained)} trained, {len(done) - len(trained)} skipped in "
-          f"{time.perf_counter() - t0:.0f} s -> {Path(cfg.run_dir) / 'checkpoints'}")
-
-
-def to_argv(cfg: TrainConfig) -> list[str]:
-    """The CLI flags that reproduce `cfg` (for the per-task child processes)."""
-    argv = []
-    for f in dataclasses.fields(cfg):
-        value = getattr(cfg, f.name)
-        flag = "--" + f.name.replace("_", "-")
-        if isinstance(value, bool):
-            argv += [flag] if value else []
-        else:
-            argv += [flag, str(value)]
-    return argv
-
-
-def field_help() -> dict[str, str]:
-    """Each TrainConfig field's docstring line (the string right under it), for --help."""
-    import ast
-    import inspect
-    body = ast.parse(inspect.getsource(TrainConfig)).body[0].body
-    return {a.target.id: b.value.value for a, b in zip(body, body[1:])
-            if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr)}
+          f"{time.perf_counter() - t0:.0f} s -> {cfg.run_dir / 'checkpoints'}")
 
 
 def parse_args(argv=None) -> TrainConfig:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    helps = field_help()
-    choices = dict(profile=PROFILES, task=("",) + paper.TASKS, model=("",) + paper.MODELS,
-                   label_input=paper.LABEL_INPUTS, rec_reduction=paper.REC_REDUCTIONS,
-                   decoder_output=paper.DECODER_OUTPUTS,
-                   compile=("none", "default", "reduce-overhead"))
-    for f in dataclasses.fields(TrainConfig):
-        flag = "--" + f.name.replace("_", "-")
-        if f.type in (bool, "bool"):
-            ap.add_argument(flag, action="store_true", help=helps.get(f.name))
-        else:
-            kind = {"int": int, "float": float, "str": str}[f.type if isinstance(f.type, str)
-                                                              else f.type.__name__]
-            ap.add_argument(flag, type=kind, default=f.default, choices=choices.get(f.name),
-                            help=helps.get(f.name))
-    return TrainConfig(**vars(ap.parse_args(argv)))
+    choices = {"profile": PROFILES, "device": ("auto", "cpu", "cuda")}
+    choices.update({f: ("",) + tuple(allowed) if f in ("task", "model") else allowed
+                    for _, f, allowed in CHOICES_OF})
+    return cli.parse(TrainConfig, argv, __doc__.splitlines()[0], choices)
 
 
 if __name__ == "__main__":

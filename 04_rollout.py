@@ -9,7 +9,8 @@ Rollouts per (task, model):
   grid      the paper's z_cmd grid (9 settings for the proposed models, 13 for the baselines),
             weighting 1/log(i+1) (eq. (WAC)), for INIT_SETS matched sets of initial conditions
             (every setting of a set starts from the same object offset and pose; set 0 is the
-            paper's table, all sets the robustness row);
+            paper's table, all sets the robustness row), and set 0 again with the object at its
+            nominal place (zero offset: what the unseen offset costs);
   chunking  wiping, proposed models: 5 trials per weighting scheme (none, 1/(i+1), exp(-m i),
             1/log(i+1), and exp(-m i) at m = 0.1) in which z_cmd changes online once wiping is
             under way (common/rollout.py SWITCH_SCHEDULES, times counted from the grasp).
@@ -18,6 +19,7 @@ Inputs:  DIR/checkpoints/<task>/<model>/model.pt
 Outputs: DIR/rollouts/<task>/<model>/rollouts.csv      one row per rollout (docs/INTERFACES.md)
          DIR/rollouts/<task>/<model>/traces/<name>.npz  commanded and measured follower state
          DIR/rollouts/<task>/<model>/frames_success.png, frames_failure.png, online_switch.png
+         DIR/rollouts/<task>/<model>/video_{success,failure,online_switch}.mp4  (not in smoke)
 Each model's folder is written under a temporary name and renamed when complete.
 
 Usage:  python 04_rollout.py [--profile cpu] [--run-dir DIR] [--task wiping] [--model act]
@@ -25,11 +27,9 @@ Usage:  python 04_rollout.py [--profile cpu] [--run-dir DIR] [--task wiping] [--
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 import os
-import shutil
 import sys
 import time
 from dataclasses import dataclass
@@ -40,9 +40,9 @@ import pandas as pd
 import torch
 from tqdm import tqdm
 
-from common import paper, tasks
+from common import cli, paper, tasks
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
-                       run_stage, save_figure, write_csv, write_json, write_npz)
+                       folder_in_place, pyplot, run_stage, save_figure, write_csv, write_json, write_npz)
 from common.models import load_policy
 from common.rollout import (HORIZON_S, INIT_SETS, chunking_specs, command_jump, grid_specs,
                             object_offset, run_batch)
@@ -68,6 +68,8 @@ class Config:
     """torch threads for the batched policy calls"""
     overwrite: bool = False
     """redo a (task, model) whose rollouts already exist"""
+    no_videos: bool = False
+    """write no MP4s (the smoke profile never writes them)"""
 
     def __post_init__(self):
         check_choice("profile", self.profile, PROFILES)
@@ -75,7 +77,7 @@ class Config:
             check_choice("task", t, paper.TASKS)
         for m in self.models:
             check_choice("model", m, paper.MODELS)
-        self.run_dir = Path(self.run_dir) if self.run_dir else default_run_dir(self.profile)
+        self.run_dir = cli.as_path(self.run_dir, default_run_dir(self.profile))
 
 
 def specs_for(cfg: Config, task: str, model: str) -> list:
@@ -124,9 +126,7 @@ def switch_columns(r: dict) -> dict:
 
 def plot_online_switch(task: str, results: list, path: Path) -> None:
     """Commanded z against the measured wiping coordinate and tau4 in the online-switch trials."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     chunk = [r for r in results if r["spec"].kind == "chunking"
              and r["spec"].exp_m == paper.EXP_WEIGHT_M]  # the m = 0.1 trials are in the records
     weightings = [w for w in paper.WEIGHTINGS if any(r["spec"].weighting == w for r in chunk)]
@@ -184,6 +184,31 @@ def render_frames(task: str, results: list, out: Path) -> None:
             return
 
 
+def video_picks(results: list) -> dict[str, dict]:
+    """Which rollouts get a video: the first successful and the first failed grid rollout (as
+    frames_*.png), and the online-switch trial neutral -> fast+strong -> neutral under the
+    paper's weighting, when the model ran it."""
+    grid = [r for r in results if r["spec"].kind == "grid"]
+    picks = {"success": next((r for r in grid if not r["failure_reason"]), None),
+             "failure": next((r for r in grid if r["failure_reason"]), None),
+             "online_switch": next((r for r in results if r["spec"].kind == "chunking"
+                                    and r["spec"].weighting == paper.DEFAULT_WEIGHTING
+                                    and len(r["spec"].schedule) > 1), None)}
+    return {k: r for k, r in picks.items() if r is not None}
+
+
+def render_videos(task: str, model: str, results: list, out: Path) -> None:
+    """video_<kind>.mp4 of the rollouts video_picks chooses (EGL and imageio-ffmpeg)."""
+    try:
+        from common.render import write_video
+        for kind, r in video_picks(results).items():
+            caption = (f"{paper.MODEL_LABELS[model]} {r['spec'].name}: "
+                       f"{r['failure_reason'] or 'success'}")
+            write_video(task, r["episode"], out / f"video_{kind}.mp4", caption)
+    except Exception as err:  # no GL or no ffmpeg here: the records are still complete
+        print(f"warning: no videos ({type(err).__name__}: {err})", file=sys.stderr)
+
+
 def file_sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -210,10 +235,16 @@ def rollout_model(cfg: Config, task: str, model: str) -> dict:
     ckpt = cfg.run_dir / "checkpoints" / task / model / "model.pt"
     if not ckpt.exists():
         raise StageError(f"missing checkpoint {ckpt} (run 03_train.py first)")
-    final = cfg.run_dir / "rollouts" / task / model
-    tmp = final.parent / f".{model}.partial"
-    if tmp.exists():
-        shutil.rmtree(tmp)
+    with folder_in_place(cfg.run_dir / "rollouts" / task / model) as tmp:
+        info, frame = _rollouts_into(cfg, task, model, ckpt, tmp)
+    ok = int(frame["success"].sum())
+    reasons = frame.loc[~frame["success"], "failure_reason"].value_counts().to_dict()
+    print(f"04_rollout {task}/{model}: {ok}/{len(frame)} successful in {info['wall_s']:.0f} s "
+          f"({info['sim_s_per_wall_s']:.1f} sim-s per wall-s)" + (f"; failures: {reasons}" if reasons else ""))
+    return info
+
+
+def _rollouts_into(cfg: Config, task: str, model: str, ckpt: Path, tmp: Path):
     policy = load_policy(ckpt, device="cpu")
     specs = specs_for(cfg, task, model)
     horizon = SMOKE_HORIZON_S if cfg.profile == "smoke" else HORIZON_S[task]
@@ -249,24 +280,24 @@ def rollout_model(cfg: Config, task: str, model: str) -> dict:
     write_csv(tmp / "rollouts.csv", frame)
     plot_online_switch(task, results, tmp / "online_switch.png")
     render_frames(task, results, tmp)
+    if cfg.profile != "smoke" and not cfg.no_videos:
+        render_videos(task, model, results, tmp)
     sim_s = sum(r["duration_s"] for r in results)
     info = {"stage": "04_rollout", "task": task, "model": model, "profile": cfg.profile,
             "seed0": cfg.seed, "n_rollouts": len(results), "wall_s": wall, "sim_s": sim_s,
             "sim_s_per_wall_s": sim_s / wall, "checkpoint": str(ckpt),
             "checkpoint_sha256": file_sha256(ckpt)}
     write_json(tmp / "info.json", info)
-    if final.exists():
-        shutil.rmtree(final)
-    os.replace(tmp, final)
-    ok = int(frame["success"].sum())
-    reasons = frame.loc[~frame["success"], "failure_reason"].value_counts().to_dict()
-    print(f"04_rollout {task}/{model}: {ok}/{len(frame)} successful in {wall:.0f} s "
-          f"({sim_s / wall:.1f} sim-s per wall-s)" + (f"; failures: {reasons}" if reasons else ""))
-    return info
+    return info, frame
 
 
 def main(cfg: Config) -> None:
     torch.set_num_threads(cfg.threads)
+    for task in cfg.tasks:  # every input before anything is written
+        for model in cfg.models:
+            ckpt = cfg.run_dir / "checkpoints" / task / model / "model.pt"
+            if not ckpt.exists():
+                raise StageError(f"missing checkpoint {ckpt} (run 03_train.py first)")
     ensure_writable_dir(cfg.run_dir / "rollouts")
     t0 = time.perf_counter()
     n = 0
@@ -284,18 +315,9 @@ def main(cfg: Config) -> None:
 
 
 def parse_args(argv=None) -> Config:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--profile", default="cpu")
-    p.add_argument("--run-dir", type=Path, default=None)
-    p.add_argument("--task", action="append", default=None)
-    p.add_argument("--model", action="append", default=None)
-    p.add_argument("--seed", type=int, default=EVAL_SEED0)
-    p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--overwrite", action="store_true")
-    a = p.parse_args(argv)
-    return Config(profile=a.profile, run_dir=a.run_dir, tasks=tuple(a.task) if a.task else paper.TASKS,
-                  models=tuple(a.model) if a.model else paper.MODELS, seed=a.seed, threads=a.threads,
-                  overwrite=a.overwrite)
+    return cli.parse(Config, argv, __doc__.split("\n")[0],
+                     choices={"profile": PROFILES, "tasks": paper.TASKS, "models": paper.MODELS},
+                     repeat={"tasks": "task", "models": "model"})
 
 
 if __name__ == "__main__":

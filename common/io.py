@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
-from typing import Any, Callable
+from contextlib import contextmanager
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -117,6 +119,34 @@ def write_npz(path: Path, **arrays: Any) -> Path:
 def write_csv(path: Path, frame: "Any") -> Path:
     """Write a pandas DataFrame atomically."""
     return _atomic(path, lambda p: frame.to_csv(p, index=False))
+
+
+@contextmanager
+def folder_in_place(final: Path) -> Iterator[Path]:
+    """Write a folder under a temporary name beside `final` (`.<name>.partial`), and rename it
+    into place (replacing the old one) only when the block completes: a crash or an interrupt
+    leaves the previous folder, or none, and no half-written one."""
+    tmp = final.parent / f".{final.name}.partial"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    try:
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if final.exists():
+        shutil.rmtree(final)
+    os.replace(tmp, final)
+
+
+def pyplot():
+    """matplotlib.pyplot on the headless Agg backend (imported on first use: stages that draw
+    nothing do not pay matplotlib's import time)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
 
 
 def save_figure(path: Path, fig: "Any") -> Path:

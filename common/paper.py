@@ -103,6 +103,20 @@ TASKS = ("wiping", "pick_and_place")
 # z2 <-> temporal). Choice: the paper does not say which latent carries which pick-and-place
 # directive; we take z1 <-> temporal, z2 <-> spatial, the order of its Table "Pick-and-Place".
 DIRECTIVES = {"wiping": ("physical", "temporal"), "pick_and_place": ("temporal", "spatial")}
+# The results tables' layout: rows in the paper's order, latent axes z1..z3, and the directive
+# columns temporal first (the paper's "temp | phys" and "temp | spat").
+TABLE_ROW_ORDER = ("cvae_lstm", "cvae_lstm_proposed", "act", "act_proposed")
+PROPOSED_MODELS = ("cvae_lstm_proposed", "act_proposed")
+BASELINE_OF = {"cvae_lstm_proposed": "cvae_lstm", "act_proposed": "act"}
+LATENT_AXES = (1, 2, 3)
+DIRECTIVE_ABBREV = {"temporal": "temp", "physical": "phys", "spatial": "spat"}
+
+
+def table_directives(task: str) -> tuple[str, ...]:
+    """A task's directive columns in the paper's table order (temporal first)."""
+    return ("temporal",) + tuple(d for d in DIRECTIVES[task] if d != "temporal")
+
+
 # Table "Correspondence ... modifier directive and weakly supervised labels" (plus Limitation for
 # pick-and-place): names of the levels 0.0 / 0.5 / 1.0.
 LEVEL_NAMES = {
@@ -259,7 +273,7 @@ CHOICES = {
                       "(object offset, start pose: common/rollout.py grid_specs), so z_cmd is the "
                       "only difference; the paper's table uses matched set 0 (one rollout per "
                       "setting), a robustness table pools INIT_SETS = 3 sets.",
-    "object_offset": "the eraser / block starts up to +-1 cm (common/operator.py OBJECT_OFFSET_M) "
+    "object_offset": "the eraser / block starts up to +-1 cm (common/scripted_operator.py OBJECT_OFFSET_M) "
                      "from its nominal place along x and y, in demos and rollouts, as when a person "
                      "puts it down; the paper does not say. The rollouts repeat matched set 0 at "
                      "zero offset (tables/offset_cost.md) to show what the unseen offset costs.",

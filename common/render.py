@@ -1,4 +1,5 @@
-"""Headless snapshots of recorded episodes (MuJoCo's renderer; MUJOCO_GL=egl on a server)."""
+"""Headless pictures of recorded episodes (MuJoCo's renderer; MUJOCO_GL=egl on a server): still
+frames side by side (PNG) and short videos (MP4, through imageio-ffmpeg's bundled ffmpeg)."""
 
 from __future__ import annotations
 
@@ -9,28 +10,54 @@ import mujoco
 import numpy as np
 
 from common import robot
-from common.io import save_figure
+from common.io import pyplot, save_figure
+from common.paper import LEARNING_PERIOD_S
+
+CAMERA = dict(lookat=(0.25, 0.0, 0.08), distance=0.8, azimuth=200.0, elevation=-30.0)
+# Shadows, reflections and the skybox are what make software EGL slow: 136 ms a frame with them,
+# 17 ms without (320x240, measured on the 2-core machine); videos go without them.
+_SLOW_FLAGS = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION,
+               mujoco.mjtRndFlag.mjRND_SKYBOX)
+VIDEO_SIZE = (240, 320)  # height, width
+VIDEO_EVERY = 2  # every 2nd 25 Hz sample: 12.5 frames per second, played in real time
+
+
+class EpisodeRenderer:
+    """Draws an episode's recorded follower joints and object position, one sample at a time."""
+
+    def __init__(self, task: str, height: int, width: int, fast: bool = False):
+        os.environ.setdefault("MUJOCO_GL", "egl")
+        self.scene = robot.build_scene(task, with_leader=False)
+        self.cam = mujoco.MjvCamera()
+        self.cam.lookat[:] = CAMERA["lookat"]
+        self.cam.distance, self.cam.azimuth = CAMERA["distance"], CAMERA["azimuth"]
+        self.cam.elevation = CAMERA["elevation"]
+        self.fast = fast
+        self.renderer = mujoco.Renderer(self.scene.model, height, width)
+
+    def frame(self, ep: dict, i: int) -> np.ndarray:
+        m, d, oq = self.scene.model, self.scene.data, self.scene.obj_qadr
+        d.qpos[:8] = ep["state"][i, :8]
+        d.qpos[oq:oq + 3] = ep["object_pos"][i]
+        mujoco.mj_forward(m, d)
+        self.renderer.update_scene(d, camera=self.cam)
+        if self.fast:
+            for flag in _SLOW_FLAGS:
+                self.renderer.scene.flags[flag] = False
+        return self.renderer.render().copy()
+
+    def __enter__(self) -> "EpisodeRenderer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.renderer.close()
 
 
 def render_states(task: str, ep: dict, indices, path: Path, titles=None) -> Path:
     """Render the follower and the object at the given sample indices side by side into a PNG."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    scene = robot.build_scene(task, with_leader=False)
-    m, d = scene.model, scene.data
-    cam = mujoco.MjvCamera()
-    cam.lookat[:] = (0.25, 0.0, 0.08)
-    cam.distance, cam.azimuth, cam.elevation = 0.8, 200.0, -30.0
-    frames = []
-    with mujoco.Renderer(m, 360, 480) as r:
-        for i in indices:
-            d.qpos[:8] = ep["state"][i, :8]
-            d.qpos[scene.obj_qadr:scene.obj_qadr + 3] = ep["object_pos"][i]
-            mujoco.mj_forward(m, d)
-            r.update_scene(d, camera=cam)
-            frames.append(r.render().copy())
+    plt = pyplot()
+    with EpisodeRenderer(task, 360, 480) as r:
+        frames = [r.frame(ep, i) for i in indices]
     fig, axes = plt.subplots(1, len(frames), figsize=(4 * len(frames), 3.2))
     for k, (ax, img) in enumerate(zip(np.atleast_1d(axes), frames)):
         ax.imshow(img)
@@ -38,3 +65,35 @@ def render_states(task: str, ep: dict, indices, path: Path, titles=None) -> Path
         t = ep["time_s"][indices[k]]
         ax.set_title(titles[k] if titles else f"t = {t:.1f} s", fontsize=9)
     return save_figure(path, fig)
+
+
+def write_video(task: str, ep: dict, path: Path, caption: str) -> Path:
+    """An MP4 of the episode in real time with the caption, the time and z_cmd drawn on it."""
+    import imageio_ffmpeg
+    from PIL import Image, ImageDraw
+
+    height, width = VIDEO_SIZE
+    fps = 1.0 / (LEARNING_PERIOD_S * VIDEO_EVERY)
+    z = np.asarray(ep.get("z_cmd", np.zeros((0, 3))))
+    tmp = path.with_name(f".{path.name}.partial.mp4")
+    writer = imageio_ffmpeg.write_frames(str(tmp), (width, height), fps=fps, codec="libx264",
+                                         quality=6, macro_block_size=8, ffmpeg_log_level="error")
+    writer.send(None)
+    try:
+        with EpisodeRenderer(task, height, width, fast=True) as r:
+            for i in range(0, len(ep["time_s"]), VIDEO_EVERY):
+                img = Image.fromarray(r.frame(ep, i))
+                draw = ImageDraw.Draw(img)
+                line = f"t = {ep['time_s'][i]:5.2f} s"
+                if len(z):
+                    zi = z[min(i, len(z) - 1)]
+                    line += "   z_cmd = (" + ", ".join(f"{v:+.0f}" for v in zi) + ")"
+                draw.rectangle((0, 0, width, 24), fill=(0, 0, 0))
+                draw.text((4, 1), caption, fill=(255, 255, 255))
+                draw.text((4, 12), line, fill=(255, 255, 0))
+                writer.send(np.ascontiguousarray(np.asarray(img)))
+    finally:
+        writer.close()
+    os.replace(tmp, path)
+    return path
+

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from common import operator as op
+from common import scripted_operator as op
 from common import paper, robot, tasks
 from common.chunking import TemporalEnsembler
 from common.sim import Record, Simulator, Unstable

@@ -9,8 +9,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from common import operator as op
 from common import robot
+from common import scripted_operator as op
 from common.bilateral import Controller, Gains
 from common.paper import CONTROL_PERIOD_S, DOWNSAMPLE
 
@@ -149,54 +149,6 @@ class Simulator:
         self._step(cmd)
 
 
-class Operator:
-    """The simulated person's hand on the leader, following a Plan."""
-
-    def __init__(self, sim: Simulator, plan: op.Plan, gains: op.HandGains = op.HandGains()):
-        self.sim, self.plan, self.g = sim, plan, gains
-        m = sim.m
-        self.site = m.site("l_grasp").id
-        self.ldofs = sim.dadr[8:]
-        self.offset = np.array([0.0, robot.LEADER_OFFSET_Y, 0.0])
-        self.jacp = np.zeros((3, m.nv))
-        self.jacr = np.zeros((3, m.nv))
-        self.posture = op.HOME_Q[:7].copy()
-        assert (self.ldofs == np.arange(8, 16)).all()  # leader dofs follow the follower's
-        # Made once, used every 10 ms: buffers for the arm dofs' columns of the Jacobians
-        # (Fortran-ordered, the layout jacp[:, dofs] gives, so the products round exactly as they
-        # did), and views of the leader's joints and of its grasp site.
-        self.arm_dofs = self.ldofs[:7].copy()
-        self.jp, self.jr = np.zeros((3, 7), order="F"), np.zeros((3, 7), order="F")
-        d = sim.d
-        self.ql, self.dql = d.qpos[8:16], d.qvel[8:16]
-        self.dql7 = self.dql[:7]
-        self.site_pos, self.site_mat = d.site_xpos[self.site], d.site_xmat[self.site]
-        self.rot_err = np.zeros(3)
-
-    def torque(self, t: float) -> np.ndarray:
-        g, jp, jr, ql, dql, dql7 = self.g, self.jp, self.jr, self.ql, self.dql, self.dql7
-        p_d, v_d, grip_d, press = self.plan.at(t)
-        mujoco.mj_jacSite(self.sim.m, self.sim.d, self.jacp, self.jacr, self.site)
-        np.take(self.jacp, self.arm_dofs, axis=1, out=jp)  # (3, 7)
-        np.take(self.jacr, self.arm_dofs, axis=1, out=jr)
-        x = self.site_pos - self.offset
-        v = jp @ dql7
-        force = g.k_pos * (p_d - x) + g.d_pos * (v_d - v)
-        force[2] -= press
-        z_hand = self.site_mat[2::3]  # third column of the site's rotation matrix
-        w = jr @ dql7
-        rot_err = self.rot_err  # z_hand x (0, 0, -1)
-        rot_err[0], rot_err[1] = -z_hand[1], z_hand[0]
-        torque_rot = g.k_rot * rot_err - g.d_rot * w
-        tau = np.empty(8)
-        tau[:7] = jp.T @ force + jr.T @ torque_rot
-        posture = self.posture
-        posture[0] = np.arctan2(p_d[1], p_d[0])  # the base pan follows the target's direction
-        tau[:7] += g.k_posture * (posture - ql[:7]) - g.d_posture * dql7
-        tau[7] = g.k_grip * (grip_d - ql[7]) - g.d_grip * dql[7]
-        return tau
-
-
 def hand_position(sim: Simulator, q: np.ndarray) -> np.ndarray:
     """Forward kinematics of the follower's grasp point for joint angles q (restores nothing)."""
     sim.d.qpos[sim.qadr[:8]] = q
@@ -216,7 +168,7 @@ def run_demo(sim: Simulator, levels: tuple[float, float], rng: np.random.Generat
     else:
         plan = op.pick_and_place_plan(levels[0], levels[1], var, start_p, obj_xy)
     sim.reset(q0, obj_xy)
-    hand = Operator(sim, plan)
+    hand = op.Operator(sim, plan)
     rec = Record.empty()
     n_steps = int(round(plan.duration_s / CONTROL_PERIOD_S))
     error = ""

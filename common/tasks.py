@@ -19,8 +19,13 @@ import numpy as np
 
 from common import paper, robot
 
-TAU4 = 2 * paper.N_JOINTS + 3  # column of tau4 in s = [q, dq, tau] (DESIGN.md: 19)
-Q1 = 0
+# Columns of the state s = [q, dq, tau] (DESIGN.md: joints 1..7, then the gripper as 8).
+_N = paper.N_JOINTS
+Q1 = 0  # the base joint's angle
+Q8 = _N - 1  # the finger angle
+DQ_ARM = slice(_N, 2 * _N - 1)  # the arm joints' velocities dq1..dq7
+TAU4 = 2 * _N + 3  # the elbow torque tau4 (column 19)
+TAU8 = 3 * _N - 1  # the finger torque
 WIPE_HYSTERESIS_RAD = 0.04  # a half-cycle counts when q1 swings this far past the centre
 # "Lifting the eraser off the whiteboard" (Appendix, TSR). Choice: lifted = the held eraser rises
 # more than LIFT_HEIGHT_M above the board, or loses contact for longer than LIFT_TOLERANCE_S. The
@@ -185,7 +190,7 @@ def pick_and_place_features(ep: dict) -> dict:
     if r is None:
         return out
     t, s = np.asarray(ep["time_s"]), np.asarray(ep["state"])
-    moving = np.where(np.abs(s[:, 8:15]).max(axis=1) > MOTION_START_RAD_S)[0]
+    moving = np.where(np.abs(s[:, DQ_ARM]).max(axis=1) > MOTION_START_RAD_S)[0]
     start = t[moving[0]] if len(moving) else t[0]
     out["temporal"] = float(t[r] - start)
     out["spatial"] = float(s[r, Q1] + SPATIAL_OFFSET_RAD)
@@ -228,7 +233,7 @@ def grasp_attempts(ep: dict, taken_within_s: float = 1.0) -> list[dict]:
     closing took the object (held within `taken_within_s`, not held before)."""
     if "grasp_gap" not in ep:
         return []
-    t, q8 = np.asarray(ep["time_s"]), np.asarray(ep["state"])[:, 7]
+    t, q8 = np.asarray(ep["time_s"]), np.asarray(ep["state"])[:, Q8]
     held, gap = np.asarray(ep["held"], bool), np.asarray(ep["grasp_gap"])
     below = q8 < robot.GRASP_ATTEMPT_BELOW
     out = []

@@ -32,7 +32,7 @@ import torch
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from common import models, paper  # noqa: E402
+from common import models, paper, tables  # noqa: E402
 from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
 
 TASK = "wiping"
@@ -177,19 +177,17 @@ def markdown(frame: pd.DataFrame, dead: dict, fraction: float) -> str:
              f"rows: the same wall time at the paper's batch 256). rho = Spearman of the "
              f"latent mean on validation windows against each directive's weak label "
              f"(phys = physical, temp = temporal); z1 should carry physical, z2 temporal, z3 "
-             f"neither. val L_rec is the mean squared error per state dim in every row.\n",
-             "| model | heads read | L_rec over dims | protocol | steps | val L_rec | val L_modi | "
-             "KL z1/z2/z3 | sigma z1/z2/z3 | rho z1 phys/temp | rho z2 phys/temp | "
-             "rho z3 phys/temp | dead heads at init |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for _, r in frame.iterrows():
-        lines.append(
-            f"| {paper.MODEL_LABELS[r.model]} | {r.label_input} | {r.rec_reduction} | "
-            f"{r.protocol} (batch {r.batch}, width {r.hidden}) | {r.steps} | {f(r.val_rec_mse, 3)} | "
-            f"{f(r.val_modi)} | " + "/".join(f(r[f'kl_z{k}']) for k in (1, 2, 3)) + " | "
-            + "/".join(f(r[f'sigma_z{k}']) for k in (1, 2, 3)) + " | "
-            + " | ".join(f"{f(r[f'rho_z{k}_physical'])}/{f(r[f'rho_z{k}_temporal'])}"
-                         for k in (1, 2, 3)) + f" | {r.dead_heads_at_init}/2 |")
+             f"neither. val L_rec is the mean squared error per state dim in every row.\n"]
+    head = ["model", "heads read", "L_rec over dims", "protocol", "steps", "val L_rec", "val L_modi",
+            "KL z1/z2/z3", "sigma z1/z2/z3", "rho z1 phys/temp", "rho z2 phys/temp",
+            "rho z3 phys/temp", "dead heads at init"]
+    rows = [[paper.MODEL_LABELS[r.model], r.label_input, r.rec_reduction,
+             f"{r.protocol} (batch {r.batch}, width {r.hidden})", str(r.steps), f(r.val_rec_mse, 3),
+             f(r.val_modi), "/".join(f(r[f"kl_z{k}"]) for k in (1, 2, 3)),
+             "/".join(f(r[f"sigma_z{k}"]) for k in (1, 2, 3))]
+            + [f"{f(r[f'rho_z{k}_physical'])}/{f(r[f'rho_z{k}_temporal'])}" for k in (1, 2, 3)]
+            + [f"{r.dead_heads_at_init}/2"] for _, r in frame.iterrows()]
+    lines += tables.markdown_rows(head, rows)
     lines.append(f"\nOver 2000 default initialisations of a 1->3->3->1 ReLU head, the input "
                  f"gradient is zero everywhere for {100 * dead['mu']:.1f}% when it reads mu = 0 "
                  f"(the posterior mean at the start) and for {100 * dead['sample']:.1f}% when it "

@@ -32,9 +32,9 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from common import operator as op  # noqa: E402
+from common import scripted_operator as op  # noqa: E402
 from common.paper import CONTROL_PERIOD_S, DOWNSAMPLE  # noqa: E402
-from common.sim import HUMAN_UPDATE_STEPS, Operator, Record, Simulator, hand_position, run_demo  # noqa: E402
+from common.sim import HUMAN_UPDATE_STEPS, Record, Simulator, hand_position, run_demo  # noqa: E402
 
 LEVELS = ((0.0, 0.0), (0.5, 0.5), (1.0, 1.0), (0.0, 1.0), (1.0, 0.0))
 
@@ -79,7 +79,7 @@ def step_split(task: str, reps: int = 4000) -> dict:
     start_p = hand_position(sim, q0)
     plan = (op.wiping_plan if task == "wiping" else op.pick_and_place_plan)(*levels, var, start_p, base)
     sim.reset(q0, base)
-    hand = Operator(sim, plan)
+    hand = op.Operator(sim, plan)
     t_mid = 0.45 * plan.duration_s  # wiping: pressing on the board; pick-and-place: carrying
     tau_h = np.zeros(8)
     for k in range(int(t_mid / CONTROL_PERIOD_S)):

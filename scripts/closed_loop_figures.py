@@ -22,7 +22,7 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from common import paper, robot, tasks  # noqa: E402
-from common.io import run_stage, save_figure  # noqa: E402
+from common.io import pyplot, run_stage, save_figure  # noqa: E402
 
 ORDER = ("cvae_lstm", "cvae_lstm_proposed", "act", "act_proposed")
 
@@ -52,22 +52,20 @@ def load_rollouts(run_dir: Path, task: str, model: str) -> list[tuple[pd.Series,
 
 
 def finger_figure(run_dir: Path, task: str, demos: list[dict]) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     fig, axes = plt.subplots(2, len(ORDER), figsize=(4.2 * len(ORDER), 6), sharex=True,
                              sharey="row", squeeze=False)
     for j, model in enumerate(ORDER):
         for d in demos:
-            axes[0, j].plot(d["time_s"], d["state"][:, 7], color="0.8", lw=0.6)
-            axes[1, j].plot(d["time_s"], d["state"][:, 23], color="0.8", lw=0.6)
+            axes[0, j].plot(d["time_s"], d["state"][:, tasks.Q8], color="0.8", lw=0.6)
+            axes[1, j].plot(d["time_s"], d["state"][:, tasks.TAU8], color="0.8", lw=0.6)
         for row, ep in load_rollouts(run_dir, task, model):
             color = "tab:blue" if row["success"] else "tab:red"
             t, n = ep["time_s"], len(ep["command"])
-            axes[0, j].plot(t, ep["state"][:, 7], color=color, lw=0.8)
-            axes[0, j].plot(t[:n], ep["command"][:, 7], "--", color=color, lw=0.6)
-            axes[1, j].plot(t, ep["state"][:, 23], color=color, lw=0.8)
-            axes[1, j].plot(t[:n], ep["command"][:, 23], "--", color=color, lw=0.6)
+            axes[0, j].plot(t, ep["state"][:, tasks.Q8], color=color, lw=0.8)
+            axes[0, j].plot(t[:n], ep["command"][:, tasks.Q8], "--", color=color, lw=0.6)
+            axes[1, j].plot(t, ep["state"][:, tasks.TAU8], color=color, lw=0.8)
+            axes[1, j].plot(t[:n], ep["command"][:, tasks.TAU8], "--", color=color, lw=0.6)
         axes[0, j].axhline(robot.GRASP_ATTEMPT_BELOW, color="k", lw=0.5, ls=":")
         axes[0, j].set_title(paper.MODEL_LABELS[model])
         axes[1, j].set_xlabel("time (s)")
@@ -95,9 +93,7 @@ def capture_region(task: str, yk: str) -> np.ndarray:
 
 
 def grasp_figure(run_dir: Path, task: str, demos: list[dict]) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.6))
     markers = dict(zip(ORDER, ("o", "s", "^", "D")))
     demo_att = [a for d in demos for a in tasks.grasp_attempts(d)[:1]]

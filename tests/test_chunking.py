@@ -100,10 +100,21 @@ def test_errors():
 
 
 def test_default_sizes():
-    ens = TemporalEnsembler("invlog", batch=13)
-    out = [ens.step(np.ones((13, paper.WINDOW, paper.STATE_DIM))) for _ in range(60)]
-    assert out[-1].shape == (13, paper.STATE_DIM)
-    np.testing.assert_allclose(out[-1], 1.0)
+    """At the paper's W = 50 and state size, each command is eq. (WAC) over the last W-1 chunks:
+    chunk t holds 1000 t + k at entry k, so A_{t+1-i}[i] = 1000 (t+1-i) + i is known per age i."""
+    b = 3
+    ens = TemporalEnsembler("invlog", batch=b)
+    k = np.arange(paper.WINDOW)[None, :, None]
+    for t in range(60):
+        chunk = np.broadcast_to(1000.0 * t + k + np.arange(b)[:, None, None] * 0.5,
+                                (b, paper.WINDOW, paper.STATE_DIM))
+        out = ens.step(chunk)
+    assert out.shape == (b, paper.STATE_DIM)
+    t, ages = 59, np.arange(1, paper.WINDOW)
+    w = 1.0 / np.log(ages + 1.0)
+    expected = (w * (1000.0 * (t + 1 - ages) + ages)).sum() / w.sum()
+    np.testing.assert_allclose(out, expected + 0.5 * np.arange(b)[:, None] * np.ones(paper.STATE_DIM),
+                               rtol=1e-12)
 
 
 def test_entries_of_weight_zero_do_not_enter_the_command():

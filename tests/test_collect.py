@@ -4,9 +4,6 @@ a good demo and reject broken ones, and 01_collect.py's CLI and files follow DES
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +12,7 @@ import pytest
 
 from common import robot, tasks
 from common.sim import Simulator, run_demo
+from helpers import run_stage
 
 ROOT = Path(__file__).resolve().parent.parent
 # Levels 0 / 0.5 / 1: weak/moderate/strong, slow/moderate/fast, left/center/right.
@@ -150,46 +148,9 @@ def test_placement_areas():
     assert tasks.placement_area(np.array(robot.PICK_XY)) is None
 
 
-# ---- the 01_collect.py CLI ---------------------------------------------------------------------------
-def collect(*args: str) -> subprocess.CompletedProcess:
-    env = dict(os.environ, MUJOCO_GL="egl", OMP_NUM_THREADS="1")
-    return subprocess.run([sys.executable, "01_collect.py", *args], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=120)
-
-
-def assert_one_line_error(proc: subprocess.CompletedProcess) -> str:
-    assert proc.returncode == 2, proc.stderr
-    assert "Traceback" not in proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1, proc.stderr
-    return lines[0]
-
-
-def test_cli_unknown_task(tmp_path):
-    line = assert_one_line_error(collect("--profile", "smoke", "--task", "juggling", "--run-dir", str(tmp_path)))
-    assert "juggling" in line
-    assert not (tmp_path / "data").exists()
-
-
-def test_cli_unwritable_run_dir(tmp_path):
-    blocker = tmp_path / "a_file"
-    blocker.write_text("not a folder")
-    assert_one_line_error(collect("--profile", "smoke", "--task", "wiping", "--run-dir", str(blocker / "run")))
-    assert blocker.read_text() == "not a folder"
-
-
-def test_cli_existing_run_dir_needs_overwrite(tmp_path):
-    task_dir = tmp_path / "data" / "wiping"
-    task_dir.mkdir(parents=True)
-    (task_dir / "keep.txt").write_text("mine")
-    line = assert_one_line_error(collect("--profile", "smoke", "--task", "wiping", "--run-dir", str(tmp_path)))
-    assert "--overwrite" in line
-    assert sorted(p.name for p in tmp_path.rglob("*")) == ["data", "keep.txt", "wiping"]
-    assert (task_dir / "keep.txt").read_text() == "mine"
-
-
+# ---- the 01_collect.py CLI (bad input: tests/test_cli.py) --------------------------------------
 def test_cli_smoke_collection_writes_design_files(tmp_path):
-    proc = collect("--profile", "smoke", "--task", "wiping", "--run-dir", str(tmp_path))
+    proc = run_stage("01_collect", "--profile", "smoke", "--task", "wiping", "--run-dir", str(tmp_path))
     assert proc.returncode == 0, proc.stderr
     base = tmp_path / "data" / "wiping"
     assert not any(p.name.endswith(".partial") for p in (tmp_path / "data").iterdir())

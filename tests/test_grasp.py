@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from common import operator as op, paper, robot, rollout, tasks
+from common import scripted_operator as op, paper, robot, rollout, tasks
 from common.sim import Simulator, run_demo
 
 SITE_H = robot.GRASP_SITE_Z - robot.FINGER_PIVOT[1]  # the grasp site's height above the pivots

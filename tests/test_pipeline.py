@@ -2,8 +2,16 @@
 skips every finished stage and regenerates identical tables, a rerun over only what git keeps of a
 run (as in a fresh clone) that redoes every stage and gives the same tables, and a `--seeds 2` run."""
 
+import json
 import subprocess
 from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+
+from common import paper
+from common.dataset import load_dataset
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -18,14 +26,34 @@ def test_smoke_pipeline_end_to_end(tmp_path):
     first = _run(run_dir)
     assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
     for task in ("wiping", "pick_and_place"):
-        assert (run_dir / "data" / task / "meta.json").exists()
-        assert (run_dir / "datasets" / f"{task}.npz").exists()
-        for model in ("act", "act_proposed", "cvae_lstm", "cvae_lstm_proposed"):
-            assert (run_dir / "checkpoints" / task / model / "model.pt").exists()
-            assert (run_dir / "rollouts" / task / model / "rollouts.csv").exists()
-    for name in ("wiping_results", "pick_and_place_results", "chunking", "reference_lines_wiping"):
-        assert (run_dir / "tables" / f"{name}.md").exists()
-        assert (run_dir / "tables" / f"{name}.csv").exists()
+        meta = json.loads((run_dir / "data" / task / "meta.json").read_text())
+        assert meta["n_demos"] == meta["n_demo_success"] == 2  # the smoke profile's two demos
+        ds = load_dataset(run_dir / "datasets" / f"{task}.npz")
+        assert len(ds.starts) > 0 and set(np.unique(ds.labels)) <= {0.0, 0.5, 1.0}
+        for model in paper.MODELS:
+            ckpt = torch.load(run_dir / "checkpoints" / task / model / "model.pt", weights_only=True)
+            assert ckpt["step"] == ckpt["budget"] > 0 and ckpt["task"] == task
+            df = pd.read_csv(run_dir / "rollouts" / task / model / "rollouts.csv")
+            grid = df[df["kind"] == "grid"]
+            # smoke: the all-zero setting of matched set 0, with its offset and at zero offset ...
+            assert len(grid) == 2 and sorted(grid["zero_offset"]) == [False, True]
+            assert (grid[["z1", "z2", "z3"]] == 0).all().all()
+            # ... and one online-switch trial per weighting (wiping, proposed models)
+            n_chunk = 5 if task == "wiping" and model.endswith("_proposed") else 0
+            assert (df["kind"] == "chunking").sum() == n_chunk
+            assert (df["duration_s"] > 0).all()
+            assert all((run_dir / "rollouts" / task / model / t).is_file() for t in df["trace"])
+    for name in ("wiping_results", "pick_and_place_results"):
+        frame = pd.read_csv(run_dir / "tables" / f"{name}.csv")
+        tsr = frame[frame["metric"] == "tsr"]
+        assert sorted(tsr["model"]) == sorted(paper.MODELS)
+        assert (tsr["n"] == 1).all() and tsr["ours"].isin([0.0, 100.0]).all()  # one rollout each
+        text = (run_dir / "tables" / f"{name}.md").read_text()
+        assert all(paper.MODEL_LABELS[m] in text for m in paper.MODELS)
+    chunking = pd.read_csv(run_dir / "tables" / "chunking.csv")
+    assert set(chunking["weighting"]) == set(paper.WEIGHTINGS)
+    lines = pd.read_csv(run_dir / "tables" / "reference_lines_wiping.csv")
+    assert set(lines["directive"]) == {"physical", "temporal"}
     assert "+ .venv/bin/python 01_collect.py" in first.stdout  # each command is printed
     tables = {p.name: p.read_bytes() for p in (run_dir / "tables").iterdir()}
 
@@ -53,9 +81,11 @@ def test_smoke_pipeline_end_to_end(tmp_path):
     third = _run(run_dir, "--seeds", "2")
     assert third.returncode == 0, third.stdout[-3000:] + third.stderr[-3000:]
     seed_dir = run_dir / "seeds" / "seed1"
-    assert (seed_dir / "checkpoints" / "wiping" / "act" / "model.pt").exists()
+    ckpt = torch.load(seed_dir / "checkpoints" / "wiping" / "act" / "model.pt", weights_only=True)
+    assert ckpt["seed"] == 1
     assert not (seed_dir / "checkpoints" / "pick_and_place").exists()
-    assert (run_dir / "tables" / "wiping_results_seeds.md").exists()
+    seeds = pd.read_csv(run_dir / "tables" / "wiping_results_seeds.csv")
+    assert set(seeds["model"]) == set(paper.MODELS) and (seeds["run_dirs"] == 2).all()
 
 
 def test_failing_stage_is_named(tmp_path):

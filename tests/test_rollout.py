@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from common import operator as op, paper, robot, rollout, tasks
+from common import scripted_operator as op, paper, robot, rollout, tasks
 from common.sim import Simulator, run_demo
 
 
@@ -211,3 +211,19 @@ def test_a_chunking_trial_runs_until_its_three_cycles_are_done(monkeypatch):
     assert res["failure_reason"] == ""
     end = tasks.three_cycles_end(res["episode"])
     assert res["duration_s"] >= end > res["grasp_t"] + rollout.SWITCH_T1_S + rollout.SWITCH_WINDOW_S
+
+
+def test_a_rollout_video_shows_every_other_sample_with_z_cmd(wiping_demo, tmp_path):
+    import imageio_ffmpeg
+
+    from common.render import VIDEO_EVERY, VIDEO_SIZE, write_video
+    n = 11
+    ep = {k: np.asarray(wiping_demo[k])[:n] for k in ("time_s", "state", "object_pos")}
+    ep["z_cmd"] = np.tile([0.0, 1.0, 0.0], (n, 1))
+    path = write_video("wiping", ep, tmp_path / "v.mp4", "test")
+    frames = imageio_ffmpeg.read_frames(str(path))
+    meta = next(frames)
+    assert meta["size"] == (VIDEO_SIZE[1], VIDEO_SIZE[0])
+    assert meta["fps"] == pytest.approx(1 / (paper.LEARNING_PERIOD_S * VIDEO_EVERY))
+    assert sum(1 for _ in frames) == len(range(0, n, VIDEO_EVERY))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["v.mp4"]  # no partial file left

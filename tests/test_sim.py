@@ -102,9 +102,15 @@ def test_model_matches_published_numbers(prefix):
 
 
 def test_upper_arm_and_forearm_are_025_m():
-    """DESIGN.md: upper arm and forearm each 0.25 m (joint 2 -> 4 and joint 4 -> 6)."""
-    dz = [t[0] for t in DESIGN_TABLE]
-    assert dz[2] + dz[3] == pytest.approx(0.25) and dz[4] + dz[5] == pytest.approx(0.25)
+    """DESIGN.md: upper arm and forearm each 0.25 m (joint 2 -> 4 and joint 4 -> 6), measured on
+    the compiled model in a bent pose (the joints' anchors in the world)."""
+    scene = robot.build_scene("wiping")
+    m, d = scene.model, scene.data
+    d.qpos[scene.qadr[:8]] = [0.3, -0.6, 0.4, -1.2, 0.5, -0.7, 0.2, 0.5]
+    mujoco.mj_kinematics(m, d)
+    anchor = {k: d.xanchor[m.joint(f"f_joint{k}").id] for k in (2, 4, 6)}
+    assert np.linalg.norm(anchor[4] - anchor[2]) == pytest.approx(0.25, abs=1e-9)
+    assert np.linalg.norm(anchor[6] - anchor[4]) == pytest.approx(0.25, abs=1e-9)
 
 
 # ---- the controller ------------------------------------------------------------------------------

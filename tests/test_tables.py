@@ -20,7 +20,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # repo root, for `common`
 
-from common import paper  # noqa: E402
+from common import claims, paper  # noqa: E402
 from common.io import StageError  # noqa: E402
 
 _spec = importlib.util.spec_from_file_location("tables_stage", ROOT / "05_tables.py")
@@ -255,9 +255,9 @@ def test_missing_run_dir(tmp_path):
 
 def test_an_all_cells_claim_fails_on_one_known_cell():
     at_least = lambda x: x >= 0.9  # noqa: E731
-    assert tables._all_hold({"a": 1.0, "b": None}, at_least) is None  # cannot tell yet
-    assert tables._all_hold({"a": 0.5, "b": None}, at_least) is False  # already falsified
-    assert tables._all_hold({"a": 1.0, "b": 0.95}, at_least) is True
+    assert claims._all_hold({"a": 1.0, "b": None}, at_least) is None  # cannot tell yet
+    assert claims._all_hold({"a": 0.5, "b": None}, at_least) is False  # already falsified
+    assert claims._all_hold({"a": 1.0, "b": 0.95}, at_least) is True
 
 
 def test_a_mirrored_axis_is_oriented_by_its_head(run_dir):

@@ -1,0 +1,109 @@
+"""Every stage's command line, by subprocess: --help describes every flag, and bad input (an
+unknown task / model / profile, a bad number, a missing input) is refused in one line, exit 2,
+before anything is written. The flags come from each stage's config dataclass (common/cli.py)."""
+
+import dataclasses
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+from common import cli
+from helpers import one_line_error, run_stage as run
+
+ROOT = Path(__file__).resolve().parent.parent
+STAGES = ("01_collect", "02_label", "03_train", "04_rollout", "05_tables")
+
+
+def load(stage: str):
+    spec = importlib.util.spec_from_file_location(f"stage_{stage}", ROOT / f"{stage}.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses resolve string annotations through sys.modules
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def config_class(mod):
+    return getattr(mod, "TrainConfig", None) or mod.Config
+
+
+@pytest.mark.parametrize("stage", STAGES)
+def test_help_describes_every_flag(stage):
+    proc = run(stage, "--help")
+    assert proc.returncode == 0, proc.stderr
+    cls = config_class(load(stage))
+    docs = cli.field_docs(cls)
+    for f in dataclasses.fields(cls):
+        if f.init and f.metadata.get("cli", True):
+            assert f.name in docs, f"{stage}: field {f.name} has no docstring"
+            singular = {"tasks": "task", "models": "model"}.get(f.name, f.name)
+            assert "--" + singular.replace("_", "-") in proc.stdout, (stage, f.name)
+
+
+@pytest.mark.parametrize("stage", STAGES)
+@pytest.mark.parametrize("args, word", [(("--task", "juggling"), "juggling"),
+                                        (("--profile", "huge"), "huge")])
+def test_unknown_choices_are_refused(stage, args, word, tmp_path):
+    line = one_line_error(run(stage, "--run-dir", str(tmp_path / "run"), *args))
+    assert word in line
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("stage", ("03_train", "04_rollout"))
+def test_unknown_model_is_refused(stage, tmp_path):
+    assert "nope" in one_line_error(run(stage, "--run-dir", str(tmp_path), "--model", "nope"))
+
+
+@pytest.mark.parametrize("stage, flag", [("01_collect", "--seed"), ("02_label", "--val-fraction"),
+                                         ("03_train", "--steps"), ("04_rollout", "--threads"),
+                                         ("05_tables", "--run-dir")])
+def test_a_bad_number_is_refused(stage, flag, tmp_path):
+    if flag == "--run-dir":  # 05 has no numeric flag: a run dir that is a file instead
+        blocker = tmp_path / "a_file"
+        blocker.write_text("x")
+        one_line_error(run(stage, flag, str(blocker)))
+    else:
+        assert "twelve" in one_line_error(run(stage, "--run-dir", str(tmp_path), flag, "twelve"))
+
+
+@pytest.mark.parametrize("stage, needs", [("02_label", "01_collect"), ("03_train", "02_label"),
+                                          ("04_rollout", "03_train"), ("05_tables", "")])
+def test_a_missing_input_is_refused(stage, needs, tmp_path):
+    (tmp_path / "run").mkdir()
+    line = one_line_error(run(stage, "--profile", "smoke", "--run-dir", str(tmp_path / "run")))
+    assert needs in line
+    assert sorted(p.name for p in (tmp_path / "run").rglob("*")) == []
+
+
+def test_collect_refuses_an_unwritable_run_dir(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    one_line_error(run("01_collect", "--profile", "smoke", "--task", "wiping", "--run-dir",
+                       str(blocker / "run")))
+    assert blocker.read_text() == "not a folder"
+
+
+def test_collect_needs_overwrite_to_replace_a_task_folder(tmp_path):
+    task_dir = tmp_path / "data" / "wiping"
+    task_dir.mkdir(parents=True)
+    (task_dir / "keep.txt").write_text("mine")
+    line = one_line_error(run("01_collect", "--profile", "smoke", "--task", "wiping", "--run-dir",
+                              str(tmp_path)))
+    assert "--overwrite" in line
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["data", "keep.txt", "wiping"]
+    assert (task_dir / "keep.txt").read_text() == "mine"
+
+
+def test_a_config_parses_back_from_its_flags(tmp_path):
+    train = load("03_train")
+    cfg = train.TrainConfig(run_dir=tmp_path, profile="smoke", task="wiping", steps=7, resume=True,
+                            lr=3e-4)
+    again = train.parse_args(cli.to_argv(cfg))
+    assert again == cfg and isinstance(again.run_dir, Path)
+    rollout = load("04_rollout")
+    cfg = rollout.Config(profile="smoke", run_dir=tmp_path, tasks=("wiping",), models=("act", "cvae_lstm"))
+    assert rollout.parse_args(cli.to_argv(cfg, {"tasks": "task", "models": "model"})) == cfg
+    tables = load("05_tables")
+    cfg = tables.Config(run_dir=tmp_path, extra_run_dirs=(tmp_path / "a", tmp_path / "b"))
+    assert tables.parse_args(cli.to_argv(cfg)).extra_run_dirs == cfg.extra_run_dirs

@@ -1,0 +1,39 @@
+"""The committed tables are what 05_tables.py makes of the committed rollouts: rebuilt from the
+committed rollouts.csv, reference features.csv and latents.json of results/cpu (and its training
+seeds), every file 05 writes has the committed bytes. A table edited by hand, or a change to
+05_tables.py that alters a number or a caption without regenerating, fails here."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+RUN = ROOT / "results" / "cpu"
+INPUTS = ("rollouts.csv", "features.csv", "latents.json")
+
+
+@pytest.mark.skipif(not (RUN / "tables" / "manifest.json").exists(), reason="no committed results/cpu")
+def test_committed_tables_rebuild_byte_for_byte(tmp_path):
+    manifest = json.loads((RUN / "tables" / "manifest.json").read_text())
+    copy = tmp_path / "results" / "cpu"
+    for p in RUN.rglob("*"):
+        if p.is_file() and p.name in INPUTS and "tables" not in p.parts:
+            dst = copy / p.relative_to(RUN)
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(p, dst)
+    cfg = manifest["config"]
+    args = ["--profile", cfg["profile"], "--run-dir", cfg["run_dir"]]
+    if cfg["extra_run_dirs"]:
+        args += ["--extra-run-dirs", *cfg["extra_run_dirs"]]
+    proc = subprocess.run([sys.executable, str(ROOT / "05_tables.py"), *args], cwd=tmp_path,
+                          env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    names = manifest["files"] + ["manifest.json"]
+    assert len(names) > 20
+    differ = [n for n in names if (copy / "tables" / n).read_bytes() != (RUN / "tables" / n).read_bytes()]
+    assert not differ, f"rebuilt tables differ from the committed ones: {differ}"
