@@ -107,4 +107,8 @@ if [ "$seeds" -gt 1 ]; then
 fi
 stage "05_tables" $PY 05_tables.py --profile "$profile" --run-dir "$run_dir" \
     ${extra[@]+--extra-run-dirs "${extra[@]}"}
+# The docs embed the cpu run's tables: keep them equal to what this run generated.
+if [ "$run_dir" = results/cpu ]; then
+    stage "sync_doc_tables" $PY scripts/sync_doc_tables.py
+fi
 echo "reproduce_all: done; tables in $run_dir/tables, stage times in $timings"

@@ -15,6 +15,8 @@ Inputs:  DIR/data/<task>/demos/episode_*.npz (01_collect.py)
 Outputs: DIR/oracle/<task>/oracle.csv   one row per oracle rollout (levels, start, success, offsets,
                                         the first grasp attempt's hand-object offset)
          DIR/tables/oracle.{md,csv}     TSR per task and start
+         DIR/tables/oracle_state_gap.md the replays' follower state against the demos', in training
+                                        stds (what the controller alone changes in the policy's input)
 Usage:   .venv/bin/python scripts/oracle.py --run-dir results/cpu [--task wiping]
 """
 
@@ -31,9 +33,14 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import metrics, paper, robot, rollout, scripted_operator as op, tables, tasks  # noqa: E402
+from common.dataset import dataset_path, load_dataset  # noqa: E402
 from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
 
-EVAL_SEED0 = 10_000  # = 04_rollout.py EVAL_SEED0: the models' matched sets of initial conditions
+EVAL_SEED0 = 10_000
+# A replay whose chunks are the demo's *leader* states (with the leader's torque negated): the
+# command the 4-channel law gave the follower during the demo, the target of Bi-ACT and of the
+# authors' earlier work; our models (DESIGN.md) predict the follower's own states instead.
+LEADER_START = "demo start, leader as command"  # = 04_rollout.py EVAL_SEED0: the models' matched sets of initial conditions
 
 
 class OraclePolicy:
@@ -66,6 +73,13 @@ def pick_demos(run_dir: Path, task: str) -> dict[tuple, dict]:
             if levels in out or not bool(d["success"]):
                 continue
             out[levels] = {"path": path.name, "state": d["state"].astype(np.float64),
+                           "time_s": d["time_s"].astype(np.float64), "held": d["held"],
+                           "grasp_gap": d["grasp_gap"],
+                           # The leader as the command (Bi-ACT's target): [q_l, dq_l, -tau_l],
+                           # what the 4-channel law gave the follower in the demo.
+                           "leader_command": np.concatenate([d["leader_state"][:, :16],
+                                                             -d["leader_state"][:, 16:]], axis=1
+                                                            ).astype(np.float64),
                            "q0": d["state"][0, :8].astype(np.float64),
                            "object_xy": d["object_pos"][0, :2].astype(np.float64)}
     return out
@@ -74,7 +88,8 @@ def pick_demos(run_dir: Path, task: str) -> dict[tuple, dict]:
 def oracle_task(run_dir: Path, task: str, n_sets: int) -> pd.DataFrame:
     demos = pick_demos(run_dir, task)
     base = np.array(robot.BOARD_CENTER if task == "wiping" else robot.PICK_XY, float)
-    starts = {"demo start": lambda d: (d["q0"], d["object_xy"]),
+    own = lambda d: (d["q0"], d["object_xy"])  # noqa: E731
+    starts = {"demo start": own, LEADER_START: own,
               "nominal": lambda d: (op.HOME_Q.astype(float), base)}
     for k in range(n_sets):
         starts[f"rollout set {k}"] = lambda d, k=k: rollout.initial_conditions(task, EVAL_SEED0 + k)
@@ -87,8 +102,9 @@ def oracle_task(run_dir: Path, task: str, n_sets: int) -> pd.DataFrame:
             inits.append((q0, obj))
             meta.append((name, levels, d))
     t0 = time.perf_counter()
-    results = rollout.run_batch(task, OraclePolicy([m[2]["state"] for m in meta]), specs,
-                                starts=inits)
+    commands = [d["leader_command"] if name == LEADER_START else d["state"] for name, _, d in meta]
+    results = rollout.run_batch(task, OraclePolicy(commands), specs, starts=inits)
+    std = state_std(run_dir, task, [d["state"] for d in demos.values()])
     rows = []
     for (name, levels, d), (q0, obj), r in zip(meta, inits, results):
         rel = 1000 * (np.asarray(obj) - d["object_xy"])
@@ -102,9 +118,54 @@ def oracle_task(run_dir: Path, task: str, n_sets: int) -> pd.DataFrame:
                      "grasp_jaw_mm": first["jaw_mm"],
                      "grasp_across_mm": first["across_mm"],
                      "grasp_along_hand_mm": first["along_hand_mm"],
-                     "grasp_taken": first["taken"]})
+                     "grasp_taken": first["taken"],
+                     **(state_gap(d, r["episode"], std) if name in (
+                         "demo start", LEADER_START) else {})})
     print(f"oracle {task}: {len(rows)} rollouts in {time.perf_counter() - t0:.0f} s")
     return pd.DataFrame(rows)
+
+
+# State channels the policy reads, for the replay's state gap (columns of s = [q, dq, tau]).
+GAP_CHANNELS = {"q arm": slice(0, 7), "q8": slice(7, 8), "dq arm": tasks.DQ_ARM,
+                "tau arm": slice(16, 23), "tau8": slice(23, 24)}
+
+
+def state_std(run_dir: Path, task: str, demo_states: list[np.ndarray]) -> np.ndarray:
+    """The normalisation std the models were trained with (02_label.py), or the demos' own."""
+    path = dataset_path(run_dir, task)
+    if path.exists():
+        return load_dataset(path).std.astype(np.float64)
+    return np.concatenate(demo_states).std(axis=0) + 1e-9
+
+
+def state_gap(demo: dict, ep: dict, std: np.ndarray) -> dict:
+    """RMS of (replayed - recorded) follower state per channel group, in training stds (what the
+    policy's input differs by although the command is the demo itself), over the approach: from
+    the start until the demo's fingers close."""
+    close = tasks.first_grasp_attempt({k: demo[k] for k in ("time_s", "state", "held", "grasp_gap")})
+    t = np.asarray(demo["time_s"])
+    n = min(len(ep["state"]), int(np.searchsorted(t, close["t_s"])) if np.isfinite(close["t_s"]) else len(t))
+    gap = (np.asarray(ep["state"][:n]) - demo["state"][:n]) / std
+    return {f"gap_{k.replace(' ', '_')}": round(float(np.sqrt((gap[:, c] ** 2).mean())), 4)
+            for k, c in GAP_CHANNELS.items()}
+
+
+def gap_markdown(frame: pd.DataFrame, run_dir: Path) -> str:
+    rows = []
+    replays = frame[frame["start"].isin(["demo start", LEADER_START])]
+    for (task, start), g in replays.groupby(["task", "start"], sort=False):
+        command = "leader's states" if start == LEADER_START else "follower's states (ours)"
+        rows.append([task, command, str(len(g))] + [f"{g['gap_' + k.replace(' ', '_')].median():.3f}"
+                                                    for k in GAP_CHANNELS])
+    footer = (f"Generated by scripts/oracle.py from {run_dir}: the replays from each demo's own "
+              "start, the command being the demo's recorded follower states (what our models "
+              "predict) or its leader states with the leader's torque negated (what the 4-channel "
+              "law gave the follower); the plant and the controller alone make the difference; RMS of (measured - recorded) state over the "
+              "approach (start to the demo's closing), per channel group, in the training "
+              "normalisation's std (1 = one std of the training data), median over the replays.")
+    return tables.markdown("What a perfect replay hands the policy: the follower's state against "
+                           "the demo's, in training stds", ["task", "command", "replays"] + list(GAP_CHANNELS),
+                           rows, footer)
 
 
 def summary(frame: pd.DataFrame) -> pd.DataFrame:
@@ -125,7 +186,8 @@ def markdown(summ: pd.DataFrame, run_dir: Path) -> str:
     footer = (f"Generated by scripts/oracle.py from {run_dir}/data: one successful demo per "
               "level combination (9 per task), its recorded follower states returned as the chunks "
               "(time-aligned, blind to the state), weighting 1/log(i+1), the models' controller and "
-              "success checks. 'demo start': the demo's own pose and object position; 'nominal': "
+              "success checks. 'demo start': the demo's own pose and object position ('leader as "
+              "command': the chunks are the demo's leader states, torque negated, instead); 'nominal': "
               "home pose, object at its nominal place; 'rollout set k': the models' matched "
               "initial conditions k.")
     return tables.markdown("Oracle: recorded demos replayed through the rollout loop (the ceiling "
@@ -143,6 +205,7 @@ def main(args) -> None:
     summ = summary(pd.concat(frames))
     write_csv(run_dir / "tables" / "oracle.csv", summ)
     write_text(run_dir / "tables" / "oracle.md", markdown(summ, run_dir))
+    write_text(run_dir / "tables" / "oracle_state_gap.md", gap_markdown(pd.concat(frames), run_dir))
     print(markdown(summ, run_dir))
 
 

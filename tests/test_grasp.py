@@ -5,6 +5,7 @@ finger angle is driven directly, so each test checks the geometric rule alone; t
 a recorded pick-and-place demo through the rollout loop under the rule (the oracle)."""
 
 import importlib.util
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -143,3 +144,9 @@ def test_the_oracle_passes_a_short_pick_and_place_rollout():
     assert res["failure_reason"] == ""
     first = tasks.first_grasp_attempt(res["episode"])
     assert first["taken"] and abs(first["jaw_mm"]) < 10  # taken by the hand's first closing
+    # Over the approach, the replay's follower stays within a few % of a std of the demo's joint
+    # angles; its finger torque differs more (the controller, not the 4-channel law, drives it).
+    std = oracle.state_std(Path("/nonexistent"), "pick_and_place", [demo["state"]])
+    gap = oracle.state_gap(demo, res["episode"], std)
+    assert gap["gap_q_arm"] < 0.1 and gap["gap_q8"] < 0.1
+    assert gap["gap_tau8"] > gap["gap_q_arm"]
