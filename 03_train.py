@@ -34,7 +34,6 @@ import torch
 from tqdm import tqdm
 
 from common import cli, models, paper
-from common.cli import as_path
 from common.dataset import WindowDataset, dataset_path, load_dataset
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
                        git_revision, pyplot, run_stage, save_figure, write_json, write_text)
@@ -62,6 +61,7 @@ SMOKE_BATCH = 16  # the smoke profile checks plumbing only; a paper-size batch w
 SMOKE_VAL_WINDOWS = 64
 
 
+DEVICES = ("auto", "cpu", "cuda")
 # (what, field, allowed values) of TrainConfig's choice fields ("" = all, for task and model).
 CHOICES_OF = (("task", "task", paper.TASKS), ("model", "model", paper.MODELS),
               ("label input", "label_input", paper.LABEL_INPUTS),
@@ -134,8 +134,8 @@ class TrainConfig:
         for kind, value, allowed in CHOICES_OF:
             if getattr(self, value):
                 check_choice(kind, getattr(self, value), allowed)
-        check_choice("device", self.device, ("auto", "cpu", "cuda"))
-        self.run_dir = as_path(self.run_dir, default_run_dir(self.profile))
+        check_choice("device", self.device, DEVICES)
+        self.run_dir = cli.as_path(self.run_dir, default_run_dir(self.profile))
 
     @property
     def tasks(self) -> list[str]:
@@ -567,7 +567,7 @@ def main(cfg: TrainConfig) -> None:
 
 
 def parse_args(argv=None) -> TrainConfig:
-    choices = {"profile": PROFILES, "device": ("auto", "cpu", "cuda")}
+    choices = {"profile": PROFILES, "device": DEVICES}
     choices.update({f: ("",) + tuple(allowed) if f in ("task", "model") else allowed
                     for _, f, allowed in CHOICES_OF})
     return cli.parse(TrainConfig, argv, __doc__.splitlines()[0], choices)

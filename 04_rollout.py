@@ -231,10 +231,13 @@ def not_done_reason(final: Path, ckpt: Path) -> str:
     return ""
 
 
+def checkpoint_path(cfg: Config, task: str, model: str) -> Path:
+    return cfg.run_dir / "checkpoints" / task / model / "model.pt"
+
+
 def rollout_model(cfg: Config, task: str, model: str) -> dict:
-    ckpt = cfg.run_dir / "checkpoints" / task / model / "model.pt"
-    if not ckpt.exists():
-        raise StageError(f"missing checkpoint {ckpt} (run 03_train.py first)")
+    """Roll out one (task, model); main() has checked that its checkpoint exists."""
+    ckpt = checkpoint_path(cfg, task, model)
     with folder_in_place(cfg.run_dir / "rollouts" / task / model) as tmp:
         info, frame = _rollouts_into(cfg, task, model, ckpt, tmp)
     ok = int(frame["success"].sum())
@@ -295,7 +298,7 @@ def main(cfg: Config) -> None:
     torch.set_num_threads(cfg.threads)
     for task in cfg.tasks:  # every input before anything is written
         for model in cfg.models:
-            ckpt = cfg.run_dir / "checkpoints" / task / model / "model.pt"
+            ckpt = checkpoint_path(cfg, task, model)
             if not ckpt.exists():
                 raise StageError(f"missing checkpoint {ckpt} (run 03_train.py first)")
     ensure_writable_dir(cfg.run_dir / "rollouts")
@@ -304,7 +307,7 @@ def main(cfg: Config) -> None:
     for task in cfg.tasks:
         for model in cfg.models:
             final = cfg.run_dir / "rollouts" / task / model
-            reason = not_done_reason(final, cfg.run_dir / "checkpoints" / task / model / "model.pt")
+            reason = not_done_reason(final, checkpoint_path(cfg, task, model))
             if not reason and not cfg.overwrite:
                 print(f"04_rollout {task}/{model}: already done ({final}); --overwrite to redo")
                 continue

@@ -40,6 +40,13 @@ FRICTION_VEL = 0.02  # rad/s, smoothing of the Coulomb friction model used by th
 SWAP = np.r_[8:16, 0:8]  # follower <-> leader
 
 
+def leader_as_command(leader_state: np.ndarray) -> np.ndarray:
+    """A recorded leader state [q, dq, tau_res] (T, 24) as the follower's command [q, dq, tau]:
+    the follower law reads tau_res_other = -tau_cmd, so the leader's torque enters negated."""
+    leader_state = np.asarray(leader_state)
+    return np.concatenate([leader_state[:, :16], -leader_state[:, 16:]], axis=1)
+
+
 def _block(buffer: str, k: int) -> property:
     """Block k (of n joints) of one of the Controller's step buffers, as a property."""
     def get(self):

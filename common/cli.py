@@ -1,9 +1,10 @@
 """One command-line idiom for the five stages: a config dataclass becomes an argparse parser.
 
 Each field is a flag (`run_dir` -> `--run-dir`) whose help is the string literal under the field
-(the dataclass's own docs, read with `ast`) and whose default is the field's. bool fields are
-switches (a field with metadata={"cli": False} is not a flag); tuple fields named in `repeat` take one value per use (`--task wiping --task
-pick_and_place`, the singular flag), other tuple fields a list (`--extra-run-dirs A B`); `choices` limits a field's values (each value of a tuple).
+(the dataclass's own docs, read with `ast`) and whose default is the field's; a field with
+metadata={"cli": False} is not a flag. bool fields are switches; tuple fields named in `repeat`
+take one value per use (`--task wiping --task pick_and_place`, the singular flag), other tuple
+fields a list (`--extra-run-dirs A B`); `choices` limits a field's values (each value of a tuple).
 Values are checked once, in the dataclass's `__post_init__` (common.io.check_choice), so a config
 built in code is checked as strictly as one from the command line. A bad flag, value or number
 ends the process with one line and exit status 2, as a StageError does (common.io.run_stage).

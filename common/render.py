@@ -96,4 +96,3 @@ def write_video(task: str, ep: dict, path: Path, caption: str) -> Path:
         writer.close()
     os.replace(tmp, path)
     return path
-

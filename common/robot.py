@@ -99,6 +99,11 @@ PLACE_AREA_HALF = 0.045
 LEADER_OFFSET_Y = 1.5
 
 
+def nominal_object_xy(task: str) -> np.ndarray:
+    """Where the task's object (eraser or block) starts before its offset."""
+    return np.array(BOARD_CENTER if task == "wiping" else PICK_XY, float)
+
+
 def place_xy(level: float) -> tuple[float, float]:
     """Centre of the placement area for a spatial level (0 left, 0.5 centre, 1 right)."""
     angle = PLACE_ANGLE * (1.0 - 2.0 * level)

@@ -153,22 +153,18 @@ class _Env:
 def initial_conditions(task: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """Start pose and object position of a rollout, drawn from the rollout's own seed."""
     var = op.Variation.draw(np.random.default_rng([seed, 7]))
-    return op.HOME_Q + var.start_dq, nominal_object_xy(task) + np.asarray(var.object_dxy)
-
-
-def nominal_object_xy(task: str) -> np.ndarray:
-    return np.array(robot.BOARD_CENTER if task == "wiping" else robot.PICK_XY, float)
+    return op.HOME_Q + var.start_dq, robot.nominal_object_xy(task) + np.asarray(var.object_dxy)
 
 
 def spec_start(task: str, spec: RolloutSpec) -> tuple[np.ndarray, np.ndarray]:
     """A rollout's start pose and object position (initial_conditions, or the nominal place)."""
     q0, obj = initial_conditions(task, spec.seed)
-    return q0, (nominal_object_xy(task) if spec.zero_offset else obj)
+    return q0, (robot.nominal_object_xy(task) if spec.zero_offset else obj)
 
 
 def object_offset(task: str, spec: RolloutSpec) -> np.ndarray:
     """The object's start offset (m, x and y) from its nominal place, for the rollout records."""
-    return spec_start(task, spec)[1] - nominal_object_xy(task)
+    return spec_start(task, spec)[1] - robot.nominal_object_xy(task)
 
 
 def run_batch(task: str, policy, specs: list, horizon_s: float | None = None,

@@ -160,8 +160,7 @@ def run_demo(sim: Simulator, levels: tuple[float, float], rng: np.random.Generat
     """Simulate one bilateral demonstration at the given directive levels."""
     var = op.Variation.draw(rng)
     q0 = op.HOME_Q + var.start_dq
-    base_xy = np.array(robot.BOARD_CENTER if sim.task == "wiping" else robot.PICK_XY, float)
-    obj_xy = base_xy + np.asarray(var.object_dxy)
+    obj_xy = robot.nominal_object_xy(sim.task) + np.asarray(var.object_dxy)
     start_p = hand_position(sim, q0)
     if sim.task == "wiping":
         plan = op.wiping_plan(levels[0], levels[1], var, start_p, obj_xy)

@@ -22,8 +22,10 @@ from common import paper, robot
 # Columns of the state s = [q, dq, tau] (DESIGN.md: joints 1..7, then the gripper as 8).
 _N = paper.N_JOINTS
 Q1 = 0  # the base joint's angle
+Q_ARM = slice(0, _N - 1)  # the arm joints' angles q1..q7
 Q8 = _N - 1  # the finger angle
 DQ_ARM = slice(_N, 2 * _N - 1)  # the arm joints' velocities dq1..dq7
+TAU_ARM = slice(2 * _N, 3 * _N - 1)  # the arm joints' torques tau1..tau7
 TAU4 = 2 * _N + 3  # the elbow torque tau4 (column 19)
 TAU8 = 3 * _N - 1  # the finger torque
 WIPE_HYSTERESIS_RAD = 0.04  # a half-cycle counts when q1 swings this far past the centre

@@ -28,6 +28,7 @@ import torch
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import models, paper, rollout, tables, tasks  # noqa: E402
+from common.bilateral import leader_as_command  # noqa: E402
 from common.dataset import dataset_path, load_dataset  # noqa: E402
 from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
 
@@ -52,7 +53,7 @@ def leader_rows(ds) -> np.ndarray:
         rows = ds.row_episode == e
         if not np.array_equal(follower, ds.states[rows]):
             raise StageError(f"{src}: its follower rows differ from the dataset's")
-        out[rows] = np.concatenate([leader[:, :16], -leader[:, 16:]], axis=1)
+        out[rows] = leader_as_command(leader)
     return out
 
 
