@@ -9,13 +9,19 @@ Outputs: DIR/checkpoints/<task>/<model>/model.pt       self-describing checkpoin
                                                        git revision, step, optimizer + RNG states)
          DIR/checkpoints/<task>/<model>/log.jsonl      train/val loss terms every log_every steps
          DIR/checkpoints/<task>/<model>/curves.png     learning curves
-         DIR/checkpoints/<task>/<model>/latents.png    proposed only: mu_s on val windows per label
-         DIR/checkpoints/<task>/<model>/latents.json   proposed only: KL, sigma and Spearman (vs every
-                                                       directive) per latent dim, per-level mean/std,
-                                                       each head's orientation and dead-at-init flag
+         DIR/checkpoints/<task>/<model>/weights.pt     the same without optimizer and RNG states
+                                                       (committed; all 04_rollout needs)
+         DIR/checkpoints/<task>/<model>/log.jsonl      train/val loss terms every log_every steps
+         DIR/checkpoints/<task>/<model>/curves.png     learning curves
+         DIR/checkpoints/<task>/<model>/latents.png    mu of z1, z2 on val windows per label level
+         DIR/checkpoints/<task>/<model>/latents.json   every model: KL, sigma and Spearman (vs every
+                                                       directive) per latent dim; proposed models also
+                                                       per-level mean/std, each head's orientation and
+                                                       dead-at-init flag
 
 Usage:   .venv/bin/python 03_train.py --profile cpu [--task wiping] [--model act] [--resume]
          .venv/bin/python 03_train.py --profile smoke --run-dir /tmp/run
+         .venv/bin/python 03_train.py --check-latents     # recompute latents.json from weights.pt
 """
 
 from __future__ import annotations
@@ -128,6 +134,9 @@ class TrainConfig:
     """tasks trained at once in separate 1-thread processes (0 = 2 on CPU for cpu/paper, else 1)"""
     bar_position: int = 0
     """tqdm bar row (set for the per-task child processes)"""
+    check_latents: bool = False
+    """train nothing: recompute each latents.json from weights.pt on the validation windows and
+    fail if it differs from the file (how anyone checks the committed latents against the model)"""
 
     def __post_init__(self) -> None:
         check_choice("profile", self.profile, PROFILES)
@@ -365,7 +374,7 @@ def write_latents(out_dir: Path, net, val: dict, labels: np.ndarray, names, dead
                        f"\n(y={lv})" for lv in levels])
         dim = summary["per_dim"][f"z{s + 1}"]
         ax.set_ylabel(f"mu of z{s + 1} (val windows)")
-        ax.set_title(f"z{s + 1} <-> {name}: Spearman {summary[f'z{s + 1}']['spearman']:.2f}\n"
+        ax.set_title(f"z{s + 1} <-> {name}: Spearman {dim['spearman'][name]:.2f}\n"
                      f"sigma {dim['sigma']:.2f}, KL {dim['kl']:.2f}", fontsize=9)
     save_figure(out_dir / "latents.png", fig)
     write_json(out_dir / "latents.json", summary)
@@ -390,19 +399,87 @@ def write_curves(out_dir: Path, rows: list[dict], title: str) -> None:
     save_figure(out_dir / "curves.png", fig)
 
 
-def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torch.device) -> dict:
-    """Train (or resume / skip) one (task, model); returns the summary."""
-    task = ds.task
-    out_dir = ensure_writable_dir(cfg.run_dir / "checkpoints" / task / model_name)
-    ckpt_path = out_dir / "model.pt"
+def split_indices(cfg: TrainConfig, ds: WindowDataset) -> tuple[np.ndarray, np.ndarray]:
+    """Training windows, and the validation windows every pass (and latents.json) reads."""
     train_idx, val_idx = ds.split(True), ds.split(False)
     if len(train_idx) == 0:
-        raise StageError(f"{task}: dataset has no training windows")
+        raise StageError(f"{ds.task}: dataset has no training windows")
     if len(val_idx) == 0:
         val_idx = train_idx  # tiny smoke datasets: validate on train windows, said in the log
     n_val = min(cfg.val_windows, SMOKE_VAL_WINDOWS) if cfg.profile == "smoke" else cfg.val_windows
     if n_val and len(val_idx) > n_val:
         val_idx = val_idx[np.linspace(0, len(val_idx) - 1, n_val).astype(np.int64)]
+    return train_idx, val_idx
+
+
+WEIGHTS_ONLY_DROP = ("optimizer", "rng")  # what weights.pt leaves out of model.pt
+
+
+def write_weights(out_dir: Path, ckpt: dict) -> Path:
+    """weights.pt: the checkpoint without its optimizer and RNG states (what a rollout needs)."""
+    return models.save_checkpoint(out_dir / "weights.pt",
+                                  {k: v for k, v in ckpt.items() if k not in WEIGHTS_ONLY_DROP})
+
+
+def summarise_finished(cfg: TrainConfig, ds: WindowDataset, model_name: str, out_dir: Path,
+                       device: torch.device) -> tuple[dict, tuple]:
+    """latents.json (and .png) of a finished checkpoint from its weights, on the same validation
+    windows training used: what the end of training writes, for checkpoints trained before it
+    wrote latents for every model, and for --check-latents."""
+    path = out_dir / "model.pt" if (out_dir / "model.pt").exists() else out_dir / "weights.pt"
+    ckpt, net = models.load_checkpoint(path, model_name, ds.task, device=str(device))
+    if not (out_dir / "weights.pt").exists():
+        write_weights(out_dir, ckpt)
+    _, val_idx = split_indices(cfg, ds)
+    val = Windows(ds, val_idx, device)
+    weights = paper.LOSS_WEIGHTS[ds.task][model_name]
+    last_val = validate(net, val, weights, int(ckpt.get("batch_size") or profile_batch(cfg)), cfg)
+    return latent_summary(net, last_val, val.labels.cpu().numpy(), ds.label_names,
+                          list(ckpt.get("dead_heads_at_init", []))), (net, last_val, val)
+
+
+def compare_latents(old: dict, new: dict, path: Path, rtol: float = 1e-5, atol: float = 1e-6) -> float:
+    """Largest absolute difference between two latents.json trees; StageError if any number
+    differs beyond rtol/atol (float noise across CPUs) or the keys differ."""
+    worst = 0.0
+
+    def walk(a, b, where):
+        nonlocal worst
+        if isinstance(a, dict) and isinstance(b, dict):
+            if set(a) != set(b):
+                raise StageError(f"{path}: keys differ at {where or 'top'}: {sorted(a)} vs {sorted(b)}")
+            for k in a:
+                walk(a[k], b[k], f"{where}.{k}" if where else k)
+        elif isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
+            if not (np.isnan(a) and np.isnan(b)):
+                worst = max(worst, abs(a - b))
+                if not np.isclose(a, b, rtol=rtol, atol=atol):
+                    raise StageError(f"{path}: {where} is {a} in the file, {b} from the model")
+        elif a != b:
+            raise StageError(f"{path}: {where} is {a!r} in the file, {b!r} from the model")
+    walk(old, new, "")
+    return worst
+
+
+def check_latents(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torch.device) -> dict:
+    out_dir = cfg.run_dir / "checkpoints" / ds.task / model_name
+    path = out_dir / "latents.json"
+    if not path.exists():
+        raise StageError(f"{path} missing: nothing to check (train first)")
+    if not (out_dir / "weights.pt").exists() and not (out_dir / "model.pt").exists():
+        raise StageError(f"{out_dir}: neither weights.pt nor model.pt to check latents.json against")
+    new, _ = summarise_finished(cfg, ds, model_name, out_dir, device)
+    worst = compare_latents(json.loads(path.read_text()), json.loads(json.dumps(new)), path)
+    print(f"{ds.task}/{model_name}: latents.json matches the weights (largest difference {worst:.2g})")
+    return dict(task=ds.task, model=model_name, skipped=True)
+
+
+def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torch.device) -> dict:
+    """Train (or resume / skip) one (task, model); returns the summary."""
+    task = ds.task
+    out_dir = ensure_writable_dir(cfg.run_dir / "checkpoints" / task / model_name)
+    ckpt_path = out_dir / "model.pt"
+    train_idx, val_idx = split_indices(cfg, ds)
     budget = step_budget(cfg, model_name, len(train_idx))
     log_every, val_every = every(cfg.log_every, budget, 50), every(cfg.val_every, budget, 10)
     save_every = every(cfg.save_every, budget, 5)
@@ -421,6 +498,12 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
         elif ckpt["step"] >= ckpt["budget"] and ckpt["budget"] == budget:
             print(f"{task}/{model_name}: finished checkpoint (step {ckpt['step']}) exists, "
                   f"skipping (--force to retrain)")
+            if not (out_dir / "weights.pt").exists() or not (out_dir / "latents.json").exists():
+                summary, (net, last_val, val) = summarise_finished(cfg, ds, model_name, out_dir,
+                                                                   torch.device("cpu"))
+                write_latents(out_dir, net, last_val, val.labels.cpu().numpy(), ds.label_names,
+                              list(ckpt.get("dead_heads_at_init", [])))
+                print(f"{task}/{model_name}: wrote weights.pt and latents.json from it")
             return dict(task=task, model=model_name, skipped=True)
         elif ckpt["budget"] != budget:
             print(f"{task}/{model_name}: checkpoint budget {ckpt['budget']} != {budget}, retraining")
@@ -467,6 +550,8 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
                     optimizer=opt.state_dict(),
                     rng=dict(torch=torch.get_rng_state(), data=sampler.state()))
         models.save_checkpoint(ckpt_path, ckpt)
+        if step >= budget:
+            write_weights(out_dir, ckpt)
         write_text(out_dir / "log.jsonl", "".join(json.dumps(r) + "\n" for r in rows))
 
     bar = tqdm(total=budget, initial=step, desc=f"{task}/{model_name}", leave=False,
@@ -511,9 +596,9 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
                    train={k: v for k, v in rows[-2].items() if k not in ("step", "split")}
                    if len(rows) >= 2 else {},
                    val={k: v for k, v in last_val.items() if not k.startswith("_")})
-    if net.n_constrained:
-        summary["latents"] = write_latents(out_dir, net, last_val, val.labels.cpu().numpy(),
-                                           ds.label_names, dead_at_init)
+    # every model: the baselines' latents are read too (KL per dim, orientation)
+    summary["latents"] = write_latents(out_dir, net, last_val, val.labels.cpu().numpy(),
+                                       ds.label_names, dead_at_init)
     fmt = lambda d: " ".join(f"{k}={v:.4g}" for k, v in d.items())  # noqa: E731
     print(f"{task}/{model_name}: {step} steps ({step - start_step} now, "
           f"{summary['samples_per_s']:.0f} samples/s) train[{fmt(summary['train'])}] "
@@ -527,7 +612,7 @@ def main(cfg: TrainConfig) -> None:
                           else cfg.device)
     jobs = cfg.jobs or (2 if device.type == "cpu" and cfg.profile != "smoke" else 1)
     t0 = time.perf_counter()
-    if jobs > 1 and len(tasks) > 1:
+    if jobs > 1 and len(tasks) > 1 and not cfg.check_latents:
         # One process per task, 1 thread each: 1.1-1.4x the aggregate rate of one 2-thread
         # process on 2 cores (CPU_STEPS). Each child prints its own summary lines.
         for task in tasks:  # fail fast on a missing dataset before starting anything
@@ -560,7 +645,8 @@ def main(cfg: TrainConfig) -> None:
         if ds.task != task:
             raise StageError(f"{dataset_path(cfg.run_dir, task)} holds task {ds.task!r}")
         for name in names:
-            done.append(train_one(cfg, ds, name, device))
+            done.append(check_latents(cfg, ds, name, device) if cfg.check_latents
+                        else train_one(cfg, ds, name, device))
     trained = [d for d in done if not d.get("skipped")]
     print(f"03_train: {len(trained)} trained, {len(done) - len(trained)} skipped in "
           f"{time.perf_counter() - t0:.0f} s -> {cfg.run_dir / 'checkpoints'}")

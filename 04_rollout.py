@@ -7,15 +7,17 @@ success check as the demonstrations and yields the features the MDE needs.
 
 Rollouts per (task, model):
   grid      the paper's z_cmd grid (9 settings for the proposed models, 13 for the baselines),
-            weighting 1/log(i+1) (eq. (WAC)), for INIT_SETS matched sets of initial conditions
+            weighting 1/log(i+1) (eq. (WAC)), for INIT_SETS = 8 matched sets of initial conditions
             (every setting of a set starts from the same object offset and pose; set 0 is the
-            paper's table, all sets the robustness row), and set 0 again with the object at its
-            nominal place (zero offset: what the unseen offset costs);
-  chunking  wiping, proposed models: 5 trials per weighting scheme (none, 1/(i+1), exp(-m i),
-            1/log(i+1), and exp(-m i) at m = 0.1) in which z_cmd changes online once wiping is
-            under way (common/rollout.py SWITCH_SCHEDULES, times counted from the grasp).
+            paper's table, the sets together the intervals and the robustness table), and set 0
+            again with the object at its nominal place (zero offset: what the unseen offset costs);
+  starts    N_STARTS = 50 independent starts at neutral z (tables/starts.csv);
+  chunking  wiping, proposed models: CHUNKING_TRIALS = 10 trials per weighting scheme (none,
+            1/(i+1), exp(-m i), 1/log(i+1), and exp(-m i) at m = 0.1) in which z_cmd changes
+            online once wiping is under way (common/rollout.py SWITCH_SCHEDULES, times counted
+            from the grasp), and each again as kind chunking_control with z_cmd held.
 
-Inputs:  DIR/checkpoints/<task>/<model>/model.pt
+Inputs:  DIR/checkpoints/<task>/<model>/weights.pt
 Outputs: DIR/rollouts/<task>/<model>/rollouts.csv      one row per rollout (docs/INTERFACES.md)
          DIR/rollouts/<task>/<model>/traces/<name>.npz  commanded and measured follower state
          DIR/rollouts/<task>/<model>/frames_success.png, frames_failure.png, online_switch.png
@@ -27,9 +29,11 @@ Usage:  python 04_rollout.py [--profile cpu] [--run-dir DIR] [--task wiping] [--
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
+import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -44,8 +48,9 @@ from common import cli, paper, tasks
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
                        folder_in_place, pyplot, run_stage, save_figure, write_csv, write_json, write_npz)
 from common.models import load_policy
-from common.rollout import (HORIZON_S, INIT_SETS, chunking_specs, command_jump, grid_specs,
-                            object_offset, run_batch)
+from common.rollout import (CHUNKING_TRIALS, HORIZON_S, INIT_SETS, N_STARTS, chunking_specs,
+                            command_jump, command_oscillation, grid_specs, object_offset, run_batch,
+                            starts_specs, SWITCH_SCHEDULES)
 
 # Evaluation seeds are distinct from the collection seeds (01_collect uses [seed, kind, k]).
 EVAL_SEED0 = 10_000
@@ -70,6 +75,8 @@ class Config:
     """redo a (task, model) whose rollouts already exist"""
     no_videos: bool = False
     """write no MP4s (the smoke profile never writes them)"""
+    jobs: int = 0
+    """tasks rolled out at once in separate 1-thread processes (0 = 2 for cpu/paper, else 1)"""
 
     def __post_init__(self):
         check_choice("profile", self.profile, PROFILES)
@@ -81,11 +88,13 @@ class Config:
 
 
 def specs_for(cfg: Config, task: str, model: str) -> list:
-    specs = grid_specs(model, cfg.seed, 1 if cfg.profile == "smoke" else INIT_SETS)
+    smoke = cfg.profile == "smoke"
+    specs = grid_specs(model, cfg.seed, 1 if smoke else INIT_SETS)
+    specs += starts_specs(cfg.seed, 2 if smoke else N_STARTS)
     if task == "wiping" and model.endswith("_proposed"):
-        specs += chunking_specs(cfg.seed, 1 if cfg.profile == "smoke" else paper.CHUNKING_TRIALS)
-    if cfg.profile == "smoke":  # one rollout per kind: the all-zero grid setting and one chunking trial per scheme
-        specs = [s for s in specs if s.kind == "chunking" or (s.axis == 0 and s.init_set == 0)]
+        specs += chunking_specs(cfg.seed, 1 if smoke else CHUNKING_TRIALS)
+    if smoke:  # a few rollouts per kind: the all-zero grid setting, two starts, one trial per scheme
+        specs = [s for s in specs if s.kind != "grid" or (s.axis == 0 and s.init_set == 0)]
     return specs
 
 
@@ -113,13 +122,20 @@ def switch_columns(r: dict) -> dict:
            "switch_t_s": np.nan, "switch_jump_rad": np.nan, "pre_switch_jump_rad": np.nan,
            "z1_after": np.nan, "z2_after": np.nan, "z3_after": np.nan}
     out.update({f"{w}_{k}": np.nan for w in ("pre", "post") for k in ("half_period_s", "tau4_min")})
-    if s.kind != "chunking" or not r["switch_times"]:
+    # How much the command shakes (common/rollout.py command_oscillation): over the whole rollout
+    # after its first second, and in a chunking trial during steady wiping before the switch
+    # (grasp + 1 s to the switch) and after it.
+    out["cmd_osc_rad"] = command_oscillation(ep, 1.0)
+    out["cmd_osc_pre_rad"] = out["cmd_osc_post_rad"] = np.nan
+    if not s.kind.startswith("chunking") or not r["switch_times"]:
         return out
     t1 = r["switch_times"][0]
     t_to = r["switch_times"][1] if len(r["switch_times"]) > 1 else None
     out["switch_t_s"] = round(t1, 3)
     out.update({f"z{k + 1}_after": float(v) for k, v in enumerate(s.schedule[0][1])})
     out["switch_jump_rad"], out["pre_switch_jump_rad"] = command_jump(ep, t1)
+    out["cmd_osc_pre_rad"] = command_oscillation(ep, r["grasp_t"] + 1.0, t1)
+    out["cmd_osc_post_rad"] = command_oscillation(ep, t1)
     out.update(tasks.switch_response(ep, t1, r["grasp_t"], t_to=t_to))
     return out
 
@@ -130,7 +146,7 @@ def plot_online_switch(task: str, results: list, path: Path) -> None:
     chunk = [r for r in results if r["spec"].kind == "chunking"
              and r["spec"].exp_m == paper.EXP_WEIGHT_M]  # the m = 0.1 trials are in the records
     weightings = [w for w in paper.WEIGHTINGS if any(r["spec"].weighting == w for r in chunk)]
-    trials = sorted({r["spec"].trial for r in chunk})
+    trials = sorted({r["spec"].trial for r in chunk})[:len(SWITCH_SCHEDULES)]  # one per schedule
     if not chunk:
         return
     fig, axes = plt.subplots(3, len(trials), figsize=(3.6 * len(trials), 7), sharex=True, squeeze=False)
@@ -232,7 +248,8 @@ def not_done_reason(final: Path, ckpt: Path) -> str:
 
 
 def checkpoint_path(cfg: Config, task: str, model: str) -> Path:
-    return cfg.run_dir / "checkpoints" / task / model / "model.pt"
+    """The weights-only checkpoint (03_train.py writes it beside model.pt; it is committed)."""
+    return cfg.run_dir / "checkpoints" / task / model / "weights.pt"
 
 
 def rollout_model(cfg: Config, task: str, model: str) -> dict:
@@ -300,9 +317,23 @@ def main(cfg: Config) -> None:
         for model in cfg.models:
             ckpt = checkpoint_path(cfg, task, model)
             if not ckpt.exists():
-                raise StageError(f"missing checkpoint {ckpt} (run 03_train.py first)")
+                raise StageError(f"missing checkpoint {ckpt} (run 03_train.py first; it writes "
+                                 f"weights.pt, also from an older model.pt)")
     ensure_writable_dir(cfg.run_dir / "rollouts")
     t0 = time.perf_counter()
+    jobs = cfg.jobs or (1 if cfg.profile == "smoke" else 2)
+    if jobs > 1 and len(cfg.tasks) > 1:
+        # One process per task: the simulation is single-threaded Python, so two tasks on two
+        # cores take the time of the longer one (wiping: ~800 rollouts, pick-and-place ~600).
+        procs = [subprocess.Popen([sys.executable, str(Path(__file__).resolve())]
+                                  + cli.to_argv(dataclasses.replace(cfg, tasks=(task,), jobs=1), REPEAT))
+                 for task in cfg.tasks]
+        codes = [p.wait() for p in procs]
+        if any(codes):
+            raise StageError(f"rollouts failed for task(s) "
+                             f"{[t for t, c in zip(cfg.tasks, codes) if c]} (see messages above)")
+        print(f"04_rollout: {len(cfg.tasks)} tasks in {time.perf_counter() - t0:.0f} s")
+        return
     n = 0
     for task in cfg.tasks:
         for model in cfg.models:
@@ -317,10 +348,13 @@ def main(cfg: Config) -> None:
     print(f"04_rollout: {n} rollouts in {time.perf_counter() - t0:.0f} s -> {cfg.run_dir / 'rollouts'}")
 
 
+REPEAT = {"tasks": "task", "models": "model"}  # list fields and their repeatable flags
+
+
 def parse_args(argv=None) -> Config:
     return cli.parse(Config, argv, __doc__.split("\n")[0],
                      choices={"profile": PROFILES, "tasks": paper.TASKS, "models": paper.MODELS},
-                     repeat={"tasks": "task", "models": "model"})
+                     repeat=REPEAT)
 
 
 if __name__ == "__main__":

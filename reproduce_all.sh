@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Reproduce the paper's tables: collect -> label -> train -> roll out -> tables.
 #   bash reproduce_all.sh [--profile smoke|cpu|paper] [--run-dir DIR] [--seeds N] [--ablation]
+#                         [--from-checkpoints]
 # Sets up .venv on first use, prints each command before it runs it, stops at the first failing
 # stage (and names it), and skips stages whose outputs are already complete, so a rerun after an
 # interruption continues where it stopped.
@@ -8,6 +9,9 @@
 # 1..N-1 on the same data (DIR/seeds/seed<k>, two seeds at a time, one thread each) and adds a
 # mean +- spread table; a long run (about 60 min per pair of seeds on 2 cores) that continues
 # across invocations.
+# --from-checkpoints trains nothing: it uses the committed weights (checkpoints/*/*/weights.pt),
+# checks every latents.json against them (03_train.py --check-latents) and rolls out and tabulates
+# from them (about 15 min on 2 cores instead of about 55).
 # --ablation also runs scripts/ablation_latent.py (13 trainings of the proposed wiping models at about
 # half the cpu budget: which reading of the losses the latents depend on, and the training protocol;
 # about 50 min on 2 cores).
@@ -17,13 +21,15 @@ profile=cpu
 run_dir=""
 seeds=1
 ablation=0
+from_checkpoints=0
 while [ $# -gt 0 ]; do
     case "$1" in
         --profile) profile="$2"; shift 2 ;;
         --run-dir) run_dir="$2"; shift 2 ;;
         --seeds) seeds="$2"; shift 2 ;;
         --ablation) ablation=1; shift ;;
-        -h|--help) sed -n 2,12p "$0"; exit 0 ;;
+        --from-checkpoints) from_checkpoints=1; shift ;;
+        -h|--help) sed -n 2,17p "$0"; exit 0 ;;
         *) echo "reproduce_all: unknown argument $1" >&2; exit 2 ;;
     esac
 done
@@ -36,7 +42,7 @@ timings="$run_dir/timings.txt"
 mkdir -p "$run_dir" 2>/dev/null || true  # an unwritable run dir is reported by the first stage
 # One header line per invocation, so the stage times of a rerun (skipped stages take seconds) are
 # told apart from the run that did the work.
-echo "# reproduce_all $(date -u +%Y-%m-%dT%H:%M:%SZ) --profile $profile --seeds $seeds" >> "$timings" 2>/dev/null || true
+echo "# reproduce_all $(date -u +%Y-%m-%dT%H:%M:%SZ) --profile $profile --seeds $seeds$([ "$from_checkpoints" -eq 1 ] && echo ' --from-checkpoints')" >> "$timings" 2>/dev/null || true
 
 stage() {  # stage NAME CMD...: print, run, time, and name the stage on failure
     local name=$1; shift
@@ -71,7 +77,12 @@ if [ "$ablation" -eq 1 ]; then
     stage "ablation" $PY scripts/ablation_latent.py --run-dir "$run_dir"
 fi
 # 03_train skips finished checkpoints and resumes interrupted ones; 04_rollout skips finished models.
-stage "03_train" $PY 03_train.py --profile "$profile" --run-dir "$run_dir" --resume
+if [ "$from_checkpoints" -eq 1 ]; then
+    train_or_check=(--check-latents)
+else
+    train_or_check=(--resume)
+fi
+stage "03_train" $PY 03_train.py --profile "$profile" --run-dir "$run_dir" "${train_or_check[@]}"
 stage "04_rollout" $PY 04_rollout.py --profile "$profile" --run-dir "$run_dir"
 # The ceiling (recorded demos replayed through the same loop) and the closed-loop figures of the
 # finger and the grasp; both read what 01 and 04 wrote and take about a minute.
@@ -95,7 +106,7 @@ if [ "$seeds" -gt 1 ]; then
         fi
         (
             stage "03_train seed $k" $PY 03_train.py --profile "$profile" --run-dir "$sdir" \
-                --task wiping --seed "$k" --threads 1 --resume
+                --task wiping --seed "$k" --threads 1 "${train_or_check[@]}"
             stage "04_rollout seed $k" $PY 04_rollout.py --profile "$profile" --run-dir "$sdir" --task wiping
         ) &
         pids+=($!)

@@ -1,86 +1,188 @@
-"""The paper's claims, each as a check on the results tables: read ours or the paper's numbers
-(common/paper.py) through the same `Lookup`, so a claim is judged on both with one function.
+"""The paper's claims, each as conditions on the results tables, judged with their intervals.
 
-05_tables.py builds the results frames, calls check_claims, and writes claims.{md,json}. A claim
-whose check needs a cell that is missing ('not run', '--') is 'not evaluable', never guessed.
+A claim reads quantities through a `Lookup`: ours (common/results.py frames; pooled over the
+matched sets, with bootstrap replicates; chunking TSRs with Wilson intervals) or the paper's
+numbers (common/paper.py), so one function judges both. Each claim returns the quantities it read
+and a list of conditions `Cond(lhs, op, rhs)`; paper.CHOICES "verdicts" states the rule:
+
+  reproduced      every condition's 95% interval lies on the claim's side of its threshold
+  not reproduced  some condition's interval lies wholly on the other side
+  inconclusive    otherwise (an interval straddles a threshold)
+  not evaluable   a quantity is missing ('not run', '--')
+
+A difference of two grid quantities of one task uses the paired bootstrap of the difference (the
+same resampled sets for both). Verdicts are given for the raw MDE (the paper's formula), for the
+oriented variant, and as a point verdict on matched set 0 alone (the paper's protocol).
 """
 
 from __future__ import annotations
 
+import itertools
+import math
+from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
-from common import paper
+from common import metrics, paper
 from common.paper import (BASELINE_OF, DIRECTIVE_ABBREV as ABBREV, LATENT_AXES as AXES,
                           PROPOSED_MODELS as PROPOSED, TABLE_ROW_ORDER as ROW_ORDER,
                           table_directives as column_directives)
 from common.tables import markdown_rows
 
-PAPER_RESULTS = {"wiping": paper.PAPER_WIPING, "pick_and_place": paper.PAPER_PICK_AND_PLACE}
+PAPER_RESULTS = paper.PAPER_RESULTS
 # Readings of the paper's words as numbers (Results, Limitation):
 PP_HIGH_TSR = 90.0  # "all models achieved high task success rates" (Limitation)
 PP_MDE_ABOVE = 1.00  # "the MDEs exceeded 1.00 for most directive-latent variable combinations"
 ENTANGLED_MDE_MIN = 0.90  # CVAE-LSTM "MDEs exceeding 1.00 across all latent variables" (min 0.92)
+VERDICTS = ("reproduced", "not reproduced", "inconclusive", "not evaluable")
+
+
+@dataclass
+class Q:
+    """A quantity: its value, a 95% interval, and (grid cells) its bootstrap replicates."""
+    point: float
+    lo: float = math.nan
+    hi: float = math.nan
+    reps: np.ndarray | None = None
+
+    @staticmethod
+    def exact(v: float) -> "Q":
+        """A value without an interval (the paper's numbers; a set-0 point)."""
+        return Q(float(v))
+
+    def interval(self) -> tuple[float, float]:
+        if np.isfinite(self.lo) and np.isfinite(self.hi):
+            return self.lo, self.hi
+        return self.point, self.point
+
+    def text(self, digits: int, unit: str = "") -> str:
+        s = f"{self.point:.{digits}f}{unit}"
+        if np.isfinite(self.lo) and np.isfinite(self.hi):
+            s += f" [{self.lo:.{digits}f}, {self.hi:.{digits}f}]"
+        return s
+
+
+def derive(fn, *qs: Q) -> Q:
+    """fn(values) -> float applied to the points and, when every quantity has replicates of one
+    length (one task's paired bootstrap), to each replicate; otherwise the interval is built from
+    the inputs' interval ends (conservative: every combination of ends)."""
+    point = float(fn([q.point for q in qs]))
+    reps = [q.reps for q in qs]
+    if all(r is not None for r in reps) and len({len(r) for r in reps}) == 1:
+        stacked = np.stack(reps, axis=1)
+        out = np.array([fn(list(row)) for row in stacked], np.float64)
+        lo, hi = metrics.percentile_interval(out)
+        return Q(point, lo, hi, out)
+    ends = [sorted(set(q.interval())) for q in qs]
+    if sum(len(e) > 1 for e in ends) > 8:  # too many combinations to bound: no interval
+        return Q(point)
+    vals = [float(fn(list(c))) for c in itertools.product(*ends)]
+    return Q(point, min(vals), max(vals), None)
+
+
+@dataclass
+class Cond:
+    lhs: Q | None
+    op: str  # '<', '<=', '>', '>=', '=='
+    rhs: Q | float | None
+
+
+def judge(c: Cond) -> tuple[str, bool | None]:
+    """(verdict with the interval, point verdict) of one condition."""
+    if c.lhs is None or c.rhs is None or not np.isfinite(c.lhs.point):
+        return "not evaluable", None
+    rhs = Q.exact(c.rhs) if isinstance(c.rhs, (int, float)) else c.rhs
+    if not np.isfinite(rhs.point):
+        return "not evaluable", None
+    d = derive(lambda v: v[0] - v[1], c.lhs, rhs)
+    lo, hi = d.interval()
+    p = d.point
+    if c.op == "==":
+        return ("reproduced" if lo <= 0 <= hi else "not reproduced"), p == 0
+    sign = 1 if c.op in ("<", "<=") else -1  # '<': holds when d < 0
+    lo, hi = sorted((sign * lo, sign * hi))
+    p = sign * p
+    strict = c.op in ("<", ">")
+    holds = (hi < 0) if strict else (hi <= 0)
+    fails = (lo >= 0) if strict else (lo > 0)
+    return ("reproduced" if holds else "not reproduced" if fails else "inconclusive"), \
+        (p < 0 if strict else p <= 0)
+
+
+def combine(verdicts: list[str]) -> str:
+    for v in ("not reproduced", "not evaluable", "inconclusive"):
+        if v in verdicts:
+            return v
+    return "reproduced"
 
 
 class Lookup:
-    """Numbers a claim reads: ours (from the frames just built) or the paper's (paper.py)."""
+    """Quantities a claim reads: the paper's (results None), or ours from the results frames
+    (task -> (frame, reps)) and the chunking frame. variant: 'raw' | 'oriented' MDE; scope:
+    'pooled' (all matched sets, with intervals) | 'set0' (matched set 0, points only)."""
 
-    def __init__(self, results: dict[str, pd.DataFrame] | None, chunking: pd.DataFrame | None):
+    def __init__(self, results: dict | None, chunking: pd.DataFrame | None,
+                 variant: str = "raw", scope: str = "pooled"):
         self.results, self.chunking, self.is_paper = results, chunking, results is None
+        self.variant, self.scope = variant, scope
 
-    def tsr(self, task: str, model: str) -> float | None:
+    def _cell(self, task: str, model: str, metric: str, axis: int, d: str) -> Q | None:
+        entry = (self.results or {}).get(task)
+        if entry is None:
+            return None
+        frame, reps = entry
+        rows = frame[(frame["model"] == model) & (frame["metric"] == metric)
+                     & (frame["axis"] == axis) & (frame["directive"] == d)]
+        if not len(rows) or rows.iloc[0]["status"] != "ok":
+            return None
+        c = rows.iloc[0]
+        prefix = "oriented_" if self.variant == "oriented" else ""
+        if self.scope == "set0":
+            v = float(c[f"{prefix}set0"])
+            return Q.exact(v) if np.isfinite(v) else None
+        v = float(c[f"{prefix}pooled"])
+        if not np.isfinite(v):
+            return None
+        return Q(v, float(c[f"{prefix}ci_lo"]), float(c[f"{prefix}ci_hi"]),
+                 reps.get((model, metric, axis, d, self.variant)))
+
+    def tsr(self, task: str, model: str) -> Q | None:
         if self.is_paper:
             k, n = PAPER_RESULTS[task][model]["tsr"]
-            return 100.0 * k / n
-        f = self.results.get(task)
-        if f is None:
-            return None
-        c = f[(f["model"] == model) & (f["metric"] == "tsr")].iloc[0]
-        return None if c["status"] != "ok" else float(c["ours"])
+            return Q.exact(100.0 * k / n)
+        return self._cell(task, model, "tsr", 0, "")
 
-    def mde(self, task: str, model: str, axis: int, d: str) -> float | None:
+    def mde(self, task: str, model: str, axis: int, d: str) -> Q | None:
         if self.is_paper:
-            return PAPER_RESULTS[task][model]["mde"][(axis, d)]
-        f = self.results.get(task)
-        if f is None:
-            return None
-        c = f[(f["model"] == model) & (f["metric"] == "mde") & (f["axis"] == axis)
-              & (f["directive"] == d)].iloc[0]
-        return None if c["status"] != "ok" else float(c["ours"])
+            v = PAPER_RESULTS[task][model]["mde"][(axis, d)]
+            return None if v is None else Q.exact(v)
+        return self._cell(task, model, "mde", axis, d)
 
-    def mde_status(self, task: str, model: str) -> bool:
+    def mde_ran(self, task: str, model: str) -> bool:
         """True when the model's MDE cells were computed (its rollouts and references exist)."""
         if self.is_paper:
             return True
-        f = self.results.get(task)
-        if f is None:
+        entry = (self.results or {}).get(task)
+        if entry is None:
             return False
-        c = f[(f["model"] == model) & (f["metric"] == "mde")]
+        c = entry[0][(entry[0]["model"] == model) & (entry[0]["metric"] == "mde")]
         return bool(len(c)) and not c["status"].isin(["not run", "no ref"]).any()
 
-    def chunk(self, model: str, w: str) -> float | None:
+    def chunk(self, model: str, w: str) -> Q | None:
         if self.is_paper:
             k, n = paper.PAPER_CHUNKING[model][w]
-            return 100.0 * k / n
+            return Q.exact(100.0 * k / n)
         if self.chunking is None:
             return None
-        c = self.chunking[(self.chunking["model"] == model) & (self.chunking["weighting"] == w)].iloc[0]
-        return None if c["status"] != "ok" else float(c["ours"])
-
-
-def _all(vals: dict) -> bool:
-    return all(v is not None for v in vals.values())
-
-
-def _all_hold(vals: dict, pred) -> bool | None:
-    """An 'all cells' claim: False as soon as one known cell fails it (the unknown ones cannot save
-    it), None while some cell is unknown, else True."""
-    known = [x for x in vals.values() if x is not None]
-    if not all(pred(x) for x in known):
-        return False
-    return None if len(known) < len(vals) else True
+        c = self.chunking[(self.chunking["model"] == model) & (self.chunking["weighting"] == w)]
+        if not len(c) or c.iloc[0]["status"] != "ok":
+            return None
+        c = c.iloc[0]
+        if self.scope == "set0":
+            return Q.exact(float(c["ours"]))
+        return Q(float(c["ours"]), float(c["ci_lo"]), float(c["ci_hi"]))
 
 
 def claim_constrained_lower(L: Lookup):
@@ -88,70 +190,73 @@ def claim_constrained_lower(L: Lookup):
          "MDE z2-temp baseline": L.mde("wiping", "cvae_lstm", 2, "temporal"),
          "MDE z1-phys proposed": L.mde("wiping", "cvae_lstm_proposed", 1, "physical"),
          "MDE z1-phys baseline": L.mde("wiping", "cvae_lstm", 1, "physical")}
-    if not _all(v):
-        return None, v
-    return (v["MDE z2-temp proposed"] < v["MDE z2-temp baseline"]
-            and v["MDE z1-phys proposed"] < v["MDE z1-phys baseline"]), v
+    return v, [Cond(v["MDE z2-temp proposed"], "<", v["MDE z2-temp baseline"]),
+               Cond(v["MDE z1-phys proposed"], "<", v["MDE z1-phys baseline"])]
 
 
 def claim_z2_temp_bold(L: Lookup):
     v = {"MDE z2-temp": L.mde("wiping", "cvae_lstm_proposed", 2, "temporal")}
-    return (None if not _all(v) else v["MDE z2-temp"] < paper.MDE_BOLD_BELOW), v
+    return v, [Cond(v["MDE z2-temp"], "<", paper.MDE_BOLD_BELOW)]
 
 
 def claim_act_fails(L: Lookup):
     v = {"TSR ACT": L.tsr("wiping", "act")}
-    return (None if not _all(v) else v["TSR ACT"] == 0.0), v
+    return v, [Cond(v["TSR ACT"], "==", 0.0)]
 
 
 def claim_act_proposed_better(L: Lookup):
     v = {"TSR ACT (Proposed)": L.tsr("wiping", "act_proposed"), "TSR ACT": L.tsr("wiping", "act")}
-    return (None if not _all(v) else v["TSR ACT (Proposed)"] > v["TSR ACT"]), v
+    return v, [Cond(v["TSR ACT (Proposed)"], ">", v["TSR ACT"])]
 
 
 def claim_proposed_higher_tsr(L: Lookup):
-    v = {}
+    v, conds, gaps = {}, [], []
     for p in PROPOSED:
-        v[f"TSR {paper.MODEL_LABELS[p]}"] = L.tsr("wiping", p)
-        v[f"TSR {paper.MODEL_LABELS[BASELINE_OF[p]]}"] = L.tsr("wiping", BASELINE_OF[p])
-    if not _all(v):
-        return None, v
-    pairs = [(L.tsr("wiping", p), L.tsr("wiping", BASELINE_OF[p])) for p in PROPOSED]
-    return all(a >= b for a, b in pairs) and any(a > b for a, b in pairs), v
+        a, b = L.tsr("wiping", p), L.tsr("wiping", BASELINE_OF[p])
+        v[f"TSR {paper.MODEL_LABELS[p]}"], v[f"TSR {paper.MODEL_LABELS[BASELINE_OF[p]]}"] = a, b
+        conds.append(Cond(a, ">=", b))
+        gaps.append(None if a is None or b is None else derive(lambda x: x[0] - x[1], a, b))
+    best = None if None in gaps else derive(max, *gaps)
+    return v, conds + [Cond(best, ">", 0.0)]
 
 
 def claim_chunk(w: str, target: float):
     def check(L: Lookup):
         v = {f"TSR {paper.MODEL_LABELS[m]} [{w}]": L.chunk(m, w) for m in PROPOSED}
-        return _all_hold(v, lambda x: x == target), v
+        return v, [Cond(q, "==", target) for q in v.values()]
     return check
 
 
 def claim_pp_high_tsr(L: Lookup):
     v = {f"TSR {paper.MODEL_LABELS[m]}": L.tsr("pick_and_place", m) for m in ROW_ORDER}
-    return _all_hold(v, lambda x: x >= PP_HIGH_TSR), v
+    return v, [Cond(q, ">=", PP_HIGH_TSR) for q in v.values()]
 
 
 def claim_pp_mde_mostly_high(L: Lookup):
     cells = [L.mde("pick_and_place", m, a, d) for m in ROW_ORDER for a in AXES
              for d in column_directives("pick_and_place")]
-    ran = all(L.mde_status("pick_and_place", m) for m in ROW_ORDER)
-    evaluable = [c for c in cells if c is not None]
-    v = {"cells > 1.00": sum(c > PP_MDE_ABOVE for c in evaluable), "evaluable cells": len(evaluable)}
-    if not ran or not evaluable:
-        return None, v
-    return 2 * v["cells > 1.00"] > v["evaluable cells"], v
+    known = [c for c in cells if c is not None]
+    ran = all(L.mde_ran("pick_and_place", m) for m in ROW_ORDER)
+    if not ran or not known:
+        return {"cells > 1.00 minus the others": None}, [Cond(None, ">", 0.0)]
+
+    def margin(vals):  # (cells above 1.00) - (the other evaluable cells) in one resample
+        vals = [x for x in vals if np.isfinite(x)]
+        return float(2 * sum(x > PP_MDE_ABOVE for x in vals) - len(vals)) if vals else math.nan
+    m = derive(margin, *known)
+    return {"cells > 1.00 minus the others": m, "evaluable cells": Q.exact(len(known))}, \
+        [Cond(m, ">", 0.0)]
 
 
 def claim_baseline_entangled(L: Lookup):
     v = {f"MDE z{a}-{ABBREV[d]}": L.mde("wiping", "cvae_lstm", a, d) for a in AXES
          for d in column_directives("wiping")}
-    return _all_hold(v, lambda x: x >= ENTANGLED_MDE_MIN), v
+    return v, [Cond(q, ">=", ENTANGLED_MDE_MIN) for q in v.values()]
 
 
 def claim_act_proposed_z1_temp(L: Lookup):
     v = {"MDE z1-temp": L.mde("wiping", "act_proposed", 1, "temporal")}
-    return (None if not _all(v) else v["MDE z1-temp"] < paper.MDE_BOLD_BELOW), v
+    return v, [Cond(v["MDE z1-temp"], "<", paper.MDE_BOLD_BELOW)]
 
 
 CLAIMS = [  # (the task whose tables the claim reads, the claim, its check)
@@ -177,43 +282,140 @@ CLAIMS = [  # (the task whose tables the claim reads, the claim, its check)
     ("wiping", f"ACT (Proposed) z1 temporal MDE is below {paper.MDE_BOLD_BELOW:.2f} (bold), wiping",
      claim_act_proposed_z1_temp),
 ]
+MDE_CLAIMS = {1, 2, 9, 10, 11}  # the claims an oriented MDE can change
 
 
-def fmt_number(name: str, v) -> str:
-    if v is None:
+def fmt_q(name: str, q: Q | None) -> str:
+    if q is None:
         return f"{name} n/a"
     if name.startswith("TSR"):
-        return f"{name} {v:.1f}%"
+        return f"{name} {q.text(1, '%')}"
     if name.startswith("MDE"):
-        return f"{name} {v:.2f}"
-    return f"{name} {v}"
+        return f"{name} {q.text(2)}"
+    return f"{name} {q.text(0)}"
 
 
-def check_claims(results: dict[str, pd.DataFrame], chunking: pd.DataFrame | None) -> list[dict]:
-    ours_l, paper_l = Lookup(results, chunking), Lookup(None, None)
+def _evaluate(fn, L: Lookup) -> tuple[dict, str, bool | None]:
+    values, conds = fn(L)
+    judged = [judge(c) for c in conds]
+    points = [p for _, p in judged]
+    point = None if None in points else all(points)
+    return values, combine([v for v, _ in judged]), point
+
+
+def check_claims(results: dict, chunking: pd.DataFrame | None) -> list[dict]:
+    """Every claim: the paper's numbers and whether they satisfy our reading; ours raw and
+    oriented (pooled over the matched sets, with intervals) and their verdicts; the set-0 point
+    verdict. results: task -> (results frame, bootstrap reps) from common/results.py."""
     out = []
     for i, (task, text, fn) in enumerate(CLAIMS, start=1):
-        held, ours = fn(ours_l)
-        in_paper, pap = fn(paper_l)
-        verdict = {None: "not evaluable", True: "reproduced", False: "not reproduced"}[held]
-        out.append({"id": i, "task": task, "claim": text, "paper": pap, "ours": ours,
-                    "holds_in_paper": in_paper, "verdict": verdict})
+        pap, _, in_paper = _evaluate(fn, Lookup(None, None))
+        rec = {"id": i, "task": task, "claim": text, "holds_in_paper": in_paper,
+               "paper": {k: None if q is None else q.point for k, q in pap.items()}}
+        for variant in ("raw", "oriented"):
+            vals, verdict, _ = _evaluate(fn, Lookup(results, chunking, variant))
+            rec[f"ours_{variant}"] = {k: fmt_q(k, q) for k, q in vals.items()}
+            rec[f"verdict_{variant}"] = verdict
+        _, _, set0 = _evaluate(fn, Lookup(results, chunking, "raw", "set0"))
+        rec["verdict_set0"] = {None: "not evaluable", True: "reproduced",
+                               False: "not reproduced"}[set0]
+        rec["verdict"] = rec["verdict_raw"]
+        out.append(rec)
     return out
 
 
-def claims_markdown(claims: list[dict], run_dir: Path, stage: str = "05_tables") -> str:
+def claims_markdown(claims: list[dict], run_dir: Path, n_sets: int, stage: str = "05_tables") -> str:
     rows = []
     for c in claims:
-        pap = "; ".join(fmt_number(k, v) for k, v in c["paper"].items())
+        pap = "; ".join(f"{k} n/a" if v is None else fmt_q(k, Q.exact(v)) for k, v in c["paper"].items())
         if not c["holds_in_paper"]:
             pap += " (the paper's own numbers do not satisfy this reading)"
-        ours = "; ".join(fmt_number(k, v) for k, v in c["ours"].items())
-        rows.append([str(c["id"]), c["claim"], pap, ours, c["verdict"]])
-    lines = ["**Claims of the paper, checked against this run**", ""]
-    lines += markdown_rows(["#", "claim", "paper", "ours", "verdict"], rows)
-    counts = {v: sum(c["verdict"] == v for c in claims)
-              for v in ("reproduced", "not reproduced", "not evaluable")}
-    lines += ["", f"{counts['reproduced']} reproduced, {counts['not reproduced']} not reproduced, "
-              f"{counts['not evaluable']} not evaluable (missing rollouts, or '--' cells).", "",
-              f"Generated by {stage}.py from the tables it built in {run_dir}/tables.", ""]
+        raw = "; ".join(c["ours_raw"].values())
+        if c["id"] in MDE_CLAIMS and c["ours_oriented"] != c["ours_raw"]:
+            oriented = "; ".join(c["ours_oriented"].values())
+        else:
+            oriented = "same as raw"
+        rows.append([str(c["id"]), c["claim"], pap, raw, f"**{c['verdict_raw']}**", oriented,
+                     c["verdict_oriented"], c["verdict_set0"]])
+    head = ["#", "claim", "paper", f"ours, raw MDE, {n_sets} sets [95% interval]", "verdict (raw)",
+            "ours, oriented MDE", "verdict (oriented)", "set 0 only (raw, point)"]
+    lines = ["**Claims of the paper, checked against this run**", ""] + markdown_rows(head, rows)
+    for variant in ("raw", "oriented", "set0"):
+        counts = {v: sum(c[f"verdict_{variant}"] == v for c in claims) for v in VERDICTS}
+        label = {"raw": "Raw MDE (the paper's formula)", "oriented": "Oriented MDE",
+                 "set0": "Set 0 only (points, raw)"}[variant]
+        lines += ["", f"{label}: " + ", ".join(f"{counts[v]} {v}" for v in VERDICTS) + "."]
+    lines += ["", f"Generated by {stage}.py from the tables it built in {run_dir}/tables. Ours: "
+              f"pooled over {n_sets} matched sets of initial conditions, with a bootstrap 95% interval "
+              "over sets (grid cells) or a Wilson 95% interval (chunking TSRs). Verdict rule: "
+              "common/paper.py CHOICES 'verdicts'; the oriented MDE: CHOICES 'mde_orientation'.", ""]
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------ over seeds
+def claims_by_run(claims: list[list[dict]]) -> pd.DataFrame:
+    """The wiping claims' raw verdicts in each run dir, one check_claims list per run (the seeds
+    train wiping only)."""
+    rows = []
+    for i, c in enumerate(claims[0]):
+        if c["task"] != "wiping":
+            continue
+        verdicts = [cl[i]["verdict_raw"] for cl in claims]
+        rows.append({"id": c["id"], "claim": c["claim"],
+                     **{f"run{j}": v for j, v in enumerate(verdicts)},
+                     "reproduced_in": sum(v == "reproduced" for v in verdicts),
+                     "evaluable_in": sum(v != "not evaluable" for v in verdicts)})
+    return pd.DataFrame.from_records(rows)
+
+
+def _spread_cell(r, digits: int) -> str:
+    if r["n"] == 0:
+        return "--"
+    if r["n"] == 1:
+        return f"{r['mean']:.{digits}f} (1)"
+    return f"{r['mean']:.{digits}f} ± {r['std']:.{digits}f} ({r['n']})"
+
+
+def _values(r, digits: int) -> str:
+    return " / ".join("--" if v == "nan" else f"{float(v):.{digits}f}" for v in r["values"].split())
+
+
+def seeds_markdown(frame: pd.DataFrame, chunking: pd.DataFrame | None, claims: pd.DataFrame,
+                   run_dirs: list[Path], stage: str = "05_tables") -> str:
+    """Wiping cells (each run's value pooled over its matched sets, raw MDE) over training seeds,
+    the chunking TSRs and the wiping claims per run."""
+    ds = column_directives("wiping")
+    head = ["Model", "TSR (%)", "TSR per run"] + [f"z{a} {ABBREV[d]}" for a in AXES for d in ds]
+    rows = []
+    for model in ROW_ORDER:
+        f = frame[frame["model"] == model]
+        tsr = f[f["metric"] == "tsr"].iloc[0]
+        cells = [paper.MODEL_LABELS[model], _spread_cell(tsr, 1), _values(tsr, 1)]
+        for a in AXES:
+            for d in ds:
+                r = f[(f["metric"] == "mde") & (f["axis"] == a) & (f["directive"] == d)].iloc[0]
+                cells.append(f"{_spread_cell(r, 2)}: {_values(r, 2)}")
+        rows.append(cells)
+    lines = ["**Wiping over training seeds: mean ± std (n) and each run's value, pooled over its "
+             "matched sets (raw MDE)**", ""] + markdown_rows(head, rows)
+    if chunking is not None:
+        ws = list(paper.WEIGHTINGS)
+        rows = []
+        for model in PROPOSED:
+            f = chunking[chunking["model"] == model]
+            rows.append([paper.MODEL_LABELS[model]]
+                        + [f"{_spread_cell(r, 0)}: {_values(r, 0)}"
+                           for w in ws for r in [f[f["weighting"] == w].iloc[0]]])
+        lines += ["", "**Action chunking (wiping): TSR (%) mean ± std (n), and per run**", ""]
+        lines += markdown_rows(["Model"] + [paper.WEIGHTING_LABELS[w] for w in ws], rows)
+    runs = [f"run{j}" for j in range(len(run_dirs))]
+    rows = [[str(c["id"]), c["claim"]] + [c[r] for r in runs]
+            + [f"{c['reproduced_in']} of {c['evaluable_in']} evaluable"] for _, c in claims.iterrows()]
+    lines += ["", "**Wiping claims in each run (raw MDE, with intervals)**", ""]
+    lines += markdown_rows(["#", "claim"] + runs + ["reproduced in"], rows)
+    lines += ["", f"Generated by {stage}.py over {len(run_dirs)} run dirs: "
+              + ", ".join(f"run{j} = {p}" for j, p in enumerate(run_dirs))
+              + ". n = run dirs where the cell has a value (no run is left out: each is pooled over "
+              "its matched sets); the runs share the demonstrations, datasets and rollout protocol "
+              "and differ in the training seed.", ""]
     return "\n".join(lines)

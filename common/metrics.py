@@ -76,3 +76,67 @@ def tsr(successes) -> tuple[int, int, float]:
     s = np.asarray(successes, dtype=bool).ravel()
     k, n = int(s.sum()), int(s.size)
     return k, n, (100.0 * k / n if n else float("nan"))
+
+
+# ------------------------------------------------------------------------ intervals (verdicts)
+# Choice (paper.CHOICES "intervals"): the paper reports points only. Every TSR of independent
+# trials carries a Wilson 95% interval; every grid cell (TSR or MDE) a percentile bootstrap over
+# the matched sets of initial conditions, the independent unit of the grid.
+Z95 = 1.959963984540054  # the standard normal's 97.5% quantile
+BOOTSTRAP_REPS = 2000
+BOOTSTRAP_SEED = 0
+
+
+def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a success rate k/n, in percent; (nan, nan) for n = 0."""
+    if n <= 0:
+        return float("nan"), float("nan")
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    lo = 0.0 if k == 0 else max(0.0, centre - half)  # exact at the ends (no float residue)
+    hi = 1.0 if k == n else min(1.0, centre + half)
+    return 100.0 * lo, 100.0 * hi
+
+
+def set_resamples(n_sets: int, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED) -> np.ndarray:
+    """(reps, n_sets) counts: how often each set is drawn in each bootstrap resample of the sets.
+    One matrix per task, shared by every model and cell, so comparisons between models are paired
+    (the sets are matched: the same starts for every model)."""
+    rng = np.random.default_rng([seed, n_sets])
+    draws = rng.integers(0, n_sets, size=(reps, n_sets))
+    return np.stack([np.bincount(d, minlength=n_sets) for d in draws]).astype(np.float64)
+
+
+def line_sums(x, y) -> np.ndarray:
+    """Sufficient statistics (n, sum x, sum y, sum xx, sum xy) of a least-squares line."""
+    x = np.asarray(x, np.float64).ravel()
+    y = np.asarray(y, np.float64).ravel()
+    return np.array([x.size, x.sum(), y.sum(), (x * x).sum(), (x * y).sum()])
+
+
+def mde_from_sums(sums: np.ndarray, ref: Sequence[float]) -> np.ndarray:
+    """MDE (as mde_for_axis) of the lines whose sufficient statistics are the rows of `sums`
+    (..., 5); NaN where fewer than paper.MDE_MIN_POINTS points or a single x."""
+    sums = np.asarray(sums, np.float64)
+    n, sx, sy, sxx, sxy = np.moveaxis(sums, -1, 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vxx = sxx - sx * sx / n
+        c = (sxy - sx * sy / n) / vxx
+        d = (sy - c * sx) / n
+        a, b = ref[0], ref[1]
+        out = np.sqrt(((a - c) / a) ** 2 + ((b - d) / b) ** 2)
+    ok = (n >= paper.MDE_MIN_POINTS) & (vxx > 1e-12 * np.maximum(n, 1))
+    return np.where(ok, out, np.nan)
+
+
+def percentile_interval(reps: np.ndarray, level: float = 95.0) -> tuple[float, float]:
+    """(lo, hi) percentile interval of the finite bootstrap replicates; nan when fewer than half
+    of them are finite (the statistic is undefined in most resamples)."""
+    r = np.asarray(reps, np.float64)
+    r = r[np.isfinite(r)]
+    if r.size == 0 or 2 * r.size < np.asarray(reps).size:
+        return float("nan"), float("nan")
+    tail = (100.0 - level) / 2
+    lo, hi = np.percentile(r, [tail, 100.0 - tail])
+    return float(lo), float(hi)

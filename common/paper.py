@@ -220,6 +220,8 @@ PAPER_PICK_AND_PLACE = {
 
 # Table "Relationship between weight parameters and task success rate (TSR) in action chunking"
 # (wiping, proposed models only): (successes, trials) per weighting.
+PAPER_RESULTS = {"wiping": PAPER_WIPING, "pick_and_place": PAPER_PICK_AND_PLACE}
+
 PAPER_CHUNKING = {
     "cvae_lstm_proposed": {"none": (0, 5), "inv": (5, 5), "exp": (0, 5), "invlog": (5, 5)},
     "act_proposed": {"none": (0, 5), "inv": (0, 5), "exp": (5, 5), "invlog": (5, 5)},
@@ -264,15 +266,31 @@ CHOICES = {
                   "axis; fewer than MDE_MIN_POINTS points, or a single z value, gives '--'.",
     "mde_reference": "MDE is measured against this run's reference lines (its own reference trials), "
                      "not the paper's REFERENCE_LINES, which are compared with ours separately.",
-    "mde_orientation": "a proposed model's constrained axis whose trained weak-label head decreases "
-                       "with z (latents.json 'orientation' = -1) is mirrored before the MDE line is "
-                       "fitted: the paper's formula presumes z and the directive rise together, and "
-                       "a mirrored axis is as good a disentanglement; the raw value is shown beside "
-                       "it. Baselines have no heads and are scored raw, as in the paper.",
+    "mde_orientation": "every table gives the raw MDE first (the paper's formula: z as commanded, "
+                       "x = (z + 2) / 4). An oriented variant stands beside it, labelled, under one "
+                       "rule for all four models decided on training-side data only: for each (latent "
+                       "axis k, directive d) the sign of the Spearman between mu_k and d's weak labels "
+                       "on the validation windows (latents.json per_dim, written for every model); "
+                       "where it is negative x = 1 - x. Never decided from rollouts. (Before: only the "
+                       "proposed models were mirrored, by their heads; the README quoted that value.)",
     "matched_starts": "every z_cmd setting of a model's grid starts from the same initial conditions "
                       "(object offset, start pose: common/rollout.py grid_specs), so z_cmd is the "
-                      "only difference; the paper's table uses matched set 0 (one rollout per "
-                      "setting), a robustness table pools INIT_SETS = 3 sets.",
+                      "only difference; matched set 0 (one rollout per setting) is the paper's "
+                      "protocol, and the grid runs over INIT_SETS = 8 sets, shared by all models.",
+    "intervals": "the paper gives points. Here a grid cell (TSR or MDE) has its set-0 value, its "
+                 "value pooled over the 8 matched sets (one line through all their points), and a "
+                 "95% percentile bootstrap of the pooled value over sets (2000 resamples, one "
+                 "resample matrix per task shared by all models, so comparisons are paired); the "
+                 "set, not the rollout, is resampled because a collapsed latent makes one set's "
+                 "settings near-copies. TSRs of independent trials (starts, chunking) carry Wilson "
+                 "95% intervals (common/metrics.py).",
+    "verdicts": "a claim is judged on the pooled values: 'reproduced' when the 95% interval of every "
+                "condition's margin lies on the claim's side of its threshold (comparisons of two "
+                "grid cells use the paired bootstrap of their difference), 'not reproduced' when one "
+                "lies wholly on the other side, 'inconclusive' when an interval straddles it, 'not "
+                "evaluable' when a cell is missing. An equality with 0% or 100% is reproduced when "
+                "the interval contains it. Raw and oriented verdicts are both given, raw first; a "
+                "point verdict on set 0 alone (the paper's protocol) is kept beside them.",
     "object_offset": "the eraser / block starts up to +-1 cm (common/scripted_operator.py OBJECT_OFFSET_M) "
                      "from its nominal place along x and y, in demos and rollouts, as when a person "
                      "puts it down; the paper does not say. The rollouts repeat matched set 0 at "
@@ -285,12 +303,16 @@ CHOICES = {
                  "through the same eq. (WAC) code path as the other schemes.",
     "spatial_joint": "'joint 2' of the paper is read as Dynamixel ID 2 = the base joint q1, and its "
                      "angles as raw servo angles q1 + pi (common/tasks.py SPATIAL_OFFSET_RAD).",
-    "online_switch_trials": "the 5 action-chunking trials per (model, weighting) grasp under their "
-                            "first directive and switch z_cmd 5 s after the grasp, once wiping is "
-                            "under way (and back 13 s after it in the fifth): slow->fast, "
-                            "fast->slow, weak->strong, strong->weak, neutral->fast+strong->neutral "
-                            "(common/rollout.py); trial k starts from the same initial conditions "
-                            "under every weighting.",
+    "online_switch_trials": "10 action-chunking trials per (model, weighting) (paper: 5) grasp under "
+                            "their first directive and switch z_cmd 5 s after the grasp, once wiping "
+                            "is under way (and back 13 s after it in the neutral->fast+strong trials): "
+                            "slow->fast, fast->slow, weak->strong, strong->weak, neutral->fast+strong->"
+                            "neutral, each twice (common/rollout.py); trial k starts from the same "
+                            "initial conditions under every weighting, and runs again with z_cmd held "
+                            "(the no-switch control). The command's oscillation is the RMS of the "
+                            "second difference of the commanded arm joint angles.",
+    "independent_starts": "besides the grid, each model and task runs 50 independent starts at "
+                          "neutral z (LeRobot's default evaluation size), tables/starts.csv.",
     "horizon": "rollouts last up to 30 s, so that a setting slower than the slow demos can still "
                "finish three wiping cycles; a wiping grid rollout ends 1 s after its third cycle, a "
                "pick-and-place one 1.5 s after the release; a motion that stops is a stall "

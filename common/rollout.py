@@ -30,8 +30,20 @@ AFTER_RELEASE_S = 1.5
 # SWITCH_WINDOW_S after its last switch).
 AFTER_CYCLES_S = 1.0
 # Matched initial conditions (object offset, start pose): K sets per grid setting. Set 0 is the
-# paper's table (one rollout per setting); the robustness row pools sets 0..K-1.
-INIT_SETS = 3
+# paper's table (one rollout per setting); the robustness row pools sets 0..K-1, and every MDE
+# cell's interval is a bootstrap over the K sets (common/results.py). Choice: K = 8, the fewest the
+# verdicts issue accepts; a collapsed latent makes the settings of one set near-copies, so the set,
+# not the rollout, is the independent unit, and 3 sets left one bad start deciding a cell.
+INIT_SETS = 8
+# Independent starts at neutral z (0, 0, 0), one rollout each, besides the grid: the task success
+# rate of a model with its interval (tables/starts.csv). Choice: 50, LeRobot's default number of
+# evaluation episodes; they cost about 0.4 s each here. Their seeds follow STARTS_SEED_OFFSET.
+N_STARTS = 50
+STARTS_SEED_OFFSET = 1000
+# Online-switch trials per weighting. The paper ran 5 (paper.CHUNKING_TRIALS); choice: 10, so that
+# a TSR cell and the counts of trials reaching the switch rest on more than a handful, each with a
+# no-switch control (the same trial with z_cmd held at its first value) to judge "followed" against.
+CHUNKING_TRIALS = 10
 
 
 @dataclass
@@ -52,11 +64,12 @@ class RolloutSpec:
     exp_m: float = paper.EXP_WEIGHT_M  # m of exp(-m i) (used by weighting 'exp' only)
     switch_from_grasp: bool = False  # schedule times count from the grasp, not from t = 0
     zero_offset: bool = False  # the object at its nominal place (start pose as drawn from seed)
+    hold_z: bool = False  # a no-switch control: the schedule's times are kept, z_cmd is not changed
 
     def z_at(self, t: float, t0: float | None = 0.0) -> np.ndarray:
         """z_cmd at time t; schedule times are offsets from t0 (no switch while t0 is None)."""
         z = np.asarray(self.z, float)
-        if t0 is None:
+        if t0 is None or self.hold_z:
             return z
         for t_switch, z_new in self.schedule:
             if t >= t0 + t_switch:
@@ -122,18 +135,30 @@ SWITCH_SCHEDULES = (
 EXP_SENSITIVITY_M = 0.1
 
 
-def chunking_specs(seed0: int, n_trials: int = paper.CHUNKING_TRIALS) -> list:
-    """5 trials per weighting (trial k shares its initial conditions across weightings), plus the
-    exp(-m i) trials at m = EXP_SENSITIVITY_M."""
+SWITCH_SCHEMES = [(w, paper.EXP_WEIGHT_M) for w in paper.WEIGHTINGS] + [("exp", EXP_SENSITIVITY_M)]
+
+
+def chunking_specs(seed0: int, n_trials: int = CHUNKING_TRIALS, controls: bool = True) -> list:
+    """n_trials per weighting (trial k shares its initial conditions across weightings; the
+    schedules cycle through SWITCH_SCHEDULES), plus the exp(-m i) trials at m = EXP_SENSITIVITY_M,
+    and (controls) each trial again with z_cmd held at its first value (kind 'chunking_control')."""
     specs = []
-    schemes = [(w, paper.EXP_WEIGHT_M) for w in paper.WEIGHTINGS] + [("exp", EXP_SENSITIVITY_M)]
-    for w, m in schemes:
+    for w, m in SWITCH_SCHEMES:
         tag = w if m == paper.EXP_WEIGHT_M else f"{w}_m{m:g}"
         for k in range(n_trials):
             z0, sched = SWITCH_SCHEDULES[k % len(SWITCH_SCHEDULES)]
-            specs.append(RolloutSpec(f"chunking_{tag}_{k}", "chunking", 0, z0, w, seed0 + 100 + k,
-                                     schedule=sched, trial=k, exp_m=m, switch_from_grasp=True))
+            for control in ((False, True) if controls else (False,)):
+                specs.append(RolloutSpec(f"chunking_{tag}_{k}" + ("_control" if control else ""),
+                                         "chunking_control" if control else "chunking", 0, z0, w,
+                                         seed0 + 100 + k, schedule=sched, trial=k, exp_m=m,
+                                         switch_from_grasp=True, hold_z=control))
     return specs
+
+
+def starts_specs(seed0: int, n: int = N_STARTS) -> list:
+    """n independent starts at neutral z (each its own initial conditions), weighting invlog."""
+    return [RolloutSpec(f"start_{i}", "starts", 0, (0.0, 0.0, 0.0), paper.DEFAULT_WEIGHTING,
+                        seed0 + STARTS_SEED_OFFSET + i, trial=i) for i in range(n)]
 
 
 @dataclass
@@ -238,6 +263,22 @@ def _wiping_finished(e: _Env, t: float) -> bool:
           "held": np.asarray(e.rec.held, bool)}
     end = tasks.three_cycles_end(ep)
     return end is not None and t - end >= AFTER_CYCLES_S
+
+
+def command_oscillation(ep: dict, t0: float, t1: float | None = None) -> float:
+    """RMS of the second difference of the commanded arm joint angles (rad, joints 1-7, one
+    difference per 40 ms command) over commands issued in [t0, t1): how much the command shakes
+    on top of its motion, RMS over the 7 joints and the commands. A smooth stroke A sin(w t)
+    gives about A (w dt)^2 / sqrt(2) on its joint (0.3 mrad for a 4 s stroke of 0.3 rad); one
+    joint alternating by +-e every command adds 4 e on it (tests/test_metrics.py). NaN with fewer
+    than 3 commands."""
+    t, cmd = np.asarray(ep["time_s"]), np.asarray(ep["command"])[:, :7]
+    n = min(len(t), len(cmd))
+    sel = (t[:n] >= t0) & (t[:n] < (np.inf if t1 is None else t1))
+    c = cmd[:n][sel]
+    if len(c) < 3:
+        return np.nan
+    return float(np.sqrt(np.mean(np.diff(c, n=2, axis=0) ** 2)))
 
 
 def command_jump(ep: dict, t_switch: float, span_s: float = 1.0) -> tuple[float, float]:

@@ -1,10 +1,16 @@
-"""Copy the generated tables into the docs between their markers, so the docs show the committed
-tables and cannot drift from them (tests/test_docs.py fails when they do).
+"""Copy the generated tables into the docs between their markers, and the numbers the prose quotes
+from them, so the docs show the committed results and cannot drift from them (tests/test_docs.py
+fails when they do).
 
 A block in README.md or docs/*.md:
     <!-- table: results/cpu/tables/wiping_results.md -->
     ... (replaced by that file's content) ...
     <!-- end table -->
+A number in the prose, followed by the cell it quotes (invisible when rendered):
+    0.07<!-- = results/cpu/tables/wiping_results.csv?model=cvae_lstm_proposed&axis=2&directive=temporal#set0 -->
+The first row of the CSV whose columns equal every key=value (compared as text, or as numbers
+where both parse) gives the column after '#'; the number is rewritten with as many decimals as it
+has (a trailing % is kept). Where no row matches, the sync and the test fail.
 reproduce_all.sh runs this after 05_tables.py for the default cpu run directory.
 Usage: .venv/bin/python scripts/sync_doc_tables.py [--check]
 """
@@ -17,6 +23,30 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 BLOCK = re.compile(r"(<!-- table: (?P<path>[^ ]+) -->\n)(?P<body>.*?)(<!-- end table -->)", re.S)
+QUOTE = re.compile(r"(?P<num>[-+−]?\d+(?:\.\d+)?)(?P<pct>%?)<!-- = (?P<path>[^?#\s]+)\?(?P<query>[^#\s]*)#(?P<col>\w+) -->")
+
+
+def quoted_value(path: str, query: str, col: str) -> float:
+    """The cell a prose number quotes (QUOTE); ValueError when no row matches."""
+    import pandas as pd
+    frame = pd.read_csv(ROOT / path, dtype=str, keep_default_na=False)
+    for key, want in (kv.split("=", 1) for kv in query.split("&") if kv):
+        if key not in frame.columns:
+            raise ValueError(f"{path} has no column {key!r}")
+        col_vals = frame[key]
+        try:
+            frame = frame[pd.to_numeric(col_vals, errors="coerce") == float(want)]
+        except ValueError:
+            frame = frame[col_vals == want]
+    if not len(frame) or col not in frame.columns:
+        raise ValueError(f"no row of {path} matches {query!r} with a column {col!r}")
+    return float(frame.iloc[0][col])
+
+
+def format_like(quoted: str, value: float) -> str:
+    decimals = len(quoted.split(".")[1]) if "." in quoted else 0
+    text = f"{value:.{decimals}f}"
+    return text if not quoted.startswith("+") or value < 0 else "+" + text
 
 
 def doc_files() -> list[Path]:
@@ -27,7 +57,11 @@ def synced(text: str) -> str:
     def fill(m: re.Match) -> str:
         body = (ROOT / m.group("path")).read_text().strip() + "\n"
         return m.group(1) + body + m.group(4)
-    return BLOCK.sub(fill, text)
+
+    def quote(m: re.Match) -> str:
+        value = quoted_value(m.group("path"), m.group("query"), m.group("col"))
+        return format_like(m.group("num"), value) + m.group(0)[len(m.group("num")):]
+    return QUOTE.sub(quote, BLOCK.sub(fill, text))
 
 
 def main() -> int:

@@ -24,6 +24,26 @@ def test_doc_tables_equal_the_generated_tables():
     assert n >= 5, "the docs embed (almost) no generated table"
 
 
+def test_numbers_quoted_in_the_prose_equal_their_cells():
+    n = 0
+    for doc in sync.doc_files():
+        for m in sync.QUOTE.finditer(doc.read_text()):
+            value = sync.quoted_value(m.group("path"), m.group("query"), m.group("col"))
+            assert m.group("num") == sync.format_like(m.group("num"), value), \
+                f"{doc.name} quotes {m.group('num')} for {m.group('path')}?{m.group('query')}#{m.group('col')} = {value}"
+            n += 1
+    assert n >= 10, "the docs' prose quotes (almost) no checked number"
+
+
+def test_a_stale_quoted_number_is_detected(tmp_path):
+    csv = "results/cpu/tables/starts.csv"
+    value = sync.quoted_value(csv, "task=wiping&model=act&kind=starts", "tsr")
+    text = f"ACT succeeds in 1.0%<!-- = {csv}?task=wiping&model=act&kind=starts#tsr --> of its starts"
+    assert sync.format_like("1.0", value) in sync.synced(text)
+    if round(value, 1) != 1.0:
+        assert sync.synced(text) != text
+
+
 def test_a_stale_copy_is_detected():
     text = ("x\n<!-- table: results/cpu/tables/oracle.md -->\nold numbers\n<!-- end table -->\n")
     assert sync.synced(text) != text and "old numbers" not in sync.synced(text)

@@ -72,3 +72,69 @@ def test_tsr():
     assert metrics.tsr([False] * 13) == (0, 13, 0.0)
     k, n, pct = metrics.tsr([])
     assert (k, n) == (0, 0) and math.isnan(pct)
+
+
+def test_wilson_interval_against_hand_computed_values():
+    # 5/10: centre 0.5, half = 1.96 sqrt(0.025 + 0.0096) / 1.384 = 0.2634 (Wilson 1927; also
+    # statsmodels' proportion_confint(5, 10, method="wilson") = (0.2366, 0.7634))
+    lo, hi = metrics.wilson(5, 10)
+    assert (lo, hi) == pytest.approx((23.66, 76.34), abs=0.01)
+    assert metrics.wilson(0, 10) == pytest.approx((0.0, 27.75), abs=0.01)  # 0 successes: [0, z^2/(n+z^2)]
+    assert metrics.wilson(0, 10)[1] == pytest.approx(100 * 1.96**2 / (10 + 1.96**2), abs=0.01)
+    assert metrics.wilson(10, 10) == pytest.approx((72.25, 100.0), abs=0.01)
+    assert metrics.wilson(24, 24)[1] == 100.0 and metrics.wilson(0, 24)[0] == 0.0
+    assert all(math.isnan(v) for v in metrics.wilson(0, 0))
+
+
+def test_line_sums_reproduce_the_mde_and_the_bootstrap_of_a_known_line():
+    rng = np.random.default_rng(3)
+    z = np.tile([-2.0, -1.0, 0.0, 1.0, 2.0], 4)
+    y = 11 - 1.5 * metrics.z_to_x(z) + rng.normal(0, 0.1, z.size)
+    ref = (-2.0, 10.0)
+    sums = metrics.line_sums(metrics.z_to_x(z), y)
+    assert float(metrics.mde_from_sums(sums, ref)) == pytest.approx(metrics.mde_for_axis(z, y, ref))
+    assert np.isnan(metrics.mde_from_sums(metrics.line_sums([0.5, 0.5, 0.5], [1, 2, 3]), ref))
+    assert np.isnan(metrics.mde_from_sums(metrics.line_sums([0.0, 1.0], [1, 2]), ref))  # 2 < 3 points
+    # 8 matched sets, each the exact line c = -1.5, d = 11 plus a set offset e_k: set k's MDE is
+    # that of (c, d + e_k); the pooled line has d + mean(e); the bootstrap interval over sets
+    # covers the pooled value and lies within the per-set extremes
+    x = metrics.z_to_x(np.array([-2.0, -1.0, 0.0, 1.0, 2.0]))
+    offsets = np.linspace(-0.5, 0.5, 8)
+    per_set = np.stack([metrics.line_sums(x, 11 - 1.5 * x + e) for e in offsets])
+    expect = [metrics.mde(-2, 10, -1.5, 11 + e) for e in offsets]
+    assert metrics.mde_from_sums(per_set, ref) == pytest.approx(expect)
+    counts = metrics.set_resamples(8)
+    assert counts.shape == (metrics.BOOTSTRAP_REPS, 8) and (counts.sum(1) == 8).all()
+    reps = metrics.mde_from_sums(counts @ per_set, ref)
+    lo, hi = metrics.percentile_interval(reps)
+    pooled = float(metrics.mde_from_sums(per_set.sum(0), ref))
+    assert pooled == pytest.approx(metrics.mde(-2, 10, -1.5, 11.0))
+    assert min(expect) <= lo < pooled < hi <= max(expect)
+    # mean offset of a resample ~ N(0, sd(e) / sqrt(8)): the 95% interval of d is about
+    # +-1.96 * 0.34 / sqrt(8) = +-0.24 around 11
+    d_lo, d_hi = 11 - 0.24, 11 + 0.24
+    assert lo == pytest.approx(min(metrics.mde(-2, 10, -1.5, d) for d in (d_lo, d_hi, 11.0)), abs=0.01)
+    assert hi == pytest.approx(max(metrics.mde(-2, 10, -1.5, d) for d in (d_lo, d_hi)), abs=0.01)
+    # the resamples are fixed by the seed, and differ between seeds
+    assert np.array_equal(counts, metrics.set_resamples(8))
+    assert not np.array_equal(counts, metrics.set_resamples(8, seed=1))
+
+
+def test_command_oscillation_on_synthetic_commands():
+    from common import rollout
+    t = np.arange(0, 10, 0.04)
+    smooth = np.zeros((t.size, 24))
+    smooth[:, 0] = 0.3 * np.sin(2 * np.pi * t / 4.0)  # a 4 s wiping stroke
+    # second difference of A sin(w t) sampled at dt: about A (w dt)^2 = 0.3 * (2 pi 0.01)^2
+    osc = rollout.command_oscillation({"time_s": t, "command": smooth}, 1.0)
+    assert osc == pytest.approx(0.3 * (2 * np.pi * 0.01) ** 2 * np.sqrt(1 / 7 / 2), rel=0.05)
+    shaky = smooth.copy()
+    shaky[:, 1] = 0.002 * (-1.0) ** np.arange(t.size)  # +-2 mrad every other command
+    # (-1)^k: second difference 4 e (-1)^k on joint 2, so RMS over 7 joints is 4 e / sqrt(7)
+    osc_shaky = rollout.command_oscillation({"time_s": t, "command": shaky}, 1.0)
+    assert osc_shaky == pytest.approx(np.sqrt((4 * 0.002) ** 2 / 7 + osc ** 2), rel=1e-3)
+    assert osc_shaky > 5 * osc
+    # only commands issued inside the window count; fewer than 3 give NaN
+    assert np.isnan(rollout.command_oscillation({"time_s": t, "command": shaky}, 9.95))
+    late = rollout.command_oscillation({"time_s": t, "command": shaky}, 0.0, 5.0)
+    assert late == pytest.approx(osc_shaky, rel=0.05)

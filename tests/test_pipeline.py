@@ -40,7 +40,10 @@ def test_smoke_pipeline_end_to_end(tmp_path):
             assert (grid[["z1", "z2", "z3"]] == 0).all().all()
             # ... and one online-switch trial per weighting (wiping, proposed models)
             n_chunk = 5 if task == "wiping" and model.endswith("_proposed") else 0
-            assert (df["kind"] == "chunking").sum() == n_chunk
+            assert (df["kind"] == "chunking").sum() == (df["kind"] == "chunking_control").sum() == n_chunk
+            assert (df["kind"] == "starts").sum() == 2  # two independent starts at neutral z
+            assert (run_dir / "checkpoints" / task / model / "weights.pt").exists()
+            assert (run_dir / "checkpoints" / task / model / "latents.json").exists()
             assert (df["duration_s"] > 0).all()
             assert all((run_dir / "rollouts" / task / model / t).is_file() for t in df["trace"])
     for name in ("wiping_results", "pick_and_place_results"):
@@ -63,12 +66,22 @@ def test_smoke_pipeline_end_to_end(tmp_path):
     assert "already done" in second.stdout  # 04_rollout skipped its finished models
     assert {p.name: p.read_bytes() for p in (run_dir / "tables").iterdir()} == tables
 
-    # What a fresh clone has of a committed run: everything but the files .gitignore leaves out.
-    kept = [p for p in run_dir.rglob("*") if p.is_file() and p.suffix not in (".npz", ".pt")]
-    for p in run_dir.rglob("*"):
-        if p.is_file() and p.suffix in (".npz", ".pt"):
-            p.unlink()
-    assert kept and (run_dir / "data" / "wiping" / "meta.json").exists()
+    # What a fresh clone has of a committed run: everything but the files .gitignore leaves out
+    # (the weights-only checkpoints are committed).
+    def as_cloned():
+        for p in run_dir.rglob("*"):
+            if p.is_file() and (p.suffix == ".npz" or p.name == "model.pt"):
+                p.unlink()
+    as_cloned()
+    assert (run_dir / "data" / "wiping" / "meta.json").exists()
+    assert (run_dir / "checkpoints" / "wiping" / "act" / "weights.pt").exists()
+    # --from-checkpoints: nothing is trained; latents.json is checked against the weights
+    reused = _run(run_dir, "--from-checkpoints")
+    assert reused.returncode == 0, reused.stdout[-3000:] + reused.stderr[-3000:]
+    assert "latents.json matches the weights" in reused.stdout and " steps (" not in reused.stdout
+    assert not (run_dir / "checkpoints" / "wiping" / "act" / "model.pt").exists()
+    assert {p.name: p.read_bytes() for p in (run_dir / "tables").iterdir()} == tables
+    as_cloned()
     clone = _run(run_dir)
     assert clone.returncode == 0, clone.stdout[-3000:] + clone.stderr[-3000:]
     assert "01_collect wiping: done, skipped" not in clone.stdout

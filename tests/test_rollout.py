@@ -106,9 +106,22 @@ def test_grids_match_the_paper():
     assert {s.axis for s in proposed} == {0, 1, 2}
     assert all(sum(v != 0 for v in s.z) <= 1 for s in baseline)
     chunk = rollout.chunking_specs(0)
-    assert len(chunk) == 5 * paper.CHUNKING_TRIALS  # four schemes + exp at the sensitivity m
+    # four schemes + exp at the sensitivity m, each trial switched and as its no-switch control
+    assert len(chunk) == 5 * rollout.CHUNKING_TRIALS * 2
     assert all(s.schedule and s.switch_from_grasp for s in chunk)
     assert sorted({s.exp_m for s in chunk if s.weighting == "exp"}) == [paper.EXP_WEIGHT_M, 0.1]
+    switched = {(s.weighting, s.exp_m, s.trial): s for s in chunk if s.kind == "chunking"}
+    controls = [s for s in chunk if s.kind == "chunking_control"]
+    assert len(controls) == len(switched)
+    for c in controls:  # the same trial (start, schedule times), z held at its first value
+        s = switched[(c.weighting, c.exp_m, c.trial)]
+        assert c.hold_z and (c.seed, c.z, c.schedule) == (s.seed, s.z, s.schedule)
+        assert np.array_equal(c.z_at(100.0, 0.0), np.asarray(c.z))
+        assert not np.array_equal(s.z_at(rollout.SWITCH_T1_S + 0.1, 0.0), np.asarray(s.z))
+    starts = rollout.starts_specs(0)
+    assert len(starts) == rollout.N_STARTS and all(s.z == (0.0, 0.0, 0.0) for s in starts)
+    grid_seeds = {s.seed for s in rollout.grid_specs("act", 0)}
+    assert len({s.seed for s in starts}) == rollout.N_STARTS and not grid_seeds & {s.seed for s in starts}
 
 
 def test_grid_settings_of_one_set_share_their_initial_conditions():

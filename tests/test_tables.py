@@ -52,6 +52,9 @@ def grid_settings(model):
     return settings
 
 
+N_SETS = 3  # matched sets in the fixture: identical copies, so the pooled value equals set 0
+
+
 def write_fixture(run_dir: Path) -> None:
     for task in paper.TASKS:
         ds = paper.DIRECTIVES[task]
@@ -70,7 +73,8 @@ def write_fixture(run_dir: Path) -> None:
         for model in paper.MODELS:
             slopes = SLOPES.get((task, model), {d: (0, 0, 0) for d in ds})
             rows = []
-            for trial, (axis, z) in enumerate(grid_settings(model)):
+            for k, (trial, (axis, z)) in [(k, t) for k in range(N_SETS)
+                                          for t in enumerate(grid_settings(model))]:
                 x = [(zk + 2) / 4 for zk in z]
                 success = not (task == "wiping" and model == "act")
                 feats = {}
@@ -82,7 +86,10 @@ def write_fixture(run_dir: Path) -> None:
                     feats = {d: math.nan for d in ds}
                 if task == "wiping" and model == "act_proposed" and z == (0.0, 2.0, 0.0):
                     success, feats = False, {d: 999.0 for d in ds}  # failed, finite: ignored
-                rows.append(row(task, model, "grid", trial, axis, z, "invlog", success, feats))
+                rows.append(row(task, model, "grid", trial, axis, z, "invlog", success, feats, k))
+            for i in range(4):  # independent starts at neutral z: 3 of 4 succeed
+                rows.append(row(task, model, "starts", i, 0, (0.0, 0.0, 0.0), "invlog", i < 3,
+                                {d: math.nan for d in ds}))
             if task == "wiping" and model in CHUNKING:
                 for w, k in CHUNKING[model].items():
                     for trial in range(5):
@@ -93,26 +100,36 @@ def write_fixture(run_dir: Path) -> None:
             pd.DataFrame(rows).to_csv(path, index=False)
 
 
-def row(task, model, kind, trial, axis, z, weighting, success, feats):
+def row(task, model, kind, trial, axis, z, weighting, success, feats, init_set=0):
     r = {"task": task, "model": model, "kind": kind, "trial": trial, "axis": axis,
+         "init_set": init_set, "zero_offset": False, "object_dx_mm": 5.0, "object_dy_mm": 0.0,
          "z1": z[0], "z2": z[1], "z3": z[2], "z_schedule": "" if kind == "grid" else "0->2@5s",
          "weighting": weighting, "seed": 1000 + trial, "success": success,
          "failure_reason": "" if success else "stopped", "duration_s": 10.0}
     r.update({f"feature_{d}": v for d, v in feats.items()})
-    r["trace"] = f"traces/{kind}_{trial:03d}.npz"
+    r["trace"] = f"traces/{kind}_{init_set}_{trial:03d}.npz"
     return r
 
 
 def run(run_dir: Path, **kw) -> Path:
+    kw.setdefault("no_figures", True)  # test_other_tables draws them once
     tables.main(tables.Config(run_dir=run_dir, **kw))
     return run_dir / "tables"
 
 
-def md_row(text: str, label: str, kind: str = "ours") -> list[str]:
-    """Cells of the markdown row of `label`; for 'paper' / 'Δ' the row after it."""
+RESULT_ROWS = {"set 0": 0, "sets": 1, "oriented": 2, "paper": 3, "Δ": 4}
+
+
+def md_row(text: str, label: str, kind: str = "set 0") -> list[str]:
+    """Cells of a results table's row of model `label` (set 0, sets, oriented, paper, Δ), or of
+    another table's row `label` | ours (kind 'ours') and the rows after it ('paper', 'Δ')."""
     lines = text.splitlines()
-    i = next(i for i, ln in enumerate(lines) if ln.startswith(f"| {label} | ours |"))
-    i += {"ours": 0, "paper": 1, "Δ": 2}[kind]
+    if kind in RESULT_ROWS:
+        i = next(i for i, ln in enumerate(lines) if ln.startswith(f"| {label} | set 0 |"))
+        i += RESULT_ROWS[kind]
+    else:
+        i = next(i for i, ln in enumerate(lines) if ln.startswith(f"| {label} | ours |"))
+        i += {"ours": 0, "chunk paper": 1, "chunk Δ": 2}[kind]
     return [c.strip() for c in lines[i].strip("|").split("|")]
 
 
@@ -127,10 +144,13 @@ def run_dir(tmp_path):
     return d
 
 
+MDE_Z2 = math.sqrt(0.25**2 + 0.0625**2)  # CVAE-LSTM (Proposed) z2 temporal: c = -4.5, d = 11.25
+
+
 def test_wiping_cells(run_dir):
     out = run(run_dir)
     md = (out / "wiping_results.md").read_text()
-    # columns: model, kind, TSR, z1 temp, z1 phys, z2 temp, z2 phys, z3 temp, z3 phys
+    # columns: model, row, TSR, z1 temp, z1 phys, z2 temp, z2 phys, z3 temp, z3 phys
     prop = md_row(md, "CVAE-LSTM (Proposed)")
     assert prop[2] == "100.0% [9/9]"
     # z2 temp: c = -4.5, d = 9 + 2.25 = 11.25 vs (-6, 12): sqrt(0.25^2 + 0.0625^2) = 0.2577 (bold)
@@ -140,8 +160,14 @@ def test_wiping_cells(run_dir):
     # z1 temp: no effect, c = 0, d = 9: sqrt(1 + 0.25^2) = 1.0308
     assert prop[3] == "1.03"
     assert prop[7] == prop[8] == "--"  # proposed: no axis-3 grid, only the neutral point
+    # the sets are identical copies: the pooled value is set 0's, its interval a point; 5 points
+    # per set on the axis
+    sets = md_row(md, "CVAE-LSTM (Proposed)", "sets")
+    assert sets[1] == f"{N_SETS} sets" and sets[2] == f"100.0% [{9 * N_SETS}/{9 * N_SETS}] [100, 100]"
+    assert sets[5] == f"**0.26** [0.26, 0.26] ({5 * N_SETS})"
+    assert md_row(md, "CVAE-LSTM (Proposed)", "oriented")[3:7] == ["="] * 4  # no latents.json
     assert md_row(md, "CVAE-LSTM (Proposed)", "paper")[5] == "**0.22**"
-    assert md_row(md, "CVAE-LSTM (Proposed)", "Δ")[5] == f"{math.sqrt(0.25**2 + 0.0625**2) - 0.22:+.2f}"
+    assert md_row(md, "CVAE-LSTM (Proposed)", "Δ")[5] == f"{MDE_Z2 - 0.22:+.2f}"
     base = md_row(md, "CVAE-LSTM")
     # phys with no effect: c = 0, d = -1.5 vs (-1, -1): sqrt(1 + 0.5^2) = 1.118
     assert base[2] == "100.0% [13/13]" and base[4] == "1.12" and base[8] == "1.12"
@@ -155,45 +181,84 @@ def test_wiping_cells(run_dir):
     csv = pd.read_csv(out / "wiping_results.csv")
     cell = csv[(csv.model == "cvae_lstm_proposed") & (csv.metric == "mde") & (csv.axis == 2)
                & (csv.directive == "temporal")].iloc[0]
-    assert cell.ours == pytest.approx(math.sqrt(0.25**2 + 0.0625**2))
+    assert cell.set0 == cell.pooled == cell.ours == pytest.approx(MDE_Z2)
+    assert cell.ci_lo == pytest.approx(MDE_Z2) and cell.ci_hi == pytest.approx(MDE_Z2)
+    assert cell.n_points == 5 * N_SETS and cell.n_points_set0 == 5
+    assert [float(v) for v in cell.per_set.split()] == pytest.approx([MDE_Z2] * N_SETS)
     assert cell.paper == 0.22
     tex = (out / "wiping_results.tex").read_text()
     assert "\\textbf{0.26}" in tex and "88.9\\% [8/9]" in tex
 
 
-def test_other_tables(run_dir):
+def test_bootstrap_interval_over_sets_and_an_inconclusive_verdict(run_dir):
+    """Sets 1.. lose the z2 effect: set 0's MDE stays 0.26, each other set's is 1.03, the pooled
+    line has the mean slope; the bootstrap over sets spans both, so 'below 0.50' is inconclusive."""
+    path = run_dir / "rollouts" / "wiping" / "cvae_lstm_proposed" / "rollouts.csv"
+    df = pd.read_csv(path)
+    sel = (df.kind == "grid") & (df.init_set > 0) & (df.z1 == 0) & (df.z3 == 0)
+    df.loc[sel, "feature_temporal"] = -6 * 0.5 + 12  # the reference at x = 0.5: no effect
+    df.to_csv(path, index=False)
     out = run(run_dir)
+    csv = pd.read_csv(out / "wiping_results.csv")
+    cell = csv[(csv.model == "cvae_lstm_proposed") & (csv.metric == "mde") & (csv.axis == 2)
+               & (csv.directive == "temporal")].iloc[0]
+    per_set = [float(v) for v in cell.per_set.split()]
+    assert per_set == pytest.approx([MDE_Z2] + [math.sqrt(1 + 0.25**2)] * (N_SETS - 1), rel=1e-5)
+    c = -4.5 / N_SETS  # balanced sets: the pooled slope is the mean of the sets' slopes
+    d = 9 - 0.5 * c
+    assert cell.pooled == pytest.approx(math.sqrt(((-6 - c) / -6) ** 2 + ((12 - d) / 12) ** 2))
+    # P(a resample has only set 0) = 1/27 > 2.5%, P(no set 0) = 8/27: the interval's ends
+    assert cell.ci_lo == pytest.approx(MDE_Z2) and cell.ci_hi == pytest.approx(per_set[1], rel=1e-5)
+    c2 = claim(out, 2)
+    assert c2["verdict_raw"] == "inconclusive" and c2["verdict_set0"] == "reproduced"
+    assert f"[{MDE_Z2:.2f}, {per_set[1]:.2f}]" in c2["ours_raw"]["MDE z2-temp"]
+
+
+def test_other_tables(run_dir):
+    out = run(run_dir, no_figures=False)
     pp = (out / "pick_and_place_results.md").read_text()
     # temporal, no effect: c = 0, d = 12.5 vs (-7, 16): sqrt(1 + (3.5/16)^2) = 1.0237
     assert md_row(pp, "ACT")[3] == "1.02"
     assert md_row(pp, "ACT (Proposed)")[2] == "100.0% [9/9]"
     ch = (out / "chunking.md").read_text()
-    assert md_row(ch, "CVAE-LSTM (Proposed)")[2:] == ["0.0% [0/5]", "**100.0% [5/5]**",
-                                                     "0.0% [0/5]", "**100.0% [5/5]**"]
+    # Wilson 95%: 0/5 -> [0, 43.4], 5/5 -> [56.6, 100]
+    assert md_row(ch, "CVAE-LSTM (Proposed)", "ours")[2:] == [
+        "0.0% [0/5] [0, 43]", "**100.0% [5/5]** [57, 100]", "0.0% [0/5] [0, 43]",
+        "**100.0% [5/5]** [57, 100]"]
+    starts = pd.read_csv(out / "starts.csv")
+    assert list(starts.columns[:8]) == ["task", "model", "kind", "n", "successes", "tsr", "ci_lo", "ci_hi"]
+    s = starts[(starts.task == "wiping") & (starts.model == "act") & (starts.kind == "starts")].iloc[0]
+    assert (s.n, s.successes, s.tsr) == (4, 3, 75.0)
+    assert (s.ci_lo, s.ci_hi) == pytest.approx((30.06, 95.44), abs=0.01)  # Wilson 3/4
+    g = starts[(starts.task == "wiping") & (starts.model == "act") & (starts.kind == "grid_neutral")].iloc[0]
+    assert (g.n, g.successes) == (N_SETS, 0)
     ref = pd.read_csv(out / "reference_lines_wiping.csv").set_index("directive")
     assert ref.loc["temporal", "slope"] == pytest.approx(-6.0)  # failed 1000.0 trial ignored
     assert ref.loc["temporal", "intercept"] == pytest.approx(12.0)
     assert ref.loc["temporal", "paper_slope"] == -6.379
     assert ref.loc["physical", "n_trials"] == 12
+    assert (out / "response_wiping_cvae_lstm_proposed.png").stat().st_size > 10_000
 
 
 def test_claims_follow_the_tables(run_dir):
     out = run(run_dir)
-    claims = json.loads((out / "claims.json").read_text())
-    assert [c["verdict"] for c in claims] == ["reproduced"] * len(claims)
-    assert all(c["holds_in_paper"] for c in claims)  # each claim's reading fits the paper's numbers
-    assert claim(out, 2)["ours"]["MDE z2-temp"] == pytest.approx(math.sqrt(0.25**2 + 0.0625**2))
-    assert claim(out, 9)["ours"] == {"cells > 1.00": 20, "evaluable cells": 20}
-    assert claim(out, 9)["paper"] == {"cells > 1.00": 12, "evaluable cells": 20}
-    # one invlog chunking failure for ACT (Proposed) flips claim 7
+    claims_ = json.loads((out / "claims.json").read_text())
+    for variant in ("raw", "oriented", "set0"):
+        assert [c[f"verdict_{variant}"] for c in claims_] == ["reproduced"] * len(claims_)
+    assert all(c["holds_in_paper"] for c in claims_)  # each claim's reading fits the paper's numbers
+    assert claim(out, 2)["ours_raw"]["MDE z2-temp"] == f"MDE z2-temp {MDE_Z2:.2f} [{MDE_Z2:.2f}, {MDE_Z2:.2f}]"
+    # 20 of 20 cells above 1.00: margin 20 - 0; the paper's 12 of 20: 12 - 8
+    assert claim(out, 9)["ours_raw"]["cells > 1.00 minus the others"].endswith(" 20 [20, 20]")
+    assert claim(out, 9)["paper"] == {"cells > 1.00 minus the others": 4.0, "evaluable cells": 20.0}
+    # one invlog chunking failure for ACT (Proposed) flips claim 7: Wilson of 4/5 excludes 100%
     path = run_dir / "rollouts" / "wiping" / "act_proposed" / "rollouts.csv"
     df = pd.read_csv(path)
     df.loc[df.index[(df.kind == "chunking") & (df.weighting == "invlog")][0], "success"] = False
     df.to_csv(path, index=False)
     out = run(run_dir)
     assert claim(out, 7)["verdict"] == "not reproduced"
-    assert claim(out, 7)["ours"]["TSR ACT (Proposed) [invlog]"] == 80.0
-    # a steeper z2 temporal line for the proposed CVAE-LSTM: claim 2 flips
+    assert claim(out, 7)["ours_raw"]["TSR ACT (Proposed) [invlog]"].endswith("80.0% [37.6, 96.4]")
+    # a steeper z2 temporal line for the proposed CVAE-LSTM in every set: claim 2 flips
     path = run_dir / "rollouts" / "wiping" / "cvae_lstm_proposed" / "rollouts.csv"
     df = pd.read_csv(path)
     df.loc[(df.kind == "grid") & (df.z2 == 2.0), "feature_temporal"] = 20.0
@@ -225,7 +290,7 @@ def test_seeds_aggregate(run_dir, tmp_path):
     out = run(run_dir, extra_run_dirs=(other,))
     seeds = pd.read_csv(out / "wiping_results_seeds.csv")
     tsr = seeds[(seeds.model == "act_proposed") & (seeds.metric == "tsr")].iloc[0]
-    assert tsr["mean"] == pytest.approx((800 / 9 + 100) / 2)
+    assert tsr["mean"] == pytest.approx((800 / 9 + 100) / 2)  # each run pooled over its sets
     assert tsr["std"] == pytest.approx(np.std([800 / 9, 100], ddof=1))
     assert tsr["n"] == 2
     assert tsr["values"].split() == [f"{800 / 9:.6g}", "100"]
@@ -238,12 +303,12 @@ def test_seeds_aggregate(run_dir, tmp_path):
     for _, r in chunk.iterrows():
         assert r["mean"] == pytest.approx(main[(main.model == r.model) & (main.weighting == r.weighting)]
                                           ["ours"].iloc[0])
-    # Per-run claims: wiping claims only; run0 has the main claims check's verdicts.
-    claims = pd.read_csv(out / "claims_seeds.csv")
+    # Per-run claims: wiping claims only; run0 has the main claims check's raw verdicts.
+    claims_ = pd.read_csv(out / "claims_seeds.csv")
     main_claims = {c["id"]: c for c in json.loads((out / "claims.json").read_text())}
-    assert set(claims["id"]) == {i for i, c in main_claims.items() if c["task"] == "wiping"}
-    for _, c in claims.iterrows():
-        assert c["run0"] == main_claims[c["id"]]["verdict"]
+    assert set(claims_["id"]) == {i for i, c in main_claims.items() if c["task"] == "wiping"}
+    for _, c in claims_.iterrows():
+        assert c["run0"] == main_claims[c["id"]]["verdict_raw"]
         assert c["reproduced_in"] == (c["run0"] == "reproduced") + (c["run1"] == "reproduced")
     assert "Wiping claims in each run" in md
 
@@ -253,65 +318,105 @@ def test_missing_run_dir(tmp_path):
         run(tmp_path / "nowhere")
 
 
-def test_an_all_cells_claim_fails_on_one_known_cell():
-    at_least = lambda x: x >= 0.9  # noqa: E731
-    assert claims._all_hold({"a": 1.0, "b": None}, at_least) is None  # cannot tell yet
-    assert claims._all_hold({"a": 0.5, "b": None}, at_least) is False  # already falsified
-    assert claims._all_hold({"a": 1.0, "b": 0.95}, at_least) is True
+def test_verdict_rule_on_hand_built_conditions():
+    Q, Cond = claims.Q, claims.Cond
+    assert claims.judge(Cond(Q(0.3, 0.2, 0.45), "<", 0.5))[0] == "reproduced"
+    assert claims.judge(Cond(Q(0.3, 0.2, 0.6), "<", 0.5)) == ("inconclusive", True)
+    assert claims.judge(Cond(Q(0.7, 0.55, 0.9), "<", 0.5))[0] == "not reproduced"
+    assert claims.judge(Cond(Q(0.0, 0.0, 43.4), "==", 0.0))[0] == "reproduced"
+    assert claims.judge(Cond(Q(10.0, 1.8, 40.4), "==", 0.0))[0] == "not reproduced"
+    assert claims.judge(Cond(None, "<", 0.5))[0] == "not evaluable"
+    # paired replicates: a difference whose every replicate is negative, though the two
+    # quantities' own intervals overlap
+    a = Q(1.0, 0.5, 1.5, np.linspace(0.5, 1.5, 101))
+    b = Q(1.2, 0.7, 1.7, np.linspace(0.7, 1.7, 101))
+    assert claims.judge(Cond(a, "<", b))[0] == "reproduced"
+    assert claims.judge(Cond(a, "<", Q(1.2, 0.7, 1.7)))[0] == "inconclusive"  # unpaired: ends
+    # an all-conditions claim: one failure decides, an unknown cell leaves it not evaluable
+    assert claims.combine(["reproduced", "not evaluable", "not reproduced"]) == "not reproduced"
+    assert claims.combine(["reproduced", "not evaluable"]) == "not evaluable"
+    assert claims.combine(["reproduced", "inconclusive"]) == "inconclusive"
 
 
-def test_a_mirrored_axis_is_oriented_by_its_head(run_dir):
-    """A head that learned 'stronger = lower z1' mirrors the axis; the MDE flips it back."""
-    path = run_dir / "rollouts" / "wiping" / "cvae_lstm_proposed" / "rollouts.csv"
-    df = pd.read_csv(path)
-    df["z1"] = -df["z1"]  # the same motions, commanded from the mirrored z1
-    df.to_csv(path, index=False)
-    lat = run_dir / "checkpoints" / "wiping" / "cvae_lstm_proposed" / "latents.json"
-    lat.parent.mkdir(parents=True)
-    lat.write_text(json.dumps({"z1": {"orientation": -1}, "z2": {"orientation": 1}}))
-    csv = pd.read_csv(run(run_dir) / "wiping_results.csv")
+def latents(spearman: dict) -> str:
+    """A latents.json with the given Spearman per (dim, directive)."""
+    return json.dumps({"per_dim": {f"z{k}": {"kl": 0.5, "sigma": 0.5, "mu_std": 1.0,
+                                             "spearman": spearman.get(k, {"physical": 0.1,
+                                                                          "temporal": 0.1})}
+                                   for k in (1, 2, 3)}})
+
+
+def test_oriented_mde_follows_the_validation_spearman_for_every_model(run_dir):
+    """The same motions commanded from a mirrored z1: raw MDE as the paper's formula reads it;
+    where mu_1 falls with the label on the validation windows, the oriented variant mirrors x."""
+    for model in ("cvae_lstm_proposed", "cvae_lstm"):
+        path = run_dir / "rollouts" / "wiping" / model / "rollouts.csv"
+        df = pd.read_csv(path)
+        df["z1"] = -df["z1"]
+        df.to_csv(path, index=False)
+        lat = run_dir / "checkpoints" / "wiping" / model / "latents.json"
+        lat.parent.mkdir(parents=True)
+        lat.write_text(latents({1: {"physical": -0.9, "temporal": 0.05}}))
+    out = run(run_dir)
+    csv = pd.read_csv(out / "wiping_results.csv")
     cell = csv[(csv.model == "cvae_lstm_proposed") & (csv.metric == "mde") & (csv.axis == 1)
                & (csv.directive == "physical")].iloc[0]
-    assert cell.orientation == -1 and cell.ours == pytest.approx(0.0, abs=1e-9)
-    # raw: c = +1, d = -2 against (-1, -1): sqrt(2^2 + 1^2)
-    assert cell.ours_raw == pytest.approx(math.sqrt(5))
-    md = (run_dir / "tables" / "wiping_results.md").read_text()
-    assert md_row(md, "CVAE-LSTM (Proposed)")[4] == "**0.00** (raw 2.24)"
-    base = csv[(csv.model == "cvae_lstm") & (csv.metric == "mde")]
-    assert (base.orientation == 1).all()  # baselines: raw, as the paper
+    # raw: c = +1, d = -2 against (-1, -1): sqrt(2^2 + 1^2); oriented: exactly the reference
+    assert cell.orientation == -1 and cell.pooled == pytest.approx(math.sqrt(5))
+    assert cell.oriented_pooled == pytest.approx(0.0, abs=1e-9)
+    md = (out / "wiping_results.md").read_text()
+    assert md_row(md, "CVAE-LSTM (Proposed)", "sets")[4] == f"2.24 [2.24, 2.24] ({5 * N_SETS})"
+    assert md_row(md, "CVAE-LSTM (Proposed)", "oriented")[4] == "**0.00** [0.00, 0.00]"
+    assert md_row(md, "CVAE-LSTM (Proposed)", "oriented")[3] == "="  # temporal: rho > 0
+    base = csv[(csv.model == "cvae_lstm") & (csv.metric == "mde") & (csv.axis == 1)
+               & (csv.directive == "physical")].iloc[0]
+    assert base.orientation == -1  # the same rule for a baseline
+    act = csv[(csv.model == "act") & (csv.metric == "mde")]
+    assert (act.orientation == 1).all()  # no latents.json: raw (warned)
+    c1 = claim(out, 1)
+    assert (c1["verdict_raw"], c1["verdict_oriented"]) == ("not reproduced", "reproduced")
 
 
-def test_paper_table_uses_matched_set_0_and_robust_table_all_sets(run_dir):
+def test_paper_table_uses_matched_set_0_and_the_sets_row_all_sets(run_dir):
     path = run_dir / "rollouts" / "wiping" / "cvae_lstm" / "rollouts.csv"
     df = pd.read_csv(path)
-    df["init_set"] = 0
-    extra = df.copy()
-    extra["init_set"], extra["success"] = 1, False  # a second matched set that fails everywhere
-    pd.concat([df, extra]).to_csv(path, index=False)
+    df.loc[df.init_set > 0, "success"] = False  # the other matched sets fail everywhere
+    df.to_csv(path, index=False)
     out = run(run_dir)
-    assert md_row((out / "wiping_results.md").read_text(), "CVAE-LSTM")[2] == "100.0% [13/13]"
-    assert md_row((out / "wiping_results_robust.md").read_text(), "CVAE-LSTM")[2] == "50.0% [13/26]"
+    md = (out / "wiping_results.md").read_text()
+    assert md_row(md, "CVAE-LSTM")[2] == "100.0% [13/13]"
+    # per-set TSR 100, 0, 0: a resample without set 0 (8/27) gives 0, one of set 0 only (1/27) 100
+    assert md_row(md, "CVAE-LSTM", "sets")[2] == f"33.3% [13/{13 * N_SETS}] [0, 100]"
 
 
-def test_switch_table_measures_how_far_the_motion_followed(run_dir):
+def test_switch_table_measures_the_switch_against_its_control(run_dir):
     path = run_dir / "rollouts" / "wiping" / "cvae_lstm_proposed" / "rollouts.csv"
     df = pd.read_csv(path)
     chunk = df["kind"] == "chunking"
     extra = {"exp_m": paper.EXP_WEIGHT_M, "grasp_t_s": 2.5, "switch_t_s": 7.5,
              "switch_jump_rad": 0.01, "pre_switch_jump_rad": 0.005, "z1_after": 0.0,
              "z2_after": 1.0, "z3_after": 0.0, "pre_half_period_s": 2.0, "post_half_period_s": 1.75,
-             "pre_tau4_min": -1.2, "post_tau4_min": -1.2}
+             "pre_tau4_min": -1.2, "post_tau4_min": -1.2, "cmd_osc_rad": 0.002,
+             "cmd_osc_pre_rad": 0.001, "cmd_osc_post_rad": 0.003}
     for k, v in extra.items():
         df[k] = np.where(chunk, v, np.nan)
     df.loc[chunk, "z2"] = -1.0  # slow -> fast: x 0.25 -> 0.75
-    df.to_csv(path, index=False)
+    control = df[chunk].copy()
+    control["kind"], control["post_half_period_s"] = "chunking_control", 2.0  # z held: no change
+    control.loc[control.trial == 4, "switch_t_s"] = np.nan  # one control never grasped
+    control.loc[control.trial == 4, "success"] = False
+    pd.concat([df, control]).to_csv(path, index=False)
     sw = pd.read_csv(run(run_dir) / "chunking_switch.csv")
-    row = sw[(sw.model == "cvae_lstm_proposed") & (sw.weighting == "inv")].iloc[0]
+    row = sw[(sw.model == "cvae_lstm_proposed") & (sw.weighting == "inv") & ~sw.control].iloc[0]
     # reference temporal line a = -6 s per unit x over three cycles: -3 s for dx = 0.5, i.e.
     # -0.5 s per half-cycle; observed -0.25 s -> followed half way
     assert row.follow_temporal == pytest.approx(0.5) and row.follow_temporal_n == 5
     assert np.isnan(row.follow_physical)  # z1 did not change: nothing to follow
-    assert row.switched_after_grasp == 5 and row.switch_jump_rad == pytest.approx(0.01)
+    assert row.reached_switch == 5 and row.switch_jump_rad == pytest.approx(0.01)
+    assert row.cmd_osc_pre_rad == pytest.approx(0.001) and row.cmd_osc_post_rad == pytest.approx(0.003)
+    ctl = sw[(sw.model == "cvae_lstm_proposed") & (sw.weighting == "inv") & sw.control].iloc[0]
+    assert ctl.follow_temporal == pytest.approx(0.0) and ctl.follow_temporal_n == 5
+    assert (ctl.k, ctl.reached_switch, ctl.failed_before_switch, ctl.failed_after_switch) == (4, 4, 1, 0)
     assert sw[sw.model == "act_proposed"].status.eq("not run").all()  # no switch columns there
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import subprocess
@@ -61,12 +62,15 @@ def ds():
     return synthetic_dataset()
 
 
-def test_training_writes_self_describing_artefacts(tmp_path, ds):
+def test_training_writes_self_describing_artefacts(tmp_path):
+    # two validation episodes with different physical labels, so the Spearman is defined
+    ds = synthetic_dataset(n_episodes=6)
+    ds = dataclasses.replace(ds, is_train=ds.episode < 4)
     save_dataset(dataset_path(tmp_path, "wiping"), ds)
     cfg = config(tmp_path)
     train_stage.main(cfg)
     out = tmp_path / "checkpoints" / "wiping" / "act_proposed"
-    for name in ("model.pt", "log.jsonl", "curves.png", "latents.png", "latents.json"):
+    for name in ("model.pt", "weights.pt", "log.jsonl", "curves.png", "latents.png", "latents.json"):
         assert (out / name).exists(), name
     ckpt = torch.load(out / "model.pt", weights_only=True)
     assert ckpt["step"] == ckpt["budget"] == 4 and ckpt["seed"] == 0
@@ -81,10 +85,42 @@ def test_training_writes_self_describing_artefacts(tmp_path, ds):
     for dim in lat["per_dim"].values():  # KL and sigma per dim, Spearman against every directive
         assert dim["kl"] >= 0 and dim["sigma"] > 0
         assert set(dim["spearman"]) == set(paper.DIRECTIVES["wiping"])
-    np.testing.assert_equal(lat["z1"]["spearman"], lat["per_dim"]["z1"]["spearman"]["physical"])
-    assert lat["z1"]["orientation"] in (-1, 0, 1) and isinstance(lat["z1"]["dead_at_init"], bool)
-    policy = models.load_policy(out / "model.pt")
+    # The Spearman, KL and sigma in the file against an independent recomputation from the saved
+    # weights: mu and logvar of the encoder on the validation windows, scipy's spearmanr.
+    from scipy.stats import spearmanr
+    _, net = models.load_checkpoint(out / "weights.pt")
+    _, val_idx = train_stage.split_indices(cfg, ds)
+    A = torch.stack([torch.from_numpy((ds.states[s:s + W] - ds.mean) / ds.std) for s in ds.starts[val_idx]])
+    with torch.no_grad():
+        mu, logvar = (t.numpy().astype(np.float64) for t in net.eval().encode(A.float()))
+    y = ds.labels[val_idx]
+    for k in range(3):
+        for j, d in enumerate(paper.DIRECTIVES["wiping"]):
+            want = spearmanr(mu[:, k], y[:, j]).statistic
+            assert lat["per_dim"][f"z{k + 1}"]["spearman"][d] == pytest.approx(want, abs=1e-6, nan_ok=True)
+            assert np.isfinite(want) or d == "temporal"  # the temporal label is constant there
+        kl = 0.5 * np.mean(mu[:, k] ** 2 + np.exp(logvar[:, k]) - 1 - logvar[:, k])
+        assert lat["per_dim"][f"z{k + 1}"]["kl"] == pytest.approx(kl, rel=1e-4, abs=1e-7)
+        assert lat["per_dim"][f"z{k + 1}"]["sigma"] == pytest.approx(np.exp(0.5 * logvar[:, k]).mean(), rel=1e-5)
+    assert isinstance(lat["z1"]["dead_at_init"], bool)
+    policy = models.load_policy(out / "weights.pt")  # weights only: all a rollout needs
     assert policy.predict(ds.states[:3], np.zeros((3, 3), np.float32)).shape == (3, W, 24)
+    assert "optimizer" not in torch.load(out / "weights.pt", weights_only=True)
+
+
+def test_every_model_gets_latents_and_check_latents_catches_an_edit(tmp_path, ds, capsys):
+    save_dataset(dataset_path(tmp_path, "wiping"), ds)
+    train_stage.main(config(tmp_path, model="cvae_lstm", steps=2))
+    out = tmp_path / "checkpoints" / "wiping" / "cvae_lstm"
+    lat = json.loads((out / "latents.json").read_text())
+    assert set(lat) == {"per_dim"} and set(lat["per_dim"]) == {"z1", "z2", "z3"}  # a baseline
+    (out / "model.pt").unlink()  # as in a fresh clone: the committed weights only
+    train_stage.main(config(tmp_path, model="cvae_lstm", steps=2, check_latents=True))
+    assert "latents.json matches the weights" in capsys.readouterr().out
+    lat["per_dim"]["z2"]["kl"] *= 1.01
+    (out / "latents.json").write_text(json.dumps(lat))
+    with pytest.raises(StageError, match="z2.kl"):
+        train_stage.main(config(tmp_path, model="cvae_lstm", steps=2, check_latents=True))
 
 
 def test_finished_checkpoint_is_skipped_and_unfinished_needs_resume(tmp_path, ds, capsys):

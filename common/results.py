@@ -1,0 +1,498 @@
+"""The frames 05_tables.py renders: TSR and MDE cells with their spread, the action-chunking and
+online-switch measures, the reference lines, independent starts, seeds and the object-offset cost.
+
+Every function reads the files stages 01-04 wrote and returns a pandas frame (05_tables.py writes
+them as CSV and renders Markdown / LaTeX). Nothing here decides a verdict (common/claims.py does).
+
+MDE, as the paper writes it (Appendix "Evaluation Metrics Details"): x = (z_k + 2) / 4 with z_k as
+commanded, a least-squares line through the successful rollouts' features, compared with the
+reference line. That raw value is the primary one everywhere. An *oriented* variant stands beside
+it (paper.CHOICES "mde_orientation"): one rule for all four models, decided on training-side data
+only, namely the sign of the Spearman correlation between the latent mean mu_k and directive d's
+labels on the validation windows (latents.json, 03_train.py); where it is negative, x = 1 - x.
+
+Spread (paper.CHOICES "intervals"): the grid is run over K matched sets of initial conditions
+(common/rollout.py INIT_SETS). Set 0 is the paper's protocol (one rollout per z setting); "pooled"
+fits all K sets' points together, and its 95% interval is a percentile bootstrap over the sets
+(metrics.set_resamples: one resample matrix per task, shared by every model, so model
+comparisons are paired). The per-set values are kept in the CSVs.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from common import metrics, paper
+from common.io import StageError, read_json
+from common.paper import LATENT_AXES as AXES, TABLE_ROW_ORDER as ROW_ORDER, table_directives
+from common.rollout import SWITCH_SCHEMES
+
+PROPOSED = paper.PROPOSED_MODELS
+VARIANTS = ("raw", "oriented")
+
+
+def warn(cfg, message: str) -> None:
+    """Record a warning once in cfg.warnings (05's manifest) and print it."""
+    if message not in cfg.warnings:
+        cfg.warnings.append(message)
+        print(f"warning: {message}", file=sys.stderr)
+
+
+def as_bool(values: pd.Series) -> np.ndarray:
+    return values.map(lambda v: str(v).strip().lower() in ("true", "1", "1.0", "yes")).to_numpy(bool)
+
+
+# ------------------------------------------------------------------------------------- inputs
+def read_rollouts(run_dir: Path, task: str, model: str) -> pd.DataFrame | None:
+    """rollouts.csv of one model, or None if the model was not run."""
+    path = run_dir / "rollouts" / task / model / "rollouts.csv"
+    if not path.exists():
+        return None
+    try:
+        df = pd.read_csv(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
+        raise StageError(f"{path} is not a readable CSV: {err}") from None
+    needed = ["kind", "z1", "z2", "z3", "weighting", "success"]
+    needed += [f"feature_{d}" for d in paper.DIRECTIVES[task]]
+    missing = [c for c in needed if c not in df.columns]
+    if missing:
+        raise StageError(f"{path} lacks columns {', '.join(missing)}")
+    df["success"] = as_bool(df["success"])
+    if "init_set" not in df.columns:
+        df["init_set"] = 0
+    if "zero_offset" in df.columns:
+        df["zero_offset"] = as_bool(df["zero_offset"])
+    return df
+
+
+def read_reference_lines(cfg, run_dir: Path, task: str) -> dict[str, tuple | None]:
+    """Our reference line (a, b, n trials) per directive from the successful reference trials."""
+    path = run_dir / "data" / task / "reference" / "features.csv"
+    if not path.exists():
+        warn(cfg, f"{path} missing: no reference lines, MDE cells of {task} show 'no ref'")
+        return {d: None for d in paper.DIRECTIVES[task]}
+    df = pd.read_csv(path)
+    missing = [c for c in ("directive", "level", "success", "feature") if c not in df.columns]
+    if missing:
+        raise StageError(f"{path} lacks columns {', '.join(missing)}")
+    df = df[as_bool(df["success"]) & np.isfinite(df["feature"].astype(float))]
+    lines: dict[str, tuple | None] = {}
+    for d in paper.DIRECTIVES[task]:
+        rows = df[df["directive"] == d]
+        if rows["level"].nunique() < 2:
+            warn(cfg, f"{path}: fewer than two levels with a successful {d} trial; no line")
+            lines[d] = None
+            continue
+        a, b = metrics.reference_line(rows["level"], rows["feature"])
+        lines[d] = (a, b, len(rows))
+    return lines
+
+
+def read_orientation(cfg, run_dir: Path, task: str, model: str) -> dict[tuple[int, str], int]:
+    """+1 / -1 per (latent axis, directive): the sign of the Spearman between mu_k and the
+    directive's labels on the validation windows (latents.json 'per_dim'), the same rule for every
+    model; +1 where the file or the value is missing (warned) or the correlation is exactly 0."""
+    out = {(a, d): 1 for a in AXES for d in paper.DIRECTIVES[task]}
+    path = run_dir / "checkpoints" / task / model / "latents.json"
+    if not path.exists():
+        warn(cfg, f"{path} missing: {task}/{model}'s oriented MDE equals its raw MDE")
+        return out
+    per_dim = read_json(path).get("per_dim", {})
+    for a in AXES:
+        for d in paper.DIRECTIVES[task]:
+            rho = per_dim.get(f"z{a}", {}).get("spearman", {}).get(d)
+            if rho is None or not np.isfinite(rho):
+                warn(cfg, f"{path}: no Spearman of z{a} with {d}; oriented as raw")
+            elif rho < 0:
+                out[(a, d)] = -1
+    return out
+
+
+def latent_kl(run_dir: Path, task: str, model: str) -> dict[str, float]:
+    """KL per latent dim on the validation windows (latents.json), {} when missing."""
+    path = run_dir / "checkpoints" / task / model / "latents.json"
+    if not path.exists():
+        return {}
+    return {k: float(v["kl"]) for k, v in read_json(path).get("per_dim", {}).items()}
+
+
+def latents_frame(run_dir: Path, tasks) -> pd.DataFrame:
+    """KL per latent dim of every model (latents.json), one row per (task, model)."""
+    rows = []
+    for task in tasks:
+        for model in ROW_ORDER:
+            kl = latent_kl(run_dir, task, model)
+            if kl:
+                rows.append({"task": task, "model": model, **{f"kl_{k}": v for k, v in kl.items()},
+                             "kl_total": sum(kl.values())})
+    return pd.DataFrame(rows)
+
+
+# ------------------------------------------------------------------------------- grid cells
+def grid_rows(df: pd.DataFrame) -> pd.DataFrame:
+    """The grid rollouts of every matched set (not the zero-offset repeat)."""
+    g = df[(df["kind"] == "grid") & (df["weighting"] == paper.DEFAULT_WEIGHTING)]
+    if "zero_offset" in g.columns:
+        g = g[~g["zero_offset"].astype(bool)]
+    return g
+
+
+def axis_rows(cfg, grid: pd.DataFrame, axis: int) -> pd.DataFrame:
+    """Rollouts on latent axis `axis` (z_j = 0 for every j != axis; the all-zero setting belongs to
+    every axis), successful only unless cfg.features_from_failed."""
+    others = [f"z{j}" for j in AXES if j != axis]
+    on_axis = grid[(grid[others] == 0.0).all(axis=1)]
+    return on_axis if cfg.features_from_failed else on_axis[on_axis["success"]]
+
+
+def cell_sums(rows: pd.DataFrame, axis: int, directive: str, sets: list[int],
+              orientation: int) -> np.ndarray:
+    """(K, 5) line sums per matched set of (x, feature) on one axis; x mirrored if orientation -1."""
+    out = np.zeros((len(sets), 5))
+    col = f"feature_{directive}"
+    for i, k in enumerate(sets):
+        r = rows[rows["init_set"] == k]
+        y = r[col].to_numpy(np.float64)
+        x = metrics.z_to_x(orientation * r[f"z{axis}"].to_numpy(np.float64))
+        keep = np.isfinite(y)
+        out[i] = metrics.line_sums(x[keep], y[keep])
+    return out
+
+
+def _fmt_values(vals) -> str:
+    return " ".join("nan" if not np.isfinite(v) else f"{v:.6g}" for v in vals)
+
+
+class Spread:
+    """One grid statistic over K matched sets: set 0, the pooled value, the per-set values and
+    the bootstrap replicates of the pooled value (one resample matrix per task)."""
+
+    def __init__(self, per_set_stat, pooled_stat):
+        self.per_set = np.asarray(per_set_stat, np.float64)
+        self.set0 = float(self.per_set[0]) if self.per_set.size else math.nan
+        self.pooled = float(pooled_stat)
+        self.reps = None
+        self.lo = self.hi = math.nan
+
+    def with_reps(self, reps: np.ndarray) -> "Spread":
+        self.reps = np.asarray(reps, np.float64)
+        self.lo, self.hi = metrics.percentile_interval(self.reps)
+        return self
+
+
+def tsr_spread(grid: pd.DataFrame, sets: list[int], counts: np.ndarray) -> tuple[Spread, int, int]:
+    k = np.array([grid.loc[grid["init_set"] == s, "success"].sum() for s in sets], np.float64)
+    n = np.array([(grid["init_set"] == s).sum() for s in sets], np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        per_set = 100.0 * k / n
+        reps = 100.0 * (counts @ k) / (counts @ n)
+    sp = Spread(per_set, 100.0 * k.sum() / n.sum() if n.sum() else math.nan)
+    return sp.with_reps(reps), int(k.sum()), int(n.sum())
+
+
+def mde_spread(sums: np.ndarray, ref, counts: np.ndarray) -> tuple[Spread, int, int]:
+    per_set = metrics.mde_from_sums(sums, ref)
+    pooled = float(metrics.mde_from_sums(sums.sum(0), ref))
+    sp = Spread(per_set, pooled).with_reps(metrics.mde_from_sums(counts @ sums, ref))
+    return sp, int(sums[0, 0]), int(sums[:, 0].sum())
+
+
+def results_frame(cfg, run_dir: Path, task: str, warn_missing: bool = True):
+    """One task's results table as a tidy frame, and the bootstrap replicates of its cells.
+
+    Rows: one per (model, metric, axis, directive). Columns: `set0` (matched set 0, the paper's
+    protocol), `pooled` (all sets), `ci_lo`/`ci_hi` (bootstrap 95% of the pooled value over sets),
+    `per_set`, `n_points_set0`/`n_points` (rollouts behind the cell), the same for the oriented
+    MDE (`oriented_*`, with `orientation`), the paper's value, `diff` = pooled - paper, `status`.
+    `ours` repeats `pooled` (raw), the value the seeds summary and the claims read.
+    Returns (frame, reps) with reps[(model, metric, axis, directive, variant)] the replicates."""
+    refs = read_reference_lines(cfg, run_dir, task)
+    frames = {m: read_rollouts(run_dir, task, m) for m in ROW_ORDER}
+    grids = {m: None if f is None else grid_rows(f) for m, f in frames.items()}
+    all_sets = sorted({int(k) for g in grids.values() if g is not None for k in g["init_set"].unique()})
+    sets = all_sets or [0]
+    counts = metrics.set_resamples(len(sets))
+    records, reps = [], {}
+    for model in ROW_ORDER:
+        if frames[model] is None and warn_missing:
+            warn(cfg, f"{run_dir}/rollouts/{task}/{model}/rollouts.csv missing: row shows 'not run'")
+        grid = grids[model]
+        orient = read_orientation(cfg, run_dir, task, model) if grid is not None else {}
+        base = {"task": task, "model": model, "model_label": paper.MODEL_LABELS[model],
+                "n_sets": len(sets)}
+        pk, pn = paper.PAPER_RESULTS[task][model]["tsr"]
+        ppct = 100.0 * pk / pn
+        rec = {**base, "metric": "tsr", "axis": 0, "directive": "", "paper": ppct,
+               "paper_k": pk, "paper_n": pn, "orientation": 0}
+        if grid is None or not len(grid):
+            records.append({**rec, "status": "not run", "k": 0, "n": 0})
+        else:
+            sp, k, n = tsr_spread(grid, sets, counts)
+            s0 = grid[grid["init_set"] == sets[0]]
+            records.append({**rec, "status": "ok", "k_set0": int(s0["success"].sum()),
+                            "n_set0": len(s0), "k": k, "n": n, **_spread_cols(sp, ""),
+                            **_spread_cols(sp, "oriented_"), "n_points_set0": len(s0),
+                            "n_points": n, "ours": sp.pooled, "diff": sp.pooled - ppct})
+            for v in VARIANTS:
+                reps[(model, "tsr", 0, "", v)] = sp.reps
+        for axis in AXES:
+            for d in table_directives(task):
+                pv = paper.PAPER_RESULTS[task][model]["mde"][(axis, d)]
+                rec = {**base, "metric": "mde", "axis": axis, "directive": d,
+                       "paper": math.nan if pv is None else pv, "paper_k": 0, "paper_n": 0}
+                if grid is None or not len(grid):
+                    records.append({**rec, "status": "not run", "orientation": 1})
+                    continue
+                if refs[d] is None:
+                    records.append({**rec, "status": "no ref", "orientation": orient[(axis, d)]})
+                    continue
+                rows = axis_rows(cfg, grid, axis)
+                cols = {"orientation": orient[(axis, d)]}
+                for v, o, prefix in (("raw", 1, ""), ("oriented", orient[(axis, d)], "oriented_")):
+                    sp, n0, n = mde_spread(cell_sums(rows, axis, d, sets, o), refs[d][:2], counts)
+                    cols.update(_spread_cols(sp, prefix))
+                    reps[(model, "mde", axis, d, v)] = sp.reps
+                cols.update(n_points_set0=n0, n_points=n, ours=cols["pooled"],
+                            diff=cols["pooled"] - rec["paper"],
+                            status="ok" if np.isfinite(cols["pooled"]) else "--")
+                records.append({**rec, **cols})
+    return pd.DataFrame.from_records(records), reps
+
+
+def _spread_cols(sp: Spread, prefix: str) -> dict:
+    return {f"{prefix}set0": sp.set0, f"{prefix}pooled": sp.pooled, f"{prefix}ci_lo": sp.lo,
+            f"{prefix}ci_hi": sp.hi, f"{prefix}per_set": _fmt_values(sp.per_set)}
+
+
+def response_points(cfg, run_dir: Path, task: str, model: str) -> pd.DataFrame | None:
+    """Every grid rollout on an axis (all sets; failed ones flagged), for the response figures."""
+    df = read_rollouts(run_dir, task, model)
+    if df is None:
+        return None
+    grid = grid_rows(df)
+    parts = []
+    for axis in AXES:
+        others = [f"z{j}" for j in AXES if j != axis]
+        on = grid[(grid[others] == 0.0).all(axis=1)]
+        if on[f"z{axis}"].nunique() > 1:
+            parts.append(on.assign(axis=axis, z=on[f"z{axis}"]))
+    return pd.concat(parts, ignore_index=True) if parts else None
+
+
+# ------------------------------------------------------------------------- independent starts
+def starts_frame(run_dir: Path, tasks) -> pd.DataFrame:
+    """TSR with its Wilson 95% interval over independent starts: kind 'starts' (neutral z, one
+    rollout per start) and 'grid_neutral' (the all-zero grid setting of each matched set)."""
+    rows = []
+    for task in tasks:
+        for model in ROW_ORDER:
+            df = read_rollouts(run_dir, task, model)
+            if df is None:
+                continue
+            g = grid_rows(df)
+            parts = {"starts": df[df["kind"] == "starts"],
+                     "grid_neutral": g[(g[["z1", "z2", "z3"]] == 0.0).all(axis=1)]}
+            for kind, part in parts.items():
+                if not len(part):
+                    continue
+                k, n = int(part["success"].sum()), len(part)
+                lo, hi = metrics.wilson(k, n)
+                reasons = part.loc[~part["success"], "failure_reason"].value_counts()
+                rows.append({"task": task, "model": model, "kind": kind, "n": n, "successes": k,
+                             "tsr": 100.0 * k / n, "ci_lo": lo, "ci_hi": hi,
+                             "failures": "; ".join(f"{c}x {r}" for r, c in reasons.items())})
+    return pd.DataFrame(rows, columns=["task", "model", "kind", "n", "successes", "tsr", "ci_lo",
+                                       "ci_hi", "failures"])
+
+
+# ----------------------------------------------------------------------------- action chunking
+def chunking_rows(df: pd.DataFrame | None, w: str, m: float = paper.EXP_WEIGHT_M,
+                  kind: str = "chunking"):
+    if df is None:
+        return None
+    rows = df[(df["kind"] == kind) & (df["weighting"] == w)]
+    if "exp_m" in rows.columns:
+        rows = rows[np.isclose(rows["exp_m"].astype(float), m)]
+    return rows
+
+
+def chunking_frame(cfg, run_dir: Path) -> pd.DataFrame:
+    """The paper's action-chunking table: TSR per (proposed model, weighting), Wilson 95%."""
+    records = []
+    for model in PROPOSED:
+        df = read_rollouts(run_dir, "wiping", model)
+        for w in paper.WEIGHTINGS:
+            pk, pn = paper.PAPER_CHUNKING[model][w]
+            rows = chunking_rows(df, w)
+            if rows is None or len(rows) == 0:
+                if df is not None:
+                    warn(cfg, f"wiping/{model}: no chunking rollouts with weighting {w!r}")
+                k, n, pct, st = 0, 0, math.nan, "not run"
+            else:
+                (k, n, pct), st = metrics.tsr(rows["success"]), "ok"
+            lo, hi = metrics.wilson(k, n)
+            ppct = 100.0 * pk / pn
+            records.append({"task": "wiping", "model": model, "model_label": paper.MODEL_LABELS[model],
+                            "weighting": w, "ours": pct, "ci_lo": lo, "ci_hi": hi, "paper": ppct,
+                            "diff": pct - ppct, "k": k, "n": n, "paper_k": pk, "paper_n": pn,
+                            "status": st})
+    return pd.DataFrame.from_records(records)
+
+
+def scheme_label(w: str, m: float) -> str:
+    return f"w_i=exp(-{m:g}*i)" if w == "exp" else paper.WEIGHTING_LABELS[w]
+
+
+def _follow(rows: pd.DataFrame, partner: pd.DataFrame | None, refs) -> dict:
+    """How far the motion followed each switched directive: (change of the wiping half-period or
+    of the tau4 minimum from before to after the switch) / (the change the reference line
+    predicts between the two commanded levels). For the no-switch controls (partner = the
+    switched trials they repeat) the same change is divided by the switched trial's prediction."""
+    out = {}
+    for d, axis, col, per in (("temporal", 2, "half_period_s", 2 * paper.WIPING_CYCLES),
+                              ("physical", 1, "tau4_min", 1)):
+        ratios = []
+        for r in rows.itertuples():
+            src = r if partner is None else next(
+                (p for p in partner.itertuples() if p.trial == r.trial), None)
+            if src is None:
+                continue
+            dz = getattr(src, f"z{axis}_after") - getattr(src, f"z{axis}")
+            if refs[d] is None or not np.isfinite(dz) or dz == 0:
+                continue
+            dx = dz / (paper.Z_LEVELS[-1] - paper.Z_LEVELS[0])  # raw: z as commanded
+            expected = refs[d][0] * dx / per  # per half-cycle for the temporal feature
+            observed = getattr(r, f"post_{col}") - getattr(r, f"pre_{col}")
+            if np.isfinite(observed):
+                ratios.append(observed / expected)
+        out[f"follow_{d}"] = float(np.mean(ratios)) if ratios else math.nan
+        out[f"follow_{d}_n"] = len(ratios)
+    return out
+
+
+def switch_frame(cfg, run_dir: Path) -> pd.DataFrame:
+    """Per (proposed model, weighting scheme, switched | control): TSR with its Wilson interval,
+    trials that reached the switch (grasped, and the switch time inside the rollout), failures
+    before and after it, the command's oscillation (RMS of its second difference) over the trial
+    and during steady wiping before / after the switch, the command jump around the switch, and
+    'followed' (raw: x from z as commanded, as the MDE), against the no-switch control."""
+    refs = read_reference_lines(cfg, run_dir, "wiping")
+    records = []
+    for model in PROPOSED:
+        df = read_rollouts(run_dir, "wiping", model)
+        for w, m in SWITCH_SCHEMES:
+            switched = chunking_rows(df, w, m)
+            for kind in ("chunking", "chunking_control"):
+                rows = chunking_rows(df, w, m, kind)
+                rec = {"model": model, "model_label": paper.MODEL_LABELS[model], "weighting": w,
+                       "exp_m": m if w == "exp" else math.nan, "scheme": scheme_label(w, m),
+                       "control": kind == "chunking_control", "k": 0, "n": 0}
+                if rows is None or len(rows) == 0 or "switch_t_s" not in rows.columns:
+                    records.append({**rec, "status": "not run"})
+                    continue
+                k, n, _ = metrics.tsr(rows["success"])
+                lo, hi = metrics.wilson(k, n)
+                reached = rows["switch_t_s"].notna() & (rows["switch_t_s"] <= rows["duration_s"])
+                fail = ~rows["success"]
+                rec.update(k=k, n=n, ci_lo=lo, ci_hi=hi, status="ok",
+                           reached_switch=int(reached.sum()),
+                           failed_before_switch=int((fail & ~reached).sum()),
+                           failed_after_switch=int((fail & reached).sum()),
+                           failures_before=_reasons(rows[fail & ~reached]),
+                           failures_after=_reasons(rows[fail & reached]))
+                for col in ("cmd_osc_rad", "cmd_osc_pre_rad", "cmd_osc_post_rad",
+                            "switch_jump_rad", "pre_switch_jump_rad"):
+                    vals = rows[col].to_numpy(float) if col in rows.columns else np.array([np.nan])
+                    rec[col] = float(np.nanmedian(vals)) if np.isfinite(vals).any() else math.nan
+                rec.update(_follow(rows, switched if kind == "chunking_control" else None, refs))
+                records.append(rec)
+    return pd.DataFrame.from_records(records)
+
+
+def _reasons(rows: pd.DataFrame) -> str:
+    counts = rows["failure_reason"].value_counts()
+    return "; ".join(f"{c}x {r}" for r, c in counts.items())
+
+
+def chunk_quantities(frame: pd.DataFrame) -> dict:
+    """(model, weighting) -> (TSR %, Wilson lo, hi) of the chunking table, None when not run."""
+    out = {}
+    for r in frame.itertuples():
+        out[(r.model, r.weighting)] = None if r.status != "ok" else (r.ours, r.ci_lo, r.ci_hi)
+    return out
+
+
+# ------------------------------------------------------------------------------ reference lines
+def reference_frame(cfg, run_dir: Path, task: str) -> pd.DataFrame:
+    refs = read_reference_lines(cfg, run_dir, task)
+    records = []
+    for d in table_directives(task):
+        pa, pb = paper.REFERENCE_LINES[(task, d)]
+        a, b, n = refs[d] if refs[d] is not None else (math.nan, math.nan, 0)
+        records.append({"task": task, "directive": d, "slope": a, "paper_slope": pa,
+                        "slope_diff": a - pa, "slope_rel_pct": 100 * (a - pa) / abs(pa),
+                        "intercept": b, "paper_intercept": pb, "intercept_diff": b - pb,
+                        "intercept_rel_pct": 100 * (b - pb) / abs(pb), "n_trials": n,
+                        "status": "ok" if refs[d] is not None else "not run"})
+    return pd.DataFrame.from_records(records)
+
+
+# ------------------------------------------------------------------------------------- seeds
+def spread_frame(frames: list[pd.DataFrame], keys: list[str]) -> pd.DataFrame:
+    """Mean, sample std, n and the values themselves (one per run dir, "nan" where the cell has
+    none) of `ours` per cell over run dirs; mean/std/n skip cells without a value."""
+    allf = pd.concat([f[keys + ["ours"]].assign(run=i) for i, f in enumerate(frames)], ignore_index=True)
+    rows = []
+    for key, g in allf.groupby(keys, sort=False, dropna=False):
+        vals = g.sort_values("run")["ours"].to_numpy(float)
+        ok = vals[np.isfinite(vals)]
+        rows.append(dict(zip(keys, key), mean=ok.mean() if ok.size else math.nan,
+                         std=ok.std(ddof=1) if ok.size > 1 else math.nan, n=int(ok.size),
+                         run_dirs=len(frames), values=_fmt_values(vals)))
+    return pd.DataFrame.from_records(rows)
+
+
+def seeds_frame(frames: list[pd.DataFrame]) -> pd.DataFrame:
+    """The wiping results' cells over run dirs (training seeds), each run's value pooled over its
+    matched sets (`ours`), so a seed whose set 0 has too few successes still counts."""
+    return spread_frame(frames, ["model", "model_label", "metric", "axis", "directive"])
+
+
+def chunking_seeds_frame(frames: list[pd.DataFrame]) -> pd.DataFrame:
+    return spread_frame(frames, ["model", "model_label", "weighting"])
+
+
+# ------------------------------------------------------------------------------ object offset
+def offset_cost_frame(run_dir: Path, tasks) -> pd.DataFrame:
+    """TSR of matched set 0 with its object offset and again at zero offset (same start pose)."""
+    rows = []
+    for task in tasks:
+        for model in ROW_ORDER:
+            df = read_rollouts(run_dir, task, model)
+            if df is None or "zero_offset" not in df.columns:
+                continue
+            g = df[(df["kind"] == "grid") & (df["init_set"] == 0)]
+            zero = g["zero_offset"].astype(bool)
+            row = {"task": task, "model": model}
+            for name, part in (("offset", g[~zero]), ("zero_offset", g[zero])):
+                row.update({f"{name}_n": len(part), f"{name}_success": int(part["success"].sum()),
+                            f"{name}_failures": _reasons(part[~part["success"]])})
+            row["mean_offset_mm"] = round(float(np.hypot(g.loc[~zero, "object_dx_mm"],
+                                                         g.loc[~zero, "object_dy_mm"]).mean()), 1)
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def rollout_seeds(run_dir: Path, tasks) -> dict[str, list[int]]:
+    seeds = {}
+    for task in tasks:
+        for model in ROW_ORDER:
+            df = read_rollouts(run_dir, task, model)
+            if df is not None and "seed" in df.columns:
+                seeds[f"{task}/{model}"] = sorted(int(s) for s in df["seed"].dropna().unique())
+    return seeds
