@@ -13,19 +13,16 @@ Inputs (only files):
 
 Outputs, under DIR/tables/:
   <task>_results.{md,csv,tex}   TSR and raw MDE per latent axis x directive: matched set 0 (the
-                                paper's protocol), pooled over the 8 sets with a bootstrap 95%
-                                interval, the oriented variant, the paper, the difference
-  starts.{md,csv}               TSR over independent starts (50 at neutral z; the grid's neutral
-                                setting per set) with Wilson 95% intervals
-  chunking.{md,csv,tex}         TSR [k/n] per weighting, proposed models, wiping, Wilson 95%
-  chunking_switch.{md,csv}      the online-switch trials and their no-switch controls: reached the
-                                switch, failures before / after it, command oscillation, followed
+                                paper's protocol), the 8 sets pooled [bootstrap 95% over sets], the
+                                oriented variant, the paper's value, the difference
+  starts.{md,csv}               TSR over independent starts [Wilson 95%]
+  chunking.{md,csv,tex}         TSR per weighting, proposed models, wiping [Wilson 95%]
+  chunking_switch.{md,csv}      the online-switch trials and their no-switch controls
   reference_lines_<task>.{md,csv,tex}, offset_cost.{md,csv}, latents.{md,csv} (KL per dim)
   response_<task>_<model>.png   feature against z per axis: every set's points, the fit, reference
   claims.{md,json}              each claim: paper, ours raw and oriented with intervals, verdicts
   wiping_results_seeds.{md,csv}, chunking_seeds.csv, claims_seeds.csv   with --extra-run-dirs
   manifest.json                 config, inputs, rollout seeds, warnings
-
 Choices (common/paper.py CHOICES "mde_points", "mde_orientation", "intervals", "verdicts").
 
 Usage:
@@ -50,7 +47,7 @@ from common.paper import (DIRECTIVE_ABBREV as ABBREV, LATENT_AXES as AXES,
 from common.figures import response_figure
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, run_stage, write_csv,
                        write_json, write_text)
-from common.tables import diff_text, latex, markdown, mde_cell, style, tsr_text
+from common.tables import diff_text, interval_text, latex, markdown, mde_cell, num, style, tsr_text
 
 STAGE = "05_tables"
 TEX_WEIGHTING = {"none": "No weight", "inv": "$w_i=1/(i+1)$", "exp": "$w_i=\\exp(-m i)$",
@@ -86,10 +83,6 @@ class Config:
     @property
     def tasks(self) -> tuple[str, ...]:
         return paper.TASKS if self.task is None else (self.task,)
-
-
-def interval_text(lo: float, hi: float, digits: int) -> str:
-    return "" if not (np.isfinite(lo) and np.isfinite(hi)) else f" [{lo:.{digits}f}, {hi:.{digits}f}]"
 
 
 def results_tables(frame: pd.DataFrame, task: str, run_dir: Path) -> dict[str, str]:
@@ -196,10 +189,6 @@ def chunking_tables(frame: pd.DataFrame, run_dir: Path) -> dict[str, str]:
             out["tex"] = latex(caption, "c|c|c|c|c|c", head, rows, "tab:weight_repro",
                                small=True, group=3)
     return out
-
-
-def num(v, fmt="{:.2f}") -> str:
-    return fmt.format(v) if isinstance(v, (int, float, np.floating)) and np.isfinite(v) else "--"
 
 
 def switch_markdown(frame: pd.DataFrame, run_dir: Path) -> str:

@@ -6,9 +6,9 @@
 # stage (and names it), and skips stages whose outputs are already complete, so a rerun after an
 # interruption continues where it stopped.
 # --seeds N (N > 1) also trains and rolls out the wiping task's four models with training seeds
-# 1..N-1 on the same data (DIR/seeds/seed<k>, two seeds at a time, one thread each) and adds a
-# mean +- spread table; a long run (about 60 min per pair of seeds on 2 cores) that continues
-# across invocations.
+# 1..N-1 on the same data (DIR/seeds/seed<k>; experiments/seeds.toml through scripts/sweep.py, one
+# job per core at a time, one thread each) and adds a mean +- spread table; a long run (about
+# 45 min per pair of seeds on 2 cores) that continues across invocations.
 # --from-checkpoints trains nothing: it uses the committed weights (checkpoints/*/*/weights.pt),
 # checks every latents.json against them (03_train.py --check-latents) and rolls out and tabulates
 # from them (about 15 min on 2 cores instead of about 55).
@@ -92,29 +92,12 @@ if [ "$profile" != smoke ]; then
 fi
 extra=()
 if [ "$seeds" -gt 1 ]; then
-    pids=()
-    for ((k = 1; k < seeds; k++)); do
-        sdir="$run_dir/seeds/seed$k"
-        extra+=("$sdir")
-        mkdir -p "$sdir"
-        # Same demonstrations and datasets (hard links), another training seed. (Linked again
-        # when the dataset is missing, as in a fresh clone, which has only the committed features.)
-        if [ ! -f "$sdir/datasets/wiping.npz" ]; then
-            rm -rf "$sdir/data" "$sdir/datasets"
-            cp -al "$run_dir/data" "$sdir/data"
-            cp -al "$run_dir/datasets" "$sdir/datasets"
-        fi
-        (
-            stage "03_train seed $k" $PY 03_train.py --profile "$profile" --run-dir "$sdir" \
-                --task wiping --seed "$k" --threads 1 "${train_or_check[@]}"
-            stage "04_rollout seed $k" $PY 04_rollout.py --profile "$profile" --run-dir "$sdir" --task wiping
-        ) &
-        pids+=($!)
-        if [ ${#pids[@]} -eq 2 ] || [ $((k + 1)) -eq "$seeds" ]; then
-            for p in "${pids[@]}"; do wait "$p" || exit 1; done
-            pids=()
-        fi
-    done
+    # The declared experiment experiments/seeds.toml through submitit (scripts/sweep.py): one job
+    # per seed (03_train + 04_rollout of the wiping models in DIR/seeds/seed<k>, the main run's
+    # data hard-linked), as many at once as there are cores; finished seeds are skipped.
+    stage "seeds" $PY scripts/sweep.py seeds --set profile="$profile" run_dir="$run_dir" \
+        train_mode="${train_or_check[0]}" --grid seed="$(seq -s, 1 $((seeds - 1)))"
+    for ((k = 1; k < seeds; k++)); do extra+=("$run_dir/seeds/seed$k"); done
 fi
 stage "05_tables" $PY 05_tables.py --profile "$profile" --run-dir "$run_dir" \
     ${extra[@]+--extra-run-dirs "${extra[@]}"}

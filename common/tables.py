@@ -31,6 +31,16 @@ def style(text: str, bold: bool, fmt: str) -> str:
     return f"**{text}**" if bold else text
 
 
+def interval_text(lo: float, hi: float, digits: int) -> str:
+    """' [lo, hi]' of a 95% interval, '' when it has none."""
+    return "" if not (np.isfinite(lo) and np.isfinite(hi)) else f" [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def num(v, fmt: str = "{:.2f}") -> str:
+    """A number in `fmt`, '--' when it is not a finite number."""
+    return fmt.format(v) if isinstance(v, (int, float, np.floating)) and np.isfinite(v) else "--"
+
+
 def diff_text(d: float, pp: bool) -> str:
     """ours - paper: percentage points for TSRs, two decimals otherwise; '' when unknown."""
     if not np.isfinite(d):
