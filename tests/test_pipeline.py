@@ -90,15 +90,21 @@ def test_smoke_pipeline_end_to_end(tmp_path):
         assert (run_dir / "checkpoints" / task / "act" / "model.pt").exists()
     assert {p.name: p.read_bytes() for p in (run_dir / "tables").iterdir()} == tables
 
-    # --seeds 2: one more training seed of the wiping models on the same data, and the spread table.
-    third = _run(run_dir, "--seeds", "2")
+    # --seeds 3: two more training seeds of the wiping models on the same data, a two-job sweep
+    # (experiments/seeds.toml through submitit's local executor), and the spread table.
+    third = _run(run_dir, "--seeds", "3")
     assert third.returncode == 0, third.stdout[-3000:] + third.stderr[-3000:]
-    seed_dir = run_dir / "seeds" / "seed1"
-    ckpt = torch.load(seed_dir / "checkpoints" / "wiping" / "act" / "model.pt", weights_only=True)
-    assert ckpt["seed"] == 1
-    assert not (seed_dir / "checkpoints" / "pick_and_place").exists()
+    assert "sweep seeds: 2 done, 0 skipped, 0 failed" in third.stdout
+    for k in (1, 2):
+        seed_dir = run_dir / "seeds" / f"seed{k}"
+        ckpt = torch.load(seed_dir / "checkpoints" / "wiping" / "act" / "model.pt", weights_only=True)
+        assert ckpt["seed"] == k
+        assert not (seed_dir / "checkpoints" / "pick_and_place").exists()
+        assert (seed_dir / "rollouts" / "wiping" / "act" / "rollouts.csv").exists()
     seeds = pd.read_csv(run_dir / "tables" / "wiping_results_seeds.csv")
-    assert set(seeds["model"]) == set(paper.MODELS) and (seeds["run_dirs"] == 2).all()
+    assert set(seeds["model"]) == set(paper.MODELS) and (seeds["run_dirs"] == 3).all()
+    fourth = _run(run_dir, "--seeds", "3")  # a rerun skips the finished jobs
+    assert "sweep seeds: 0 done, 2 skipped, 0 failed" in fourth.stdout
 
 
 def test_failing_stage_is_named(tmp_path):
