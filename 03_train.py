@@ -53,7 +53,7 @@ from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensu
 # time (0.12 against 0.49 s a step). Depth, W, latent size and heads are the paper's throughout;
 # the `paper` profile keeps every paper size and batch 256. Budgets: 3200 steps (~23 epochs of the
 # ~8.9k training windows) per model, 8-11 min on one core (per-step timings of every size:
-# scripts/bench_models.py), so both tasks (two 1-thread processes,
+# scripts/bench/bench_models.py), so both tasks (two 1-thread processes,
 # `jobs`) train all eight models in about 40 min.
 CPU_STEPS = {"act": 3200, "cvae_lstm": 3200}
 CPU_BATCH = 64

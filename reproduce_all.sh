@@ -12,9 +12,10 @@
 # --from-checkpoints trains nothing: it uses the committed weights (checkpoints/*/*/weights.pt),
 # checks every latents.json against them (03_train.py --check-latents) and rolls out and tabulates
 # from them (about 15 min on 2 cores instead of about 55).
-# --ablation also runs scripts/ablation_latent.py (13 trainings of the proposed wiping models at about
-# half the cpu budget: which reading of the losses the latents depend on, and the training protocol;
-# about 50 min on 2 cores).
+# --ablation also runs the declared experiment experiments/ablation_latent.toml (13 trainings of the
+# proposed wiping models at about half the cpu budget, through scripts/sweep.py: which reading of the
+# losses the latents depend on, and the training protocol; about 50 min on 2 cores) and its table
+# (scripts/ablation_latent.py).
 set -euo pipefail
 cd "$(dirname "$0")"
 profile=cpu
@@ -73,8 +74,9 @@ per_task() {  # per_task SCRIPT OUTPUT [ARGS]: run SCRIPT [ARGS] for each task w
 # there every stage runs again (01_collect replacing the records of its folder).
 per_task 01_collect.py "$run_dir/data/TASK/demos/episode_0000.npz" --overwrite
 per_task 02_label.py "$run_dir/datasets/TASK.npz"
-if [ "$ablation" -eq 1 ]; then
-    stage "ablation" $PY scripts/ablation_latent.py --run-dir "$run_dir"
+if [ "$ablation" -eq 1 ]; then  # experiments/ablation_latent.toml through submitit, then its table
+    stage "ablation" $PY scripts/sweep.py ablation_latent --set run_dir="$run_dir"
+    stage "ablation table" $PY scripts/ablation_latent.py --run-dir "$run_dir"
 fi
 # 03_train skips finished checkpoints and resumes interrupted ones; 04_rollout skips finished models.
 if [ "$from_checkpoints" -eq 1 ]; then

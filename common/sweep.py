@@ -15,6 +15,9 @@ failed job is named with its log. scripts/sweep.py is the command line.
     run_dir = "results/cpu"
     [grid]                          # one job per combination; --grid key=v1,v2 overrides
     seed = [1, 2]
+    [[case]]                        # optional: listed jobs (each case x each grid point)
+    variant = "a"
+    flags = ["--batch-size", "32"]  # spliced into a command by the element "{*flags}"
     [job]
     name = "seed{seed}"
     run_dir = "{run_dir}/seeds/seed{seed}"
@@ -37,7 +40,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 EXPERIMENTS = ROOT / "experiments"
-JOB_RECORD = "sweep_job.json"  # in each job's run dir: status, commands, wall time, log
+# In each job's run dir (two jobs may share one): sweep_<name>.json (status, commands, wall time)
+# and sweep_<name>.log (the commands' output).
 EXECUTORS = ("local", "slurm")
 
 
@@ -55,11 +59,14 @@ class Job:
 
     @property
     def log(self) -> Path:
-        return self.job_dir / "sweep.log"
+        return self.job_dir / f"sweep_{self.name}.log"
+
+    @property
+    def record_path(self) -> Path:
+        return self.job_dir / f"sweep_{self.name}.json"
 
     def record(self) -> dict | None:
-        path = self.job_dir / JOB_RECORD
-        return json.loads(path.read_text()) if path.exists() else None
+        return json.loads(self.record_path.read_text()) if self.record_path.exists() else None
 
     def is_done(self) -> bool:
         rec = self.record()
@@ -87,12 +94,24 @@ def parse_assignments(items: list[str], lists: bool = False) -> dict:
 
 
 def _fill(template, values: dict):
+    """Fill {placeholders}; in a list, an element "{*key}" is replaced by the list values[key]."""
+    if isinstance(template, list):
+        out = []
+        for t in template:
+            if isinstance(t, str) and t.startswith("{*") and t.endswith("}"):
+                key = t[2:-1]
+                if key not in values:
+                    raise SweepError(f"placeholder {t} is neither a param nor a case key")
+                out += [_fill(str(v), values) for v in values[key]]
+            else:
+                out.append(_fill(t, values))
+        return out
     if isinstance(template, str):
         try:
             return template.format(**values)
         except KeyError as err:
             raise SweepError(f"placeholder {err} is neither a param nor a grid key") from None
-    return [_fill(t, values) for t in template]
+    return template
 
 
 def load_experiment(name: str, params: dict | None = None, grid: dict | None = None,
@@ -111,13 +130,14 @@ def load_experiment(name: str, params: dict | None = None, grid: dict | None = N
             raise SweepError(f"{path}: no [{key}] table")
     base = {**spec.get("params", {}), **(params or {})}
     axes = {**spec.get("grid", {}), **(grid or {})}
+    cases = spec.get("case", [{}])  # [[case]] tables: listed jobs, each its own values
     unknown = set(params or {}) - set(spec.get("params", {})) - set(axes)
     if unknown:
         raise SweepError(f"{path}: unknown param(s) {', '.join(sorted(unknown))}")
     keys = list(axes)
     jobs = []
-    for combo in itertools.product(*(axes[k] for k in keys)):
-        values = {**base, **dict(zip(keys, combo))}
+    for case, combo in itertools.product(cases, itertools.product(*(axes[k] for k in keys))):
+        values = {**base, **case, **dict(zip(keys, combo))}
         job_dir = Path(_fill(spec["job"]["run_dir"], values))
         values["job_dir"] = str(job_dir)
         share = spec["job"].get("share_data_from")
@@ -134,13 +154,17 @@ def load_experiment(name: str, params: dict | None = None, grid: dict | None = N
 def share_data(src: Path, dst: Path) -> None:
     """Hard-link src's data/ and datasets/ into dst (the same demos for another training), when
     dst has no dataset yet (a fresh clone has only the committed reference features)."""
-    if any((dst / "datasets").glob("*.npz")):
-        return
-    for sub in ("data", "datasets"):
-        if not (src / sub).exists():
-            raise RuntimeError(f"{src / sub} missing: run the main pipeline's stages 01-02 first")
-        shutil.rmtree(dst / sub, ignore_errors=True)
-        shutil.copytree(src / sub, dst / sub, copy_function=os.link)
+    import fcntl
+    dst.mkdir(parents=True, exist_ok=True)
+    with open(dst / ".share_data.lock", "w") as lock:  # jobs sharing a run dir link it once
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if any((dst / "datasets").glob("*.npz")):
+            return
+        for sub in ("data", "datasets"):
+            if not (src / sub).exists():
+                raise RuntimeError(f"{src / sub} missing: run the main pipeline's stages 01-02 first")
+            shutil.rmtree(dst / sub, ignore_errors=True)
+            shutil.copytree(src / sub, dst / sub, copy_function=os.link)
 
 
 def run_job(job: Job, python: str, root: str) -> dict:
@@ -151,7 +175,7 @@ def run_job(job: Job, python: str, root: str) -> dict:
     if job.share_data_from is not None:
         share_data(job.share_data_from, job.job_dir)
     rec = {"name": job.name, "status": "running", "commands": job.commands, "log": str(job.log)}
-    (job.job_dir / JOB_RECORD).write_text(json.dumps(rec, indent=1))
+    job.record_path.write_text(json.dumps(rec, indent=1))
     t0 = time.time()
     env = {**os.environ, "PYTHONPATH": root}
     with open(job.log, "a") as log:
@@ -161,10 +185,10 @@ def run_job(job: Job, python: str, root: str) -> dict:
             rc = subprocess.call([python, *cmd], cwd=root, stdout=log, stderr=subprocess.STDOUT, env=env)
             if rc != 0:
                 rec.update(status="failed", failed_command=cmd, returncode=rc, wall_s=time.time() - t0)
-                (job.job_dir / JOB_RECORD).write_text(json.dumps(rec, indent=1))
+                job.record_path.write_text(json.dumps(rec, indent=1))
                 raise RuntimeError(f"{job.name}: {' '.join(cmd)} exited {rc}; log: {job.log}")
     rec.update(status="done", wall_s=time.time() - t0)
-    (job.job_dir / JOB_RECORD).write_text(json.dumps(rec, indent=1))
+    job.record_path.write_text(json.dumps(rec, indent=1))
     return rec
 
 
@@ -193,7 +217,7 @@ def run_sweep(jobs: list[Job], executor, concurrency: int, python: str = sys.exe
     todo = []
     for job in jobs:
         if job.is_done():
-            echo(f"sweep: {job.name}: done before, skipped ({job.job_dir / JOB_RECORD})")
+            echo(f"sweep: {job.name}: done before, skipped ({job.record_path})")
             out["skipped"].append(job)
         else:
             todo.append(job)

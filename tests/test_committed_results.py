@@ -37,3 +37,21 @@ def test_committed_tables_rebuild_byte_for_byte(tmp_path):
     assert len(names) > 20
     differ = [n for n in names if (copy / "tables" / n).read_bytes() != (RUN / "tables" / n).read_bytes()]
     assert not differ, f"rebuilt tables differ from the committed ones: {differ}"
+
+
+@pytest.mark.skipif(not (RUN / "tables" / "ablation_latent.md").exists(), reason="no committed ablation")
+def test_committed_ablation_table_rebuilds_from_its_experiment(tmp_path):
+    """scripts/ablation_latent.py reads the jobs of experiments/ablation_latent.toml and only the
+    committed latents.json and log.jsonl of each: it rebuilds the committed table byte for byte."""
+    copy = tmp_path / "results" / "cpu"
+    for p in (RUN / "ablation").rglob("*"):
+        if p.is_file() and p.name in ("latents.json", "log.jsonl"):
+            dst = copy / p.relative_to(RUN)
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(p, dst)
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "ablation_latent.py"), "--run-dir",
+                           str(copy)], cwd=ROOT, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    for name in ("ablation_latent.md", "ablation_latent.csv"):
+        assert (copy / "tables" / name).read_bytes() == (RUN / "tables" / name).read_bytes(), name

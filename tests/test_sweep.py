@@ -60,12 +60,12 @@ def test_local_sweep_runs_skips_finished_jobs_and_names_a_failure(tmp_path):
     assert first.returncode == 0, first.stdout + first.stderr
     assert "2 done, 0 skipped, 0 failed" in first.stdout
     assert (tmp_path / "runs" / "job2" / "made").read_text() == "2"
-    assert '"status": "done"' in (tmp_path / "runs" / "job1" / sweep.JOB_RECORD).read_text()
+    assert '"status": "done"' in (tmp_path / "runs" / "job1" / "sweep_job1.json").read_text()
     again = run_cli(toml)
     assert "0 done, 2 skipped, 0 failed" in again.stdout
     # a changed job (other commands) is not "done"; its first command fails: named, with its log
     failed = run_cli(toml, "--set", "fail_at=2")
     assert failed.returncode == 1
-    assert "failed job job2" in failed.stderr and "job2/sweep.log" in failed.stderr
+    assert "failed job job2" in failed.stderr and "job2/sweep_job2.log" in failed.stderr
     assert "exited 3" in failed.stdout
     assert "1 done, 0 skipped, 1 failed" in failed.stdout  # job1 reran with its new commands

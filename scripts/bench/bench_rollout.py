@@ -5,7 +5,7 @@ weights) and for 1 environment and a batch of environments, runs `common.rollout
 batched policy call per 40 ms, eq. (WAC), the 2 ms follower controller) on the wiping scene and
 prints the throughput and the split between policy calls and physics.
 
-Usage: .venv/bin/python scripts/bench_rollout.py [--horizon 4] [--batch 13] [--threads 1]
+Usage: .venv/bin/python scripts/bench/bench_rollout.py [--horizon 4] [--batch 13] [--threads 1]
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # the repository root
 from common import models, paper, rollout  # noqa: E402
 
 

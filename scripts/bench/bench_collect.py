@@ -10,7 +10,7 @@ Prints, for both tasks, in one process on one thread (as 01_collect.py runs on t
   * with --profile, cProfile's top functions (by own time) of one demo per task.
 The target is >= 40x real time (DESIGN.md measured 44x with a simpler controller).
 
-Usage: .venv/bin/python scripts/bench_collect.py [--demos 3] [--profile]
+Usage: .venv/bin/python scripts/bench/bench_collect.py [--demos 3] [--profile]
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from pathlib import Path  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # the repository root
 from common import scripted_operator as op  # noqa: E402
 from common.paper import CONTROL_PERIOD_S, DOWNSAMPLE  # noqa: E402
 from common.sim import HUMAN_UPDATE_STEPS, Record, Simulator, hand_position, run_demo  # noqa: E402

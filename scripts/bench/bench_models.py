@@ -10,7 +10,7 @@ Prints, for ACT and CVAE-LSTM at the paper's sizes:
 With --concurrent N it runs N copies of the 1-thread training measurement at the same time (the
 "two tasks in parallel processes" option of the cpu profile) and prints each one's samples/s.
 
-Usage: .venv/bin/python scripts/bench_models.py [--steps 4] [--profile] [--concurrent 2]
+Usage: .venv/bin/python scripts/bench/bench_models.py [--steps 4] [--profile] [--concurrent 2]
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # the repository root
 from common import models, paper  # noqa: E402
 from common.dataset import WindowDataset  # noqa: E402
 
