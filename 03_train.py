@@ -134,6 +134,11 @@ class TrainConfig:
     """tasks trained at once in separate 1-thread processes (0 = 2 on CPU for cpu/paper, else 1)"""
     bar_position: int = 0
     """tqdm bar row (set for the per-task child processes)"""
+    beta: float = -1.0
+    """KL weight; -1 = the paper's for this task and model (Table "Loss function weights"). Set by
+    the weight-tuning experiment (experiments/weights_grid.toml), never by the headline run"""
+    gamma: float = -1.0
+    """weak-label weight (proposed models); -1 = the paper's"""
     check_latents: bool = False
     """train nothing: recompute each latents.json from weights.pt on the validation windows and
     fail if it differs from the file (how anyone checks the committed latents against the model)"""
@@ -399,6 +404,18 @@ def write_curves(out_dir: Path, rows: list[dict], title: str) -> None:
     save_figure(out_dir / "curves.png", fig)
 
 
+def loss_weights(cfg: TrainConfig, task: str, model_name: str) -> tuple:
+    """(alpha, beta, gamma): the paper's for (task, model) unless --beta / --gamma override them."""
+    alpha, beta, gamma = paper.LOSS_WEIGHTS[task][model_name]
+    if cfg.beta >= 0:
+        beta = cfg.beta
+    if cfg.gamma >= 0:
+        if gamma is None:
+            raise StageError(f"{model_name} has no weak-label loss: --gamma does not apply")
+        gamma = cfg.gamma
+    return alpha, beta, gamma
+
+
 def split_indices(cfg: TrainConfig, ds: WindowDataset) -> tuple[np.ndarray, np.ndarray]:
     """Training windows, and the validation windows every pass (and latents.json) reads."""
     train_idx, val_idx = ds.split(True), ds.split(False)
@@ -432,7 +449,7 @@ def summarise_finished(cfg: TrainConfig, ds: WindowDataset, model_name: str, out
         write_weights(out_dir, ckpt)
     _, val_idx = split_indices(cfg, ds)
     val = Windows(ds, val_idx, device)
-    weights = paper.LOSS_WEIGHTS[ds.task][model_name]
+    weights = tuple(ckpt.get("loss_weights") or paper.LOSS_WEIGHTS[ds.task][model_name])
     last_val = validate(net, val, weights, int(ckpt.get("batch_size") or profile_batch(cfg)), cfg)
     return latent_summary(net, last_val, val.labels.cpu().numpy(), ds.label_names,
                           list(ckpt.get("dead_heads_at_init", []))), (net, last_val, val)
@@ -483,7 +500,7 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
     budget = step_budget(cfg, model_name, len(train_idx))
     log_every, val_every = every(cfg.log_every, budget, 50), every(cfg.val_every, budget, 10)
     save_every = every(cfg.save_every, budget, 5)
-    weights = paper.LOSS_WEIGHTS[task][model_name]
+    weights = loss_weights(cfg, task, model_name)
     batch = profile_batch(cfg)
 
     resume = False  # continue from ckpt_path
@@ -491,10 +508,11 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
         ckpt, _ = models.load_checkpoint(ckpt_path, model_name, task)
         same = (all(ckpt["config"].get(k) == getattr(cfg, k) for k in ("label_input", "rec_reduction"))
                 and ckpt["model_args"] == model_args(cfg, model_name)
-                and ckpt.get("batch_size") == batch)
+                and ckpt.get("batch_size") == batch
+                and list(ckpt.get("loss_weights") or []) == list(weights))
         if not same:
             print(f"{task}/{model_name}: checkpoint was trained with other settings (readings, "
-                  f"sizes or batch), retraining")
+                  f"sizes, batch or loss weights), retraining")
         elif ckpt["step"] >= ckpt["budget"] and ckpt["budget"] == budget:
             print(f"{task}/{model_name}: finished checkpoint (step {ckpt['step']}) exists, "
                   f"skipping (--force to retrain)")

@@ -69,3 +69,36 @@ def test_local_sweep_runs_skips_finished_jobs_and_names_a_failure(tmp_path):
     assert "failed job job2" in failed.stderr and "job2/sweep_job2.log" in failed.stderr
     assert "exited 3" in failed.stdout
     assert "1 done, 0 skipped, 1 failed" in failed.stdout  # job1 reran with its new commands
+
+
+def test_weights_grid_selection_rule_reads_validation_windows_only(tmp_path):
+    """A setting that does not tie its latents to their directives is not chosen even with the
+    lowest L_rec; among those that do, the lowest L_rec is."""
+    import importlib.util
+    import json
+    spec = importlib.util.spec_from_file_location("weights_grid", ROOT / "scripts" / "weights_grid.py")
+    wg = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(wg)
+    run = tmp_path / "run"
+
+    def write(task, model, beta, gamma, rec, kl, rho):
+        out = run / "weights_grid" / f"{task}_b{beta}_g{gamma}" / "checkpoints" / task / model
+        out.mkdir(parents=True)
+        per_dim = {f"z{k}": {"kl": kl[k - 1], "sigma": 0.5,
+                             "spearman": {"physical": rho[0] if k == 1 else 0.0,
+                                          "temporal": rho[1] if k == 2 else 0.0}} for k in (1, 2, 3)}
+        (out / "latents.json").write_text(json.dumps({"per_dim": per_dim}))
+        (out / "log.jsonl").write_text(json.dumps({"step": 800, "split": "val", "rec": rec,
+                                                   "kl": sum(kl), "modi": 0.6}) + "\n")
+    write("wiping", "act_proposed", 1, 0.5, 0.150, (0.0, 0.0, 0.0), (0.1, 0.1))  # collapsed
+    write("wiping", "act_proposed", 0.3, 2.5, 0.140, (1.2, 1.1, 0.0), (-0.85, 0.90))  # tied
+    write("wiping", "act_proposed", 0.3, 5, 0.120, (1.3, 1.2, 0.0), (-0.85, 0.70))  # z2 not tied
+    write("wiping", "act_proposed", 1, 2.5, 0.145, (0.9, 0.8, 0.0), (-0.82, 0.88))  # tied, worse
+    write("wiping", "act", 4, -1, 0.150, (0.0, 0.0, 0.0), (0.0, 0.0))  # collapsed baseline
+    frame = wg.summarise(str(run))
+    prop = frame[frame.model == "act_proposed"].set_index(["beta", "gamma"])
+    assert list(prop.loc[prop.selected].index) == [(0.3, 2.5)]
+    assert not prop.loc[(0.3, 5.0), "qualifies"] and not prop.loc[(1.0, 0.5), "qualifies"]
+    assert not frame[frame.model == "act"].selected.any()  # none open: the paper's beta stays
+    md = wg.markdown(frame, str(run))
+    assert md.index("SELECTION RULE") < md.index("| task |") and "**selected**" in md

@@ -231,3 +231,17 @@ def test_deterministic_flag_trains_the_same_on_the_cpu(tmp_path, ds):
     a, b = (torch.load(tmp_path / r / "checkpoints/wiping/act_proposed/model.pt",
                        weights_only=True)["state_dict"] for r in ("plain", "det"))
     assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_loss_weight_overrides_are_recorded_and_retrain(tmp_path, ds, capsys):
+    save_dataset(dataset_path(tmp_path, "wiping"), ds)
+    train_stage.main(config(tmp_path, steps=2))
+    out = tmp_path / "checkpoints" / "wiping" / "act_proposed"
+    assert torch.load(out / "weights.pt", weights_only=True)["loss_weights"] == list(
+        paper.LOSS_WEIGHTS["wiping"]["act_proposed"])
+    capsys.readouterr()
+    train_stage.main(config(tmp_path, steps=2, beta=0.3, gamma=2.5))
+    assert "loss weights), retraining" in capsys.readouterr().out
+    assert torch.load(out / "weights.pt", weights_only=True)["loss_weights"] == [1.0, 0.3, 2.5]
+    with pytest.raises(StageError, match="no weak-label loss"):
+        train_stage.main(config(tmp_path, model="act", steps=2, gamma=1.0))
