@@ -58,9 +58,13 @@ class Config:
     """collection seed; episode k of kind c draws from default_rng([seed, c, k])"""
     overwrite: bool = False
     """replace an existing task folder"""
+    demos_per_combination: int = 0
+    """demonstrations per 3x3 level combination (0 = the profile's: smoke 1, cpu and paper 4)"""
 
     def __post_init__(self):
         check_choice("profile", self.profile, PROFILES)
+        if self.demos_per_combination < 0:
+            raise StageError(f"--demos-per-combination must be >= 0, got {self.demos_per_combination}")
         for t in self.tasks:
             check_choice("task", t, paper.TASKS)
         self.run_dir = cli.as_path(self.run_dir, default_run_dir(self.profile))
@@ -84,7 +88,8 @@ def plan_episodes(cfg: Config, task: str) -> list:
     combos = SMOKE_COMBINATIONS if cfg.profile == "smoke" else tuple(
         itertools.product(paper.WEAK_LABEL_LEVELS, repeat=2))
     jobs = []
-    for k, (levels, rep) in enumerate(itertools.product(combos, range(DEMOS_PER_COMBINATION[cfg.profile]))):
+    n_demos = cfg.demos_per_combination or DEMOS_PER_COMBINATION[cfg.profile]
+    for k, (levels, rep) in enumerate(itertools.product(combos, range(n_demos))):
         jobs.append(("demo", "demos", levels, (cfg.seed, 0, k)))
     for di, name in enumerate(paper.DIRECTIVES[task]):
         for k, (lv, rep) in enumerate(itertools.product(paper.WEAK_LABEL_LEVELS,

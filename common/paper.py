@@ -311,6 +311,9 @@ CHOICES = {
                             "initial conditions under every weighting, and runs again with z_cmd held "
                             "(the no-switch control). The command's oscillation is the RMS of the "
                             "second difference of the commanded arm joint angles.",
+    "demos_per_combination": "4 demonstrations per 3x3 level combination (01_collect.py "
+                             "DEMOS_PER_COMBINATION; --demos-per-combination N for more); the paper "
+                             "does not give its count.",
     "independent_starts": "besides the grid, each model and task runs 50 independent starts at "
                           "neutral z (LeRobot's default evaluation size), tables/starts.csv.",
     "horizon": "rollouts last up to 30 s, so that a setting slower than the slow demos can still "

@@ -178,3 +178,20 @@ def test_cli_smoke_collection_writes_design_files(tmp_path):
     assert (np.diff(phys) < 0).all()  # stronger -> more negative tau4
     temp = refs[refs.directive == "temporal"].sort_values("level")["feature"].to_numpy()
     assert (np.diff(temp) < 0).all()  # faster -> three cycles sooner
+
+
+def test_demos_per_combination_sets_the_demo_count():
+    import importlib.util
+    import sys
+    root = Path(__file__).resolve().parent.parent
+    spec = importlib.util.spec_from_file_location("collect_stage", root / "01_collect.py")
+    collect = importlib.util.module_from_spec(spec)
+    sys.modules["collect_stage"] = collect
+    spec.loader.exec_module(collect)
+    default = collect.plan_episodes(collect.Config(), "wiping")
+    more = collect.plan_episodes(collect.Config(demos_per_combination=6), "wiping")
+    demos = lambda jobs: [j for j in jobs if j[0] == "demo"]  # noqa: E731
+    assert len(demos(default)) == 9 * 4 and len(demos(more)) == 9 * 6
+    # the reference trials do not change, and the demos' seed keys stay [seed, 0, k]
+    assert [j for j in default if j[0] != "demo"] == [j for j in more if j[0] != "demo"]
+    assert [j[3] for j in demos(more)] == [(0, 0, k) for k in range(54)]
