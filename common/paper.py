@@ -314,6 +314,17 @@ CHOICES = {
     "demos_per_combination": "4 demonstrations per 3x3 level combination (01_collect.py "
                              "DEMOS_PER_COMBINATION; --demos-per-combination N for more); the paper "
                              "does not give its count.",
+    "act_proposed_collapse": "at the paper's wiping weights (alpha, beta, gamma) = (1, 1, 0.5) a "
+                             "collapsed posterior is the optimum of the stated objective on our "
+                             "data, not a defect: the weak-label loss can gain at most the "
+                             "information z carries about the label, which is at most the KL it "
+                             "costs (Delta L_modi <= I(y; z) <= KL, in nats), so with gamma < beta "
+                             "the labels cannot pay for an open latent and only L_rec could; here "
+                             "an open latent lowers val L_rec by hundredths per nat. The headline "
+                             "run keeps the paper's weights; experiments/weights_grid.toml runs "
+                             "the paper's own procedure ('empirically tuned individually for each "
+                             "task', Limitations) on our data, with a selection rule on "
+                             "validation windows only (scripts/weights_grid.py).",
     "independent_starts": "besides the grid, each model and task runs 50 independent starts at "
                           "neutral z (LeRobot's default evaluation size), tables/starts.csv.",
     "horizon": "rollouts last up to 30 s, so that a setting slower than the slow demos can still "
