@@ -77,6 +77,11 @@ class Config:
     """write no MP4s (the smoke profile never writes them)"""
     jobs: int = 0
     """tasks rolled out at once in separate 1-thread processes (0 = 2 for cpu/paper, else 1)"""
+    starts: int = -1
+    """independent starts at neutral z (-1 = N_STARTS; the smoke profile runs 2). The seed runs
+    use 0: their tables read only the grid and the chunking trials"""
+    no_zero_offset: bool = False
+    """leave out set 0's repeat at zero object offset (read only by the main run's offset_cost)"""
 
     def __post_init__(self):
         check_choice("profile", self.profile, PROFILES)
@@ -89,8 +94,8 @@ class Config:
 
 def specs_for(cfg: Config, task: str, model: str) -> list:
     smoke = cfg.profile == "smoke"
-    specs = grid_specs(model, cfg.seed, 1 if smoke else INIT_SETS)
-    specs += starts_specs(cfg.seed, 2 if smoke else N_STARTS)
+    specs = grid_specs(model, cfg.seed, 1 if smoke else INIT_SETS, zero_offset_set=not cfg.no_zero_offset)
+    specs += starts_specs(cfg.seed, cfg.starts if cfg.starts >= 0 else 2 if smoke else N_STARTS)
     if task == "wiping" and model.endswith("_proposed"):
         specs += chunking_specs(cfg.seed, 1 if smoke else CHUNKING_TRIALS)
     if smoke:  # a few rollouts per kind: the all-zero grid setting, two starts, one trial per scheme
