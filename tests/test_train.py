@@ -62,6 +62,7 @@ def ds():
     return synthetic_dataset()
 
 
+@pytest.mark.filterwarnings("ignore:An input array is constant")  # scipy, on the constant label
 def test_training_writes_self_describing_artefacts(tmp_path):
     # two validation episodes with different physical labels, so the Spearman is defined
     ds = synthetic_dataset(n_episodes=6)
