@@ -29,7 +29,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -438,11 +437,12 @@ def write_weights(out_dir: Path, ckpt: dict) -> Path:
                                   {k: v for k, v in ckpt.items() if k not in WEIGHTS_ONLY_DROP})
 
 
-def summarise_finished(cfg: TrainConfig, ds: WindowDataset, model_name: str, out_dir: Path,
-                       device: torch.device) -> tuple[dict, tuple]:
-    """latents.json (and .png) of a finished checkpoint from its weights, on the same validation
-    windows training used: what the end of training writes, for checkpoints trained before it
-    wrote latents for every model, and for --check-latents."""
+def validate_finished(cfg: TrainConfig, ds: WindowDataset, model_name: str, out_dir: Path,
+                      device: torch.device) -> tuple:
+    """(net, validation pass, windows, dead heads at init) of a finished checkpoint, on the same
+    validation windows training used: what its latents.json is computed from, for checkpoints
+    trained before the end of training wrote latents for every model, and for --check-latents.
+    Writes weights.pt when it is missing."""
     path = out_dir / "model.pt" if (out_dir / "model.pt").exists() else out_dir / "weights.pt"
     ckpt, net = models.load_checkpoint(path, model_name, ds.task, device=str(device))
     if not (out_dir / "weights.pt").exists():
@@ -451,8 +451,7 @@ def summarise_finished(cfg: TrainConfig, ds: WindowDataset, model_name: str, out
     val = Windows(ds, val_idx, device)
     weights = tuple(ckpt.get("loss_weights") or paper.LOSS_WEIGHTS[ds.task][model_name])
     last_val = validate(net, val, weights, int(ckpt.get("batch_size") or profile_batch(cfg)), cfg)
-    return latent_summary(net, last_val, val.labels.cpu().numpy(), ds.label_names,
-                          list(ckpt.get("dead_heads_at_init", []))), (net, last_val, val)
+    return net, last_val, val, list(ckpt.get("dead_heads_at_init", []))
 
 
 def compare_latents(old: dict, new: dict, path: Path, rtol: float = 1e-5, atol: float = 1e-6) -> float:
@@ -485,7 +484,8 @@ def check_latents(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: 
         raise StageError(f"{path} missing: nothing to check (train first)")
     if not (out_dir / "weights.pt").exists() and not (out_dir / "model.pt").exists():
         raise StageError(f"{out_dir}: neither weights.pt nor model.pt to check latents.json against")
-    new, _ = summarise_finished(cfg, ds, model_name, out_dir, device)
+    net, last_val, val, dead = validate_finished(cfg, ds, model_name, out_dir, device)
+    new = latent_summary(net, last_val, val.labels.cpu().numpy(), ds.label_names, dead)
     worst = compare_latents(json.loads(path.read_text()), json.loads(json.dumps(new)), path)
     print(f"{ds.task}/{model_name}: latents.json matches the weights (largest difference {worst:.2g})")
     return dict(task=ds.task, model=model_name, skipped=True)
@@ -517,10 +517,9 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
             print(f"{task}/{model_name}: finished checkpoint (step {ckpt['step']}) exists, "
                   f"skipping (--force to retrain)")
             if not (out_dir / "weights.pt").exists() or not (out_dir / "latents.json").exists():
-                summary, (net, last_val, val) = summarise_finished(cfg, ds, model_name, out_dir,
-                                                                   torch.device("cpu"))
-                write_latents(out_dir, net, last_val, val.labels.cpu().numpy(), ds.label_names,
-                              list(ckpt.get("dead_heads_at_init", [])))
+                net, last_val, val, dead = validate_finished(cfg, ds, model_name, out_dir,
+                                                             torch.device("cpu"))
+                write_latents(out_dir, net, last_val, val.labels.cpu().numpy(), ds.label_names, dead)
                 print(f"{task}/{model_name}: wrote weights.pt and latents.json from it")
             return dict(task=task, model=model_name, skipped=True)
         elif ckpt["budget"] != budget:
@@ -635,16 +634,9 @@ def main(cfg: TrainConfig) -> None:
         # process on 2 cores (CPU_STEPS). Each child prints its own summary lines.
         for task in tasks:  # fail fast on a missing dataset before starting anything
             load_dataset(dataset_path(cfg.run_dir, task))
-        procs = []
-        for i, task in enumerate(tasks):
-            child = dataclasses.replace(cfg, task=task, jobs=1, threads=1, bar_position=i,
-                                        device=device.type)
-            procs.append(subprocess.Popen([sys.executable, str(Path(__file__).resolve())]
-                                          + cli.to_argv(child)))
-        codes = [p.wait() for p in procs]
-        if any(codes):
-            raise StageError(f"training failed for task(s) "
-                             f"{[t for t, c in zip(tasks, codes) if c]} (see messages above)")
+        cli.run_per_task(__file__, {task: dataclasses.replace(cfg, task=task, jobs=1, threads=1,
+                                                              bar_position=i, device=device.type)
+                                    for i, task in enumerate(tasks)}, "training")
         print(f"03_train: {len(tasks)} tasks x {len(names)} models in "
               f"{time.perf_counter() - t0:.0f} s -> {cfg.run_dir / 'checkpoints'}")
         return

@@ -33,7 +33,6 @@ import dataclasses
 import hashlib
 import json
 import os
-import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -330,13 +329,8 @@ def main(cfg: Config) -> None:
     if jobs > 1 and len(cfg.tasks) > 1:
         # One process per task: the simulation is single-threaded Python, so two tasks on two
         # cores take the time of the longer one (wiping: ~800 rollouts, pick-and-place ~600).
-        procs = [subprocess.Popen([sys.executable, str(Path(__file__).resolve())]
-                                  + cli.to_argv(dataclasses.replace(cfg, tasks=(task,), jobs=1), REPEAT))
-                 for task in cfg.tasks]
-        codes = [p.wait() for p in procs]
-        if any(codes):
-            raise StageError(f"rollouts failed for task(s) "
-                             f"{[t for t, c in zip(cfg.tasks, codes) if c]} (see messages above)")
+        cli.run_per_task(__file__, {task: dataclasses.replace(cfg, tasks=(task,), jobs=1)
+                                    for task in cfg.tasks}, "rollouts", REPEAT)
         print(f"04_rollout: {len(cfg.tasks)} tasks in {time.perf_counter() - t0:.0f} s")
         return
     n = 0

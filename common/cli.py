@@ -21,10 +21,13 @@ import argparse
 import ast
 import dataclasses
 import inspect
+import subprocess
 import sys
 import textwrap
 import typing
 from pathlib import Path
+
+from common.io import StageError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -125,3 +128,14 @@ def to_argv(cfg, repeat: dict[str, str] | None = None) -> list[str]:
 def as_path(value, default: Path) -> Path:
     """A run directory as a Path (`default` when unset)."""
     return Path(value) if value not in (None, "") else default
+
+
+def run_per_task(script: Path, children: dict, what: str, repeat: dict[str, str] | None = None) -> None:
+    """Run `script` once per task in parallel child processes, each with its own config
+    ({task: cfg}), and wait; StageError naming the tasks whose child failed (each child prints
+    its own messages). 03_train and 04_rollout use it to put one task on each core."""
+    procs = {task: subprocess.Popen([sys.executable, str(Path(script).resolve())] + to_argv(cfg, repeat))
+             for task, cfg in children.items()}
+    failed = [task for task, p in procs.items() if p.wait()]
+    if failed:
+        raise StageError(f"{what} failed for task(s) {failed} (see messages above)")

@@ -419,14 +419,6 @@ def _reasons(rows: pd.DataFrame) -> str:
     return "; ".join(f"{c}x {r}" for r, c in counts.items())
 
 
-def chunk_quantities(frame: pd.DataFrame) -> dict:
-    """(model, weighting) -> (TSR %, Wilson lo, hi) of the chunking table, None when not run."""
-    out = {}
-    for r in frame.itertuples():
-        out[(r.model, r.weighting)] = None if r.status != "ok" else (r.ours, r.ci_lo, r.ci_hi)
-    return out
-
-
 # ------------------------------------------------------------------------------ reference lines
 def reference_frame(cfg, run_dir: Path, task: str) -> pd.DataFrame:
     refs = read_reference_lines(cfg, run_dir, task)
