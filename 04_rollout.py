@@ -81,6 +81,11 @@ class Config:
     use 0: their tables read only the grid and the chunking trials"""
     no_zero_offset: bool = False
     """leave out set 0's repeat at zero object offset (read only by the main run's offset_cost)"""
+    sets: int = -1
+    """matched sets of the z_cmd grid (-1 = INIT_SETS; the smoke profile runs 1); 0 = no grid,
+    as in the pilots of experiments/demos_ablation.toml, which read only the independent starts"""
+    no_chunking: bool = False
+    """leave out the online-switch trials and their controls (wiping, proposed models)"""
 
     def __post_init__(self):
         check_choice("profile", self.profile, PROFILES)
@@ -88,14 +93,17 @@ class Config:
             check_choice("task", t, paper.TASKS)
         for m in self.models:
             check_choice("model", m, paper.MODELS)
+        if self.sets < -1:
+            raise StageError(f"--sets must be >= 0 (or -1 for the default), got {self.sets}")
         self.run_dir = cli.as_path(self.run_dir, default_run_dir(self.profile))
 
 
 def specs_for(cfg: Config, task: str, model: str) -> list:
     smoke = cfg.profile == "smoke"
-    specs = grid_specs(model, cfg.seed, 1 if smoke else INIT_SETS, zero_offset_set=not cfg.no_zero_offset)
+    n_sets = cfg.sets if cfg.sets >= 0 else 1 if smoke else INIT_SETS
+    specs = grid_specs(model, cfg.seed, n_sets, zero_offset_set=not cfg.no_zero_offset) if n_sets else []
     specs += starts_specs(cfg.seed, cfg.starts if cfg.starts >= 0 else 2 if smoke else N_STARTS)
-    if task == "wiping" and model.endswith("_proposed"):
+    if task == "wiping" and model.endswith("_proposed") and not cfg.no_chunking:
         specs += chunking_specs(cfg.seed, 1 if smoke else CHUNKING_TRIALS)
     if smoke:  # a few rollouts per kind: the all-zero grid setting, two starts, one trial per scheme
         specs = [s for s in specs if s.kind != "grid" or (s.axis == 0 and s.init_set == 0)]
