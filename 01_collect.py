@@ -33,6 +33,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from common import cli, paper, tasks
+from common import scripted_operator as op
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
                        folder_in_place, pyplot, run_stage, save_figure, write_csv, write_json, write_npz)
 from common.sim import Simulator, run_demo
@@ -60,6 +61,15 @@ class Config:
     """replace an existing task folder"""
     demos_per_combination: int = 0
     """demonstrations per 3x3 level combination (0 = the profile's: smoke 1, cpu and paper 4)"""
+    settle_s: tuple[float, ...] = ()
+    """operator habit: dwell range LO HI (s) at rest over the object before the finger closes and
+    before it opens (none by default; a person's values: common/scripted_operator.py PERSON_HABITS)"""
+    noise_m: float = 0.0
+    """operator habit: std (m) of the corrective noise on the hand's target (fades out near contact)"""
+    phase_jitter: float = 0.0
+    """operator habit: std of each phase's own log duration factor"""
+    hesitation_p: float = 0.0
+    """operator habit: probability of a hesitation (0.2-0.6 s) before the reach and the carry"""
 
     def __post_init__(self):
         check_choice("profile", self.profile, PROFILES)
@@ -67,7 +77,19 @@ class Config:
             raise StageError(f"--demos-per-combination must be >= 0, got {self.demos_per_combination}")
         for t in self.tasks:
             check_choice("task", t, paper.TASKS)
+        if self.settle_s and (len(self.settle_s) != 2 or not 0 <= self.settle_s[0] <= self.settle_s[1]):
+            raise StageError(f"--settle-s takes LO HI with 0 <= LO <= HI, got {list(self.settle_s)}")
+        for name in ("noise_m", "phase_jitter"):
+            if getattr(self, name) < 0:
+                raise StageError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(self, name)}")
+        if not 0 <= self.hesitation_p <= 1:
+            raise StageError(f"--hesitation-p must be in [0, 1], got {self.hesitation_p}")
         self.run_dir = cli.as_path(self.run_dir, default_run_dir(self.profile))
+
+    def habits(self) -> op.Habits:
+        """The operator's habits these flags ask for (op.Habits() when none is given)."""
+        return op.Habits(settle_s=tuple(self.settle_s) or (0.0, 0.0), noise_m=self.noise_m,
+                         phase_jitter=self.phase_jitter, hesitation_p=self.hesitation_p)
 
 
 def episode_file(ep: dict, task: str, levels, seed_key) -> dict:
@@ -158,10 +180,11 @@ def _collect_into(cfg: Config, task: str, tmp: Path) -> dict:
     jobs = plan_episodes(cfg, task)
     rows, demos, n_ok, sim_s = [], [], 0, 0.0
     counters: dict = {}
+    habits = cfg.habits()
     t0 = time.perf_counter()
     for kind, sub, levels, key in tqdm(jobs, desc=f"collect {task}", unit="ep",
                                        disable=not sys.stderr.isatty()):
-        ep = run_demo(sim, levels, np.random.default_rng(list(key)))
+        ep = run_demo(sim, levels, np.random.default_rng(list(key)), habits)
         rec = episode_file(ep, task, levels, key)
         idx = counters.get(sub, 0)
         counters[sub] = idx + 1
@@ -188,7 +211,7 @@ def _collect_into(cfg: Config, task: str, tmp: Path) -> dict:
             "seed": cfg.seed, "profile": cfg.profile, "config": {k: str(v) for k, v in asdict(cfg).items()},
             "n_demos": len(demos), "n_demo_success": n_ok, "n_reference": len(refs),
             "n_reference_success": int(refs["success"].sum()) if len(refs) else 0,
-            "sim_seconds": sim_s, "wall_seconds": wall, "real_time_factor": sim_s / wall,
+            "habits": asdict(habits), "sim_seconds": sim_s, "wall_seconds": wall, "real_time_factor": sim_s / wall,
             "tracking": track}
     write_json(tmp / "meta.json", meta)
     return meta

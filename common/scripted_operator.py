@@ -8,6 +8,13 @@ bilateral coupling. Directive levels (0, 0.5, 1) set the wiping period and press
 the pick-and-place speed and placement area; each demonstration draws its own timing,
 amplitude, force and start-pose variations from the generator it is given.
 
+How a person demonstrates beyond the plan (Habits, issue 23; values and reasons in common/paper.py
+CHOICES["operator_habits"]): a settle, in which the hand comes to rest over the object for a
+random dwell before the finger closes and before it opens; corrective noise on the hand's target,
+which the operator's arm then corrects, fading to zero near contact so that grasps and placements
+stay clean; phase durations that vary independently of each other, and hesitations before a
+free-space phase. All are off in Habits() (the scripted operator of the committed runs).
+
 Calibration: the level -> period/force/time maps below were set so that the reference trials
 reproduce the paper's reference lines (common/paper.py REFERENCE_LINES) within about 15%.
 """
@@ -73,6 +80,9 @@ class Plan:
     segments: list = field(default_factory=list)
     duration_s: float = 0.0
     levels: tuple = (0.5, 0.5)
+    # Times (t0, t1) in which the hand is at or near contact (grasping, placing, wiping): the
+    # corrective noise is zero there and fades in over Habits.noise_fade_s around them.
+    quiet: list = field(default_factory=list)
     _current: int = 0  # index of the segment the last query fell in
 
     def add(self, duration: float, p1, gripper: float, **kw) -> None:
@@ -81,6 +91,20 @@ class Plan:
         self.segments.append(Segment(t0, t0 + duration, np.asarray(p0, float), np.asarray(p1, float),
                                      gripper, **kw))
         self.duration_s = t0 + duration
+
+    def hold(self, duration: float, gripper: float) -> None:
+        """Stay where the last segment ended (a settle or a hesitation)."""
+        if duration > 0:
+            self.add(duration, self.segments[-1].p1, gripper)
+
+    def quiet_from(self, t0: float, t1: float | None = None) -> None:
+        """Mark [t0, t1] (t1 = the plan's end) as contact, where no corrective noise acts."""
+        self.quiet.append((t0, np.inf if t1 is None else t1))
+
+    def noise_scale(self, t: float, fade_s: float) -> float:
+        """1 far from contact, 0 inside a quiet interval, linear over fade_s between."""
+        gap = min((max(t0 - t, t - t1, 0.0) for t0, t1 in self.quiet), default=np.inf)
+        return 1.0 if fade_s <= 0 else float(min(gap / fade_s, 1.0))
 
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray, float, float]:
         """(target position, target velocity, gripper target, pressing force) at time t."""
@@ -130,15 +154,75 @@ class Variation:
                          start_dq=np.concatenate([rng.uniform(-0.03, 0.03, size=7), [0.0]]))
 
 
+@dataclass(frozen=True)
+class Habits:
+    """How the simulated person demonstrates beyond the plan; Habits() is the clean scripted
+    operator (every habit off). The values a person shows, and why, are in
+    common/paper.py CHOICES["operator_habits"] (PERSON_HABITS)."""
+    settle_s: tuple = (0.0, 0.0)
+    """dwell (s, uniform in [lo, hi]) with the hand at rest over the object before the finger
+    closes and before it opens"""
+    noise_m: float = 0.0
+    """std (m) of the corrective noise on the hand's target, per axis"""
+    noise_tau_s: float = 0.5
+    """correlation time (s) of that noise (an Ornstein-Uhlenbeck process)"""
+    noise_fade_s: float = 1.0
+    """the noise fades to zero over this time before contact and back in after it"""
+    phase_jitter: float = 0.0
+    """std of each phase's own log duration factor (the phases then share the level's time)"""
+    hesitation_p: float = 0.0
+    """probability of a hesitation before each free-space phase (reach, carry)"""
+    hesitation_s: tuple = (0.2, 0.6)
+    """duration (s, uniform) of a hesitation"""
+
+    @property
+    def any(self) -> bool:
+        return bool(self.settle_s[1] > 0 or self.noise_m > 0 or self.phase_jitter > 0
+                    or self.hesitation_p > 0)
+
+
+# A person's habits, the candidate default of the study (values and reasons in common/paper.py
+# CHOICES["operator_habits"]).
+PERSON_HABITS = Habits(settle_s=(0.2, 0.6), noise_m=0.01, noise_tau_s=0.5, noise_fade_s=1.0,
+                       phase_jitter=0.15, hesitation_p=0.25, hesitation_s=(0.2, 0.6))
+
+
+@dataclass
+class Draws:
+    """One demonstration's draws of the habits (all zero for Habits())."""
+    settle_close: float = 0.0
+    settle_open: float = 0.0
+    hesitate: tuple = (0.0, 0.0)  # before the reach, before the carry
+    phase_factors: np.ndarray = field(default_factory=lambda: np.ones(6))
+
+    @staticmethod
+    def draw(habits: Habits, rng: np.random.Generator) -> "Draws":
+        """Drawn after Variation.draw from the same generator, so a demo's Variation (and every
+        rollout's initial conditions, drawn by Variation alone) is the same with habits or without."""
+        if not habits.any:
+            return Draws()
+        # The same numbers are drawn whichever habits are on, so a habit switched off leaves the
+        # others' draws (and the noise that follows them) as they were.
+        settle = rng.uniform(*habits.settle_s, size=2)
+        hesitating = rng.random(2) < habits.hesitation_p
+        hes = np.where(hesitating, rng.uniform(*habits.hesitation_s, size=2), 0.0)
+        factors = np.exp(rng.normal(0.0, habits.phase_jitter, size=6))
+        return Draws(float(settle[0]), float(settle[1]), tuple(float(h) for h in hes), factors)
+
+
 def wiping_plan(physical: float, temporal: float, var: Variation, start_p: np.ndarray,
-                eraser_xy: np.ndarray) -> Plan:
+                eraser_xy: np.ndarray, draws: Draws = Draws()) -> Plan:
     plan = Plan(levels=(physical, temporal))
     above = np.array([eraser_xy[0], eraser_xy[1], APPROACH_HEIGHT])
     grasp = np.array([eraser_xy[0], eraser_xy[1], GRASP_HEIGHT_ERASER])
     k = var.timing
+    f = draws.phase_factors
     plan.add(0.01, start_p, robot.GRIPPER_OPEN)
-    plan.add(1.2 * k, above, robot.GRIPPER_OPEN)
-    plan.add(0.9 * k, grasp, robot.GRIPPER_OPEN)
+    plan.hold(draws.hesitate[0], robot.GRIPPER_OPEN)
+    plan.add(1.2 * k * f[0], above, robot.GRIPPER_OPEN)
+    plan.add(0.9 * k * f[1], grasp, robot.GRIPPER_OPEN)
+    plan.quiet_from(plan.duration_s)  # on the eraser from here to the end: no noise
+    plan.hold(draws.settle_close, robot.GRIPPER_OPEN)
     plan.add(0.5 * k, grasp, robot.GRIPPER_CLOSED)
     period = _lerp(WIPE_PERIOD_S, temporal) * k
     press = _lerp(PRESS_FORCE_N, physical) * var.force
@@ -148,26 +232,36 @@ def wiping_plan(physical: float, temporal: float, var: Variation, start_p: np.nd
 
 
 def pick_and_place_plan(temporal: float, spatial: float, var: Variation, start_p: np.ndarray,
-                        block_xy: np.ndarray) -> Plan:
+                        block_xy: np.ndarray, draws: Draws = Draws()) -> Plan:
     plan = Plan(levels=(temporal, spatial))
     total = _lerp(PLACE_TIME_S, temporal) * var.timing
     px, py = robot.place_xy(spatial)
     # Fractions of the time to placing spent in each phase (reach, descend, close, lift, carry,
-    # lower); the remainder of the episode opens the hand and retreats.
-    frac = np.array([0.22, 0.12, 0.08, 0.10, 0.30, 0.18])
-    d = frac / frac.sum() * total
+    # lower); the remainder of the episode opens the hand and retreats. The temporal level sets
+    # the time to placing: settles and hesitations are part of it, and each phase's own factor
+    # (Habits.phase_jitter) only shares that time out differently.
+    frac = np.array([0.22, 0.12, 0.08, 0.10, 0.30, 0.18]) * draws.phase_factors
+    pauses = draws.settle_close + draws.settle_open + sum(draws.hesitate)
+    d = frac / frac.sum() * max(total - pauses, 0.5 * total)
     above = np.array([block_xy[0], block_xy[1], APPROACH_HEIGHT])
     grasp = np.array([block_xy[0], block_xy[1], GRASP_HEIGHT_BLOCK])
     lift = np.array([block_xy[0], block_xy[1], CARRY_HEIGHT])
     over = np.array([px, py, CARRY_HEIGHT])
     down = np.array([px, py, GRASP_HEIGHT_BLOCK + 0.002])
     plan.add(0.01, start_p, robot.GRIPPER_OPEN)
+    plan.hold(draws.hesitate[0], robot.GRIPPER_OPEN)
     plan.add(d[0], above, robot.GRIPPER_OPEN)
     plan.add(d[1], grasp, robot.GRIPPER_OPEN)
+    t_grasp = plan.duration_s
+    plan.hold(draws.settle_close, robot.GRIPPER_OPEN)
     plan.add(d[2], grasp, robot.GRIPPER_CLOSED)
+    plan.quiet_from(t_grasp, plan.duration_s)  # settling and closing on the block: no noise
     plan.add(d[3], lift, robot.GRIPPER_CLOSED)
+    plan.hold(draws.hesitate[1], robot.GRIPPER_CLOSED)
     plan.add(d[4], over, robot.GRIPPER_CLOSED)
     plan.add(d[5], down, robot.GRIPPER_CLOSED)
+    plan.quiet_from(plan.duration_s)  # placing, opening and the retreat: no noise
+    plan.hold(draws.settle_open, robot.GRIPPER_CLOSED)
     plan.add(0.6, down, robot.GRIPPER_OPEN)
     plan.add(1.0, over, robot.GRIPPER_OPEN)
     return plan
@@ -189,8 +283,17 @@ class HandGains:
 class Operator:
     """The simulated person's hand on the leader, following a Plan."""
 
-    def __init__(self, sim: Simulator, plan: Plan, gains: HandGains = HandGains()):
+    def __init__(self, sim: Simulator, plan: Plan, gains: HandGains = HandGains(),
+                 habits: Habits = Habits(), rng: np.random.Generator | None = None):
         self.sim, self.plan, self.g = sim, plan, gains
+        # Corrective noise (DART-style): an Ornstein-Uhlenbeck offset of the hand's target, drawn
+        # from rng; the operator's arm pulls the leader to the perturbed target and, as the
+        # offset decays or fades near contact, back onto the plan.
+        self.habits = habits
+        self.noise_rng = rng if habits.noise_m > 0 else None
+        self.noise = np.zeros(3)
+        self.noise_t = 0.0
+        self.applied = np.zeros(3)  # the target offset the last torque() applied (m)
         m = sim.m
         self.site = m.site("l_grasp").id
         self.ldofs = sim.dadr[8:]
@@ -213,6 +316,9 @@ class Operator:
     def torque(self, t: float) -> np.ndarray:
         g, jp, jr, ql, dql, dql7 = self.g, self.jp, self.jr, self.ql, self.dql, self.dql7
         p_d, v_d, grip_d, press = self.plan.at(t)
+        if self.noise_rng is not None:
+            self.applied = self.target_noise(t)
+            p_d = p_d + self.applied
         mujoco.mj_jacSite(self.sim.m, self.sim.d, self.jacp, self.jacr, self.site)
         np.take(self.jacp, self.arm_dofs, axis=1, out=jp)  # (3, 7)
         np.take(self.jacr, self.arm_dofs, axis=1, out=jr)
@@ -232,3 +338,13 @@ class Operator:
         tau[:7] += g.k_posture * (posture - ql[:7]) - g.d_posture * dql7
         tau[7] = g.k_grip * (grip_d - ql[7]) - g.d_grip * dql[7]
         return tau
+
+    def target_noise(self, t: float) -> np.ndarray:
+        """The corrective noise at time t (advanced exactly, whatever the step since the last
+        call), times the plan's fade: zero in contact, full beyond noise_fade_s from it."""
+        h = self.habits
+        dt, self.noise_t = t - self.noise_t, t
+        if dt > 0:
+            a = np.exp(-dt / h.noise_tau_s)
+            self.noise = a * self.noise + h.noise_m * np.sqrt(1 - a * a) * self.noise_rng.standard_normal(3)
+        return self.noise * self.plan.noise_scale(t, h.noise_fade_s)

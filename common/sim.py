@@ -156,19 +156,22 @@ def hand_position(sim: Simulator, q: np.ndarray) -> np.ndarray:
     return sim.d.site_xpos[sim.scene.grasp_site].copy()
 
 
-def run_demo(sim: Simulator, levels: tuple[float, float], rng: np.random.Generator) -> dict:
-    """Simulate one bilateral demonstration at the given directive levels."""
+def run_demo(sim: Simulator, levels: tuple[float, float], rng: np.random.Generator,
+             habits: op.Habits = op.Habits()) -> dict:
+    """Simulate one bilateral demonstration at the given directive levels, by an operator with
+    the given habits (op.Habits() = none: the clean scripted operator)."""
     var = op.Variation.draw(rng)
+    draws = op.Draws.draw(habits, rng)
     q0 = op.HOME_Q + var.start_dq
     obj_xy = robot.nominal_object_xy(sim.task) + np.asarray(var.object_dxy)
     start_p = hand_position(sim, q0)
     if sim.task == "wiping":
-        plan = op.wiping_plan(levels[0], levels[1], var, start_p, obj_xy)
+        plan = op.wiping_plan(levels[0], levels[1], var, start_p, obj_xy, draws)
     else:
-        plan = op.pick_and_place_plan(levels[0], levels[1], var, start_p, obj_xy)
+        plan = op.pick_and_place_plan(levels[0], levels[1], var, start_p, obj_xy, draws)
     sim.reset(q0, obj_xy)
-    hand = op.Operator(sim, plan)
-    rec = Record.empty()
+    hand = op.Operator(sim, plan, habits=habits, rng=rng)
+    rec, noise_log = Record.empty(), []
     n_steps = int(round(plan.duration_s / CONTROL_PERIOD_S))
     error = ""
     try:
@@ -176,6 +179,7 @@ def run_demo(sim: Simulator, levels: tuple[float, float], rng: np.random.Generat
             t = k * CONTROL_PERIOD_S
             if k % DOWNSAMPLE == 0:
                 sim.record(rec, t)
+                noise_log.append(hand.applied.copy())
             sim.step_bilateral(hand.torque(t) if k % HUMAN_UPDATE_STEPS == 0 else None)
     except Unstable as err:
         error = str(err)
@@ -183,4 +187,8 @@ def run_demo(sim: Simulator, levels: tuple[float, float], rng: np.random.Generat
     out["directive"] = np.tile(np.asarray(levels, np.float32), (len(out["time_s"]), 1))
     out["unstable"] = error
     out["variation"] = np.array([var.timing, var.amplitude, var.force, *var.object_dxy])
+    # The habits' draws: settle before closing / opening, hesitation before reach / carry (s).
+    out["habit_draws"] = np.array([draws.settle_close, draws.settle_open, *draws.hesitate])
+    # The hand's corrective-noise offset at each recorded step (m): zero near contact.
+    out["target_noise"] = np.asarray(noise_log, np.float32).reshape(-1, 3)
     return out

@@ -15,6 +15,7 @@ Usage:
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import os
 import sys
 from pathlib import Path
@@ -38,6 +39,8 @@ def main(argv=None) -> int:
     ap.add_argument("--cpus", type=int, default=1, help="CPUs per job (Slurm)")
     ap.add_argument("--time-min", type=int, default=240, help="time limit per job, minutes")
     ap.add_argument("--dry-run", action="store_true", help="print the jobs and their commands only")
+    ap.add_argument("--only", nargs="*", default=[], metavar="GLOB",
+                    help="run only the jobs whose names match one of these patterns (fnmatch)")
     args = ap.parse_args(argv)
     try:
         if args.list or not args.experiment:
@@ -47,6 +50,10 @@ def main(argv=None) -> int:
             return 0
         spec, jobs = sweep.load_experiment(args.experiment, sweep.parse_assignments(args.set),
                                            sweep.parse_assignments(args.grid, lists=True))
+        if args.only:
+            jobs = [j for j in jobs if any(fnmatch.fnmatchcase(j.name, g) for g in args.only)]
+            if not jobs:
+                raise sweep.SweepError(f"no job of {args.experiment} matches --only {' '.join(args.only)}")
         if args.dry_run:
             for j in jobs:
                 print(f"{j.name}: {j.job_dir}" + (" (done)" if j.is_done() else ""))
