@@ -47,7 +47,7 @@ from common import cli, paper, tasks
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
                        folder_in_place, pyplot, run_stage, save_figure, write_csv, write_json, write_npz)
 from common.models import load_policy
-from common.rollout import (CHUNKING_TRIALS, HORIZON_S, INIT_SETS, N_STARTS, chunking_specs,
+from common.rollout import (CHUNKING_TRIALS, FINGER_MODES, HORIZON_S, INIT_SETS, N_STARTS, chunking_specs,
                             command_jump, command_oscillation, grid_specs, object_offset, run_batch,
                             starts_specs, SWITCH_SCHEDULES)
 
@@ -86,6 +86,11 @@ class Config:
     as in the pilots of experiments/demos_ablation.toml, which read only the independent starts"""
     no_chunking: bool = False
     """leave out the online-switch trials and their controls (wiping, proposed models)"""
+    finger: str = "model"
+    """how the predicted finger angle is commanded: model (as predicted, the paper) or latch (open
+    or closed with hysteresis, all models alike; common/rollout.py FINGER_MODES)"""
+    rollouts_dir: Path | None = None
+    """where the rollouts go; default DIR/rollouts (a pilot's second finger mode goes beside it)"""
 
     def __post_init__(self):
         check_choice("profile", self.profile, PROFILES)
@@ -93,9 +98,11 @@ class Config:
             check_choice("task", t, paper.TASKS)
         for m in self.models:
             check_choice("model", m, paper.MODELS)
+        check_choice("finger", self.finger, FINGER_MODES)
         if self.sets < -1:
             raise StageError(f"--sets must be >= 0 (or -1 for the default), got {self.sets}")
         self.run_dir = cli.as_path(self.run_dir, default_run_dir(self.profile))
+        self.rollouts_dir = cli.as_path(self.rollouts_dir, self.run_dir / "rollouts")
 
 
 def specs_for(cfg: Config, task: str, model: str) -> list:
@@ -267,7 +274,7 @@ def checkpoint_path(cfg: Config, task: str, model: str) -> Path:
 def rollout_model(cfg: Config, task: str, model: str) -> dict:
     """Roll out one (task, model); main() has checked that its checkpoint exists."""
     ckpt = checkpoint_path(cfg, task, model)
-    with folder_in_place(cfg.run_dir / "rollouts" / task / model) as tmp:
+    with folder_in_place(cfg.rollouts_dir / task / model) as tmp:
         info, frame = _rollouts_into(cfg, task, model, ckpt, tmp)
     ok = int(frame["success"].sum())
     reasons = frame.loc[~frame["success"], "failure_reason"].value_counts().to_dict()
@@ -284,7 +291,7 @@ def _rollouts_into(cfg: Config, task: str, model: str, ckpt: Path, tmp: Path):
     t0 = time.perf_counter()
     with tqdm(total=n_learn, desc=f"rollout {task}/{model} x{len(specs)}", unit="step",
               disable=not sys.stderr.isatty()) as bar:
-        results = run_batch(task, policy, specs, horizon_s=horizon, progress=bar)
+        results = run_batch(task, policy, specs, horizon_s=horizon, progress=bar, finger=cfg.finger)
     wall = time.perf_counter() - t0
     rows = []
     for r in results:
@@ -316,7 +323,7 @@ def _rollouts_into(cfg: Config, task: str, model: str, ckpt: Path, tmp: Path):
         render_videos(task, model, results, tmp)
     sim_s = sum(r["duration_s"] for r in results)
     info = {"stage": "04_rollout", "task": task, "model": model, "profile": cfg.profile,
-            "seed0": cfg.seed, "n_rollouts": len(results), "wall_s": wall, "sim_s": sim_s,
+            "seed0": cfg.seed, "finger": cfg.finger, "n_rollouts": len(results), "wall_s": wall, "sim_s": sim_s,
             "sim_s_per_wall_s": sim_s / wall, "checkpoint": str(ckpt),
             "checkpoint_sha256": file_sha256(ckpt)}
     write_json(tmp / "info.json", info)
@@ -331,7 +338,7 @@ def main(cfg: Config) -> None:
             if not ckpt.exists():
                 raise StageError(f"missing checkpoint {ckpt} (run 03_train.py first; it writes "
                                  f"weights.pt, also from an older model.pt)")
-    ensure_writable_dir(cfg.run_dir / "rollouts")
+    ensure_writable_dir(cfg.rollouts_dir)
     t0 = time.perf_counter()
     jobs = cfg.jobs or (1 if cfg.profile == "smoke" else 2)
     if jobs > 1 and len(cfg.tasks) > 1:
@@ -344,7 +351,7 @@ def main(cfg: Config) -> None:
     n = 0
     for task in cfg.tasks:
         for model in cfg.models:
-            final = cfg.run_dir / "rollouts" / task / model
+            final = cfg.rollouts_dir / task / model
             reason = not_done_reason(final, checkpoint_path(cfg, task, model))
             if not reason and not cfg.overwrite:
                 print(f"04_rollout {task}/{model}: already done ({final}); --overwrite to redo")
@@ -352,7 +359,7 @@ def main(cfg: Config) -> None:
             if reason not in ("", "not run"):
                 print(f"04_rollout {task}/{model}: redoing ({reason})")
             n += rollout_model(cfg, task, model)["n_rollouts"]
-    print(f"04_rollout: {n} rollouts in {time.perf_counter() - t0:.0f} s -> {cfg.run_dir / 'rollouts'}")
+    print(f"04_rollout: {n} rollouts in {time.perf_counter() - t0:.0f} s -> {cfg.rollouts_dir}")
 
 
 REPEAT = {"tasks": "task", "models": "model"}  # list fields and their repeatable flags
@@ -360,7 +367,8 @@ REPEAT = {"tasks": "task", "models": "model"}  # list fields and their repeatabl
 
 def parse_args(argv=None) -> Config:
     return cli.parse(Config, argv, __doc__.split("\n")[0],
-                     choices={"profile": PROFILES, "tasks": paper.TASKS, "models": paper.MODELS},
+                     choices={"profile": PROFILES, "tasks": paper.TASKS, "models": paper.MODELS,
+                              "finger": FINGER_MODES},
                      repeat=REPEAT)
 
 

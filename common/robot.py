@@ -24,12 +24,16 @@ import numpy as np
 # Published CRANE-X7 numbers (DESIGN.md): offset along z from the previous joint (m), axis,
 # range (rad), effort (N m), child link mass (kg).
 DEG = np.pi / 180.0
+# Joint 4's lower limit as the maker's ROS 2 description gives it (-2.775 rad; ROS 1: -2.807; the
+# -161 deg = -2.810 used before was a rounded degree value). No demo or rollout comes near it
+# (the deepest elbow seen is about -2.34 rad), so it changes no result.
+JOINT4_LOWER = -2.775
 JOINTS = (
     # name, z offset, axis, (lo, hi), effort, mass
     ("joint1", 0.041, (0, 0, 1), (-157 * DEG, 157 * DEG), 10.0, 0.253),
     ("joint2", 0.064, (0, -1, 0), (-90 * DEG, 90 * DEG), 10.0, 0.136),
     ("joint3", 0.065, (0, 0, 1), (-157 * DEG, 157 * DEG), 4.0, 0.321),
-    ("joint4", 0.185, (0, -1, 0), (-161 * DEG, 0.0), 4.0, 0.222),
+    ("joint4", 0.185, (0, -1, 0), (JOINT4_LOWER, 0.0), 4.0, 0.222),
     ("joint5", 0.121, (0, 0, 1), (-157 * DEG, 157 * DEG), 4.0, 0.207),
     ("joint6", 0.129, (0, -1, 0), (-90 * DEG, 90 * DEG), 4.0, 0.140),
     ("joint7", 0.019, (0, 0, 1), (-167 * DEG, 167 * DEG), 4.0, 0.121),
@@ -42,7 +46,10 @@ BASE_MASS = 0.388
 MOUNT_HEIGHT = 0.005  # base plate
 JOINT_FRICTION = 0.2  # N m, arm joints (DESIGN.md)
 FINGER_FRICTION = 0.8  # N m
-MAX_JOINT_SPEED = 4.817  # rad/s
+# The maker's velocity limit, every joint (rad/s). Not applied as a constraint: the arm joints stay
+# far below it (paper.CHOICES["velocity_limit"]); the finger does not, which belongs to the finger
+# study (issue 23, finger friction).
+MAX_JOINT_SPEED = 4.81710873
 # Choice: servo rotor inertia is not published; 0.01 kg m^2 reflected through the gear is typical
 # of Dynamixel XM servos and keeps the 2 ms integration smooth.
 ARMATURE = 0.01
@@ -61,7 +68,7 @@ GRIPPER_CLOSED = 0.05  # rad, finger angle of a closed hand (fingers pass throug
 # the uniform box with a finger's mass and principal moments is 66/58 mm long (A/B), 58/56 mm
 # wide and 20/21 mm thick, and the centres of mass lie 27/31 mm from the pivots (a uniform
 # finger twice that long: 54/62 mm). FINGER_LENGTH is the mean of the four length estimates,
-# FINGER_WIDTH of the two widths (tests/test_robot.py recomputes both).
+# FINGER_WIDTH of the two widths (tests/test_grasp.py recomputes both).
 FINGER_PIVOT = (0.012, 0.024)  # (|x|, z) of the pivots in the hand's frame (m)
 FINGER_INERTIA = (  # (mass kg, ixx, iyy, izz kg m^2 in the frame rpy (90 deg, 0, 0), COM z m)
     (0.0158, 1.01e-5, 4.95e-6, 6.24e-6, 0.0269),  # finger A

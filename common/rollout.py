@@ -44,6 +44,30 @@ STARTS_SEED_OFFSET = 1000
 # a TSR cell and the counts of trials reaching the switch rest on more than a handful, each with a
 # no-switch control (the same trial with z_cmd held at its first value) to judge "followed" against.
 CHUNKING_TRIALS = 10
+# How the finger's commanded angle reaches the controller (issue 23; a deviation from the paper,
+# CHOICES["finger_latch"]): "model", as predicted (the paper), or "latch", a two-state switch with
+# hysteresis applied alike to all four models: the finger is commanded fully open or fully
+# closed, and changes state only once the predicted angle has travelled two thirds of the way
+# from the one to the other (close below FINGER_CLOSE_BELOW, open above FINGER_OPEN_ABOVE).
+FINGER_MODES = ("model", "latch")
+_SPAN = robot.GRIPPER_OPEN - robot.GRIPPER_CLOSED
+FINGER_CLOSE_BELOW = robot.GRIPPER_OPEN - 2 * _SPAN / 3  # 0.367 rad
+FINGER_OPEN_ABOVE = robot.GRIPPER_CLOSED + 2 * _SPAN / 3  # 0.683 rad
+
+
+class FingerLatch:
+    """The "latch" finger mode for a batch of rollouts: open at the start, each its own state."""
+
+    def __init__(self, n: int):
+        self.closed = np.zeros(n, bool)
+
+    def apply(self, cmds: np.ndarray, active: np.ndarray | None = None) -> None:
+        """Replace the commanded finger angle (and its velocity) of cmds (B, 24) in place."""
+        q8 = cmds[:, 7]
+        closed = np.where(self.closed, q8 < FINGER_OPEN_ABOVE, q8 < FINGER_CLOSE_BELOW)
+        self.closed = closed if active is None else np.where(active, closed, self.closed)
+        cmds[:, 7] = np.where(self.closed, robot.GRIPPER_CLOSED, robot.GRIPPER_OPEN)
+        cmds[:, 15] = 0.0
 
 
 @dataclass
@@ -193,10 +217,13 @@ def object_offset(task: str, spec: RolloutSpec) -> np.ndarray:
 
 
 def run_batch(task: str, policy, specs: list, horizon_s: float | None = None,
-              progress=None, starts: list | None = None) -> list:
+              progress=None, starts: list | None = None, finger: str = "model") -> list:
     """Run rollouts in lockstep with one policy call per 40 ms; returns one result dict each.
 
-    starts: optional (q0, object_xy) per spec instead of initial_conditions(task, spec.seed)."""
+    starts: optional (q0, object_xy) per spec instead of initial_conditions(task, spec.seed).
+    finger: FINGER_MODES, how the predicted finger angle is commanded."""
+    if finger not in FINGER_MODES:
+        raise ValueError(f"finger must be one of {FINGER_MODES}, got {finger!r}")
     horizon_s = horizon_s or HORIZON_S[task]
     envs = []
     for i, spec in enumerate(specs):
@@ -209,6 +236,7 @@ def run_batch(task: str, policy, specs: list, horizon_s: float | None = None,
         idx = [i for i, e in enumerate(envs) if (e.spec.weighting, e.spec.exp_m) == key]
         ensemblers[key] = (idx, TemporalEnsembler(key[0], window=policy.window, m=key[1],
                                                   batch=len(idx)))
+    latch = FingerLatch(len(envs)) if finger == "latch" else None
     n_learn = int(round(horizon_s / paper.LEARNING_PERIOD_S))
     for step in range(n_learn):
         t = step * paper.LEARNING_PERIOD_S
@@ -230,6 +258,8 @@ def run_batch(task: str, policy, specs: list, horizon_s: float | None = None,
         cmds = np.zeros((len(envs), paper.STATE_DIM))
         for idx, ens in ensemblers.values():
             cmds[idx] = ens.step(chunks[idx])  # eq. (WAC)
+        if latch is not None:
+            latch.apply(cmds, np.array([not e.done for e in envs]))
         for i, e in enumerate(envs):
             if e.done:
                 continue

@@ -240,3 +240,56 @@ def test_a_rollout_video_shows_every_other_sample_with_z_cmd(wiping_demo, tmp_pa
     assert meta["fps"] == pytest.approx(1 / (paper.LEARNING_PERIOD_S * VIDEO_EVERY))
     assert sum(1 for _ in frames) == len(range(0, n, VIDEO_EVERY))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["v.mp4"]  # no partial file left
+
+
+def test_finger_latch_commands_open_or_closed_with_hysteresis():
+    """The latch (04_rollout.py --finger latch): a sagging open finger stays open, a command past
+    two thirds of the way closes it, and it opens again only past two thirds the other way."""
+    latch = rollout.FingerLatch(1)
+    seen = []
+    for q8 in (1.0, 0.85, 0.5, 0.36, 0.2, 0.6, 0.69, 0.9):
+        cmd = np.zeros((1, paper.STATE_DIM))
+        cmd[0, 7], cmd[0, 15] = q8, 0.3
+        latch.apply(cmd)
+        seen.append(cmd[0, 7])
+        assert cmd[0, 15] == 0.0
+    o, c = robot.GRIPPER_OPEN, robot.GRIPPER_CLOSED
+    assert seen == [o, o, o, c, c, c, o, o]
+
+
+def test_finger_latch_leaves_finished_rollouts_alone():
+    latch = rollout.FingerLatch(2)
+    cmd = np.zeros((2, paper.STATE_DIM))
+    cmd[:, 7] = 0.1
+    latch.apply(cmd, active=np.array([True, False]))
+    assert latch.closed.tolist() == [True, False]
+
+
+def test_latched_rollout_of_a_demo_still_passes(monkeypatch):
+    """The demo replayed through the loop with the latch: the finger is commanded open or closed
+    only, and the task still succeeds (pick-and-place, the latch's case)."""
+    sim = Simulator("pick_and_place", with_leader=True)
+    demo = run_demo(sim, (0.5, 0.5), np.random.default_rng([0, 0, 4]))
+    q0, obj = demo["state"][0, :8].astype(float), demo["object_pos"][0, :2].astype(float)
+    spec = rollout.RolloutSpec("replay", "starts", 0, (0.0, 0.0, 0.0), "invlog", 0)
+    res = rollout.run_batch("pick_and_place", DemoPolicy(demo["state"]), [spec], horizon_s=demo["time_s"][-1],
+                            starts=[(q0, obj)], finger="latch")[0]
+    q8 = res["episode"]["command"][:, 7].astype(float)
+    is_open, is_closed = np.isclose(q8, robot.GRIPPER_OPEN), np.isclose(q8, robot.GRIPPER_CLOSED)
+    assert (is_open | is_closed).all() and is_open.any() and is_closed.any()
+    assert res["failure_reason"] == ""
+    with pytest.raises(ValueError):
+        rollout.run_batch("pick_and_place", DemoPolicy(demo["state"]), [spec], horizon_s=0.1, finger="snap")
+
+
+def test_pilot_rollouts_are_the_starts_only():
+    """04_rollout.py --sets 0 --no-zero-offset --no-chunking (the demos study's pilots): the 50
+    independent starts and nothing else, for a proposed wiping model too."""
+    spec = importlib.util.spec_from_file_location("rollout_stage", Path(__file__).resolve().parent.parent / "04_rollout.py")
+    stage = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(stage)
+    cfg = stage.Config(sets=0, no_zero_offset=True, no_chunking=True, run_dir=Path("x"))
+    specs = stage.specs_for(cfg, "wiping", "cvae_lstm_proposed")
+    assert len(specs) == rollout.N_STARTS and {s.kind for s in specs} == {"starts"}
+    full = stage.specs_for(stage.Config(run_dir=Path("x")), "wiping", "cvae_lstm_proposed")
+    assert {s.kind for s in full} == {"grid", "starts", "chunking", "chunking_control"}

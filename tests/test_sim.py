@@ -20,13 +20,14 @@ from common.paper import CONTROL_PERIOD_S, DOWNSAMPLE
 from common.sim import Record, Simulator, Unstable, run_demo
 
 DEG = np.pi / 180.0
-# DESIGN.md's table, typed in independently of common/robot.py:
-# offset z (m), axis, range (deg), effort (N m), child link mass (kg).
+# docs/DESIGN.md's table, typed in independently of common/robot.py:
+# offset z (m), axis, range (deg), effort (N m), child link mass (kg). Joint 4's lower limit is the
+# maker's ROS 2 value in radians (-2.775; the table's -161 deg is a rounding of it).
 DESIGN_TABLE = [
     (0.041, (0, 0, 1), (-157, 157), 10.0, 0.253),
     (0.064, (0, -1, 0), (-90, 90), 10.0, 0.136),
     (0.065, (0, 0, 1), (-157, 157), 4.0, 0.321),
-    (0.185, (0, -1, 0), (-161, 0), 4.0, 0.222),
+    (0.185, (0, -1, 0), (-2.775 / DEG, 0), 4.0, 0.222),
     (0.121, (0, 0, 1), (-157, 157), 4.0, 0.207),
     (0.129, (0, -1, 0), (-90, 90), 4.0, 0.140),
     (0.019, (0, 0, 1), (-167, 167), 4.0, 0.121),

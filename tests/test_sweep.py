@@ -102,3 +102,30 @@ def test_weights_grid_selection_rule_reads_validation_windows_only(tmp_path):
     assert not frame[frame.model == "act"].selected.any()  # none open: the paper's beta stays
     md = wg.markdown(frame, str(run))
     assert md.index("SELECTION RULE") < md.index("| task |") and "**selected**" in md
+
+
+def test_only_runs_the_named_jobs(tmp_path):
+    path = experiment(tmp_path)
+    out = subprocess.run([sys.executable, str(ROOT / "scripts/sweep.py"), str(path), "--dry-run",
+                          "--only", "job2"], capture_output=True, text=True)
+    assert out.returncode == 0 and "job2:" in out.stdout and "job1:" not in out.stdout
+    none = subprocess.run([sys.executable, str(ROOT / "scripts/sweep.py"), str(path), "--dry-run",
+                           "--only", "nope*"], capture_output=True, text=True)
+    assert none.returncode == 2 and "no job" in none.stderr
+
+
+def test_demos_ablation_declares_every_setting_with_its_flags():
+    """experiments/demos_ablation.toml: one job per (case, task, model), each collecting with its
+    case's operator flags, and rolling out the starts with both finger modes."""
+    spec, jobs = sweep.load_experiment("demos_ablation")
+    cases = [c["case"] for c in spec["case"]]
+    assert len(jobs) == len(cases) and cases[0] == "base"
+    base = jobs[0].commands[0]
+    assert base[0] == "01_collect.py" and "--noise-m" not in base
+    person = next(j for j in jobs if j.name == "person_pick_and_place_act").commands
+    assert "--settle-s" in person[0] and "--noise-m" in person[0]
+    rollouts = [c for c in person if c[0] == "04_rollout.py"]
+    assert len(rollouts) == 2 and all("--sets" in c and "0" in c for c in rollouts)
+    assert rollouts[1][rollouts[1].index("--finger") + 1] == "latch"
+    _, more = sweep.load_experiment("demos_ablation", grid={"model": ["act", "cvae_lstm"]})
+    assert len(more) == 2 * len(cases)
