@@ -39,7 +39,7 @@ import torch
 from tqdm import tqdm
 
 from common import cli, models, paper
-from common.dataset import WindowDataset, dataset_path, load_dataset
+from common.dataset import VAL_WINDOWS, WindowDataset, dataset_path, load_dataset
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
                        git_revision, pyplot, run_stage, save_figure, write_json, write_text)
 
@@ -125,7 +125,7 @@ class TrainConfig:
     """steps between validation passes (0 = budget/10, at least 1)"""
     save_every: int = 0
     """steps between checkpoints (0 = budget/5, at least 1); always saved at the end"""
-    val_windows: int = 1024
+    val_windows: int = VAL_WINDOWS
     """validation windows per pass (evenly spaced subset of the val split; 0 = all)"""
     stop_at: int = 0
     """stop (with a saved, unfinished checkpoint) once this step is reached; 0 = run to budget"""

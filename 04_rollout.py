@@ -49,6 +49,7 @@ from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensu
 from common.models import load_policy
 from common.rollout import (CHUNKING_TRIALS, HORIZON_S, INIT_SETS, N_STARTS, chunking_specs,
                             command_jump, command_oscillation, grid_specs, object_offset, run_batch,
+                            z_commanded_at,
                             starts_specs, SWITCH_SCHEDULES)
 
 # Evaluation seeds are distinct from the collection seeds (01_collect uses [seed, kind, k]).
@@ -136,7 +137,9 @@ def switch_columns(r: dict) -> dict:
     t1 = r["switch_times"][0]
     t_to = r["switch_times"][1] if len(r["switch_times"]) > 1 else None
     out["switch_t_s"] = round(t1, 3)
-    out.update({f"z{k + 1}_after": float(v) for k, v in enumerate(s.schedule[0][1])})
+    # the z commanded after the switch, as recorded (a no-switch control holds its first z)
+    z_after = z_commanded_at(ep, t1 + paper.LEARNING_PERIOD_S)
+    out.update({f"z{k + 1}_after": float(v) for k, v in enumerate(z_after)})
     out["switch_jump_rad"], out["pre_switch_jump_rad"] = command_jump(ep, t1)
     out["cmd_osc_pre_rad"] = command_oscillation(ep, r["grasp_t"] + 1.0, t1)
     out["cmd_osc_post_rad"] = command_oscillation(ep, t1)

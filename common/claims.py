@@ -37,6 +37,7 @@ PP_HIGH_TSR = 90.0  # "all models achieved high task success rates" (Limitation)
 PP_MDE_ABOVE = 1.00  # "the MDEs exceeded 1.00 for most directive-latent variable combinations"
 ENTANGLED_MDE_MIN = 0.90  # CVAE-LSTM "MDEs exceeding 1.00 across all latent variables" (min 0.92)
 VERDICTS = ("reproduced", "not reproduced", "inconclusive", "not evaluable")
+NO_SET0 = "—"  # the set-0 column of a claim on the chunking trials, which have no matched sets
 
 
 @dataclass
@@ -53,14 +54,18 @@ class Q:
         return Q(float(v))
 
     def interval(self) -> tuple[float, float]:
-        if np.isfinite(self.lo) and np.isfinite(self.hi):
+        """(lo, hi); an end may be infinite (metrics.percentile_interval: undefined resamples)."""
+        if not (np.isnan(self.lo) or np.isnan(self.hi)):
             return self.lo, self.hi
         return self.point, self.point
 
     def text(self, digits: int, unit: str = "") -> str:
         s = f"{self.point:.{digits}f}{unit}"
-        if np.isfinite(self.lo) and np.isfinite(self.hi):
+        if not (np.isnan(self.lo) or np.isnan(self.hi)):
             s += f" [{self.lo:.{digits}f}, {self.hi:.{digits}f}]"
+        share = metrics.defined_share(self.reps) if self.reps is not None else 1.0
+        if share < 1:
+            s += f" (defined in {100 * share:.1f}% of resamples)"
         return s
 
 
@@ -100,6 +105,8 @@ def judge(c: Cond) -> tuple[str, bool | None]:
     lo, hi = d.interval()
     p = d.point
     if c.op == "==":
+        if not (np.isfinite(lo) and np.isfinite(hi)):  # unbounded: contains 0, decides nothing
+            return "inconclusive", p == 0
         return ("reproduced" if lo <= 0 <= hi else "not reproduced"), p == 0
     sign = 1 if c.op in ("<", "<=") else -1  # '<': holds when d < 0
     lo, hi = sorted((sign * lo, sign * hi))
@@ -127,6 +134,7 @@ class Lookup:
                  variant: str = "raw", scope: str = "pooled"):
         self.results, self.chunking, self.is_paper = results, chunking, results is None
         self.variant, self.scope = variant, scope
+        self.no_set0 = False  # set when a set-0 lookup read a quantity that has no set 0
 
     def _cell(self, task: str, model: str, metric: str, axis: int, d: str) -> Q | None:
         entry = (self.results or {}).get(task)
@@ -180,8 +188,9 @@ class Lookup:
         if not len(c) or c.iloc[0]["status"] != "ok":
             return None
         c = c.iloc[0]
-        if self.scope == "set0":
-            return Q.exact(float(c["ours"]))
+        if self.scope == "set0":  # the chunking trials are independent starts, not matched sets
+            self.no_set0 = True
+            return None
         return Q(float(c["ours"]), float(c["ci_lo"]), float(c["ci_hi"]))
 
 
@@ -233,19 +242,22 @@ def claim_pp_high_tsr(L: Lookup):
 
 
 def claim_pp_mde_mostly_high(L: Lookup):
-    cells = [L.mde("pick_and_place", m, a, d) for m in ROW_ORDER for a in AXES
-             for d in column_directives("pick_and_place")]
+    cells = [L.mde("pick_and_place", m, a + 1, d) for m in ROW_ORDER for a in paper.GRID_AXES[
+        "proposed" if m in PROPOSED else "baseline"] for d in column_directives("pick_and_place")]
     known = [c for c in cells if c is not None]
     ran = all(L.mde_ran("pick_and_place", m) for m in ROW_ORDER)
     if not ran or not known:
         return {"cells > 1.00 minus the others": None}, [Cond(None, ">", 0.0)]
 
-    def margin(vals):  # (cells above 1.00) - (the other evaluable cells) in one resample
-        vals = [x for x in vals if np.isfinite(x)]
-        return float(2 * sum(x > PP_MDE_ABOVE for x in vals) - len(vals)) if vals else math.nan
+    def margin(vals):  # (cells above 1.00) - (the other cells) in one resample; undefined
+        if not all(np.isfinite(vals)):  # when a cell is (metrics.percentile_interval)
+            return math.nan
+        return float(2 * sum(x > PP_MDE_ABOVE for x in vals) - len(vals))
     m = derive(margin, *known)
-    return {"cells > 1.00 minus the others": m, "evaluable cells": Q.exact(len(known))}, \
-        [Cond(m, ">", 0.0)]
+    values = {"cells > 1.00 minus the others": m, "evaluable cells": Q.exact(len(known)),
+              "cells": Q.exact(len(cells))}
+    # paper.CHOICES "claims": a missing cell leaves the claim not evaluable (no minimum share)
+    return values, [Cond(m if len(known) == len(cells) else None, ">", 0.0)]
 
 
 def claim_baseline_entangled(L: Lookup):
@@ -300,6 +312,8 @@ def _evaluate(fn, L: Lookup) -> tuple[dict, str, bool | None]:
     judged = [judge(c) for c in conds]
     points = [p for _, p in judged]
     point = None if None in points else all(points)
+    if L.no_set0:
+        return values, NO_SET0, None
     return values, combine([v for v, _ in judged]), point
 
 
@@ -316,9 +330,9 @@ def check_claims(results: dict, chunking: pd.DataFrame | None) -> list[dict]:
             vals, verdict, _ = _evaluate(fn, Lookup(results, chunking, variant))
             rec[f"ours_{variant}"] = {k: fmt_q(k, q) for k, q in vals.items()}
             rec[f"verdict_{variant}"] = verdict
-        _, _, set0 = _evaluate(fn, Lookup(results, chunking, "raw", "set0"))
-        rec["verdict_set0"] = {None: "not evaluable", True: "reproduced",
-                               False: "not reproduced"}[set0]
+        _, v0, set0 = _evaluate(fn, Lookup(results, chunking, "raw", "set0"))
+        rec["verdict_set0"] = v0 if v0 == NO_SET0 else {None: "not evaluable", True: "reproduced",
+                                                        False: "not reproduced"}[set0]
         rec["verdict"] = rec["verdict_raw"]
         out.append(rec)
     return out
@@ -344,11 +358,18 @@ def claims_markdown(claims: list[dict], run_dir: Path, n_sets: int, stage: str =
         counts = {v: sum(c[f"verdict_{variant}"] == v for c in claims) for v in VERDICTS}
         label = {"raw": "Raw MDE (the paper's formula)", "oriented": "Oriented MDE",
                  "set0": "Set 0 only (points, raw)"}[variant]
-        lines += ["", f"{label}: " + ", ".join(f"{counts[v]} {v}" for v in VERDICTS) + "."]
+        no_set0 = sum(c[f"verdict_{variant}"] == NO_SET0 for c in claims)
+        extra = f", {no_set0} {NO_SET0} (chunking trials: no matched set 0)" if no_set0 else ""
+        lines += ["", f"{label}: " + ", ".join(f"{counts[v]} {v}" for v in VERDICTS) + extra + "."]
     lines += ["", f"Generated by {stage}.py from the tables it built in {run_dir}/tables. Ours: "
               f"pooled over {n_sets} matched sets of initial conditions, with a bootstrap 95% interval "
-              "over sets (grid cells) or a Wilson 95% interval (chunking TSRs). Verdict rule: "
-              "common/paper.py CHOICES 'verdicts'; the oriented MDE: CHOICES 'mde_orientation'.", ""]
+              "over sets (grid cells) or a Wilson 95% interval (chunking TSRs); a resample in which a "
+              "cell is undefined counts at the interval's worse end, so a cell undefined in more "
+              "than 2.5% of resamples has an unbounded interval (CHOICES 'undefined_resamples'). "
+              "A claim over many cells needs every cell: one missing cell leaves it not evaluable, "
+              "with no minimum share (claim 9; CHOICES 'claims'). Verdict rule: common/paper.py "
+              "CHOICES 'verdicts'; the oriented MDE and when an axis is left raw as undetermined: "
+              "CHOICES 'mde_orientation'.", ""]
     return "\n".join(lines)
 
 

@@ -33,6 +33,9 @@ from common import paper
 from common.io import StageError, write_npz
 
 SCHEMA_VERSION = 1
+# Validation windows per pass and behind latents.json (03_train.py --val-windows; an evenly spaced
+# subset of the validation episodes' windows). 05_tables.py's orientation threshold reads it.
+VAL_WINDOWS = 1024
 # Per-dimension floor of the normalisation std, by quantity: q (rad), dq (rad/s), tau (N m).
 # Choice: a dimension that barely moves in the demos (the twist joints 3, 5, 7 in pick-and-place
 # have std ~0.005 rad, 0.007 rad/s, 0.005 N m) would otherwise be scaled up to unit variance, so

@@ -35,6 +35,9 @@ def response_figure(pts, task: str, model: str, refs: dict, path: Path) -> Path 
             if refs[d] is not None:
                 a_, b_ = refs[d][:2]
                 ax.plot(zs, a_ * metrics.z_to_x(zs) + b_, "k--", lw=1, label="reference line")
+                levels = np.array(sorted(refs[d][3]))  # x = level, drawn at z = x * 4 - 2
+                ax.plot(zs[0] + levels * (zs[-1] - zs[0]), [refs[d][3][lv] for lv in levels], "ks",
+                        ms=5, mfc="none", label="reference levels (mean)")
             if good["z"].nunique() > 1:
                 c, dd = metrics.fit_line(metrics.z_to_x(good["z"]), good[f"feature_{d}"])
                 ax.plot(zs, c * metrics.z_to_x(zs) + dd, "r-", lw=1.2, label="fit, all sets (raw)")

@@ -130,13 +130,38 @@ def mde_from_sums(sums: np.ndarray, ref: Sequence[float]) -> np.ndarray:
     return np.where(ok, out, np.nan)
 
 
-def percentile_interval(reps: np.ndarray, level: float = 95.0) -> tuple[float, float]:
-    """(lo, hi) percentile interval of the finite bootstrap replicates; nan when fewer than half
-    of them are finite (the statistic is undefined in most resamples)."""
+def defined_share(reps: np.ndarray) -> float:
+    """The share of bootstrap replicates in which the statistic is defined (finite); nan if none."""
     r = np.asarray(reps, np.float64)
-    r = r[np.isfinite(r)]
-    if r.size == 0 or 2 * r.size < np.asarray(reps).size:
+    return float(np.isfinite(r).mean()) if r.size else float("nan")
+
+
+def percentile_interval(reps: np.ndarray, level: float = 95.0) -> tuple[float, float]:
+    """(lo, hi) percentile interval of the bootstrap replicates, with every undefined (non-finite)
+    replicate counted at whichever end is worse (paper.CHOICES "undefined_resamples"): the lower
+    end is the tail quantile of the replicates with the undefined ones at -inf, the upper end with
+    them at +inf. All defined: the plain percentile interval; more undefined than one tail
+    (2.5%): unbounded (-inf, inf), which no verdict can read as decided. nan with no replicates."""
+    r = np.asarray(reps, np.float64).ravel()
+    if r.size == 0:
         return float("nan"), float("nan")
-    tail = (100.0 - level) / 2
-    lo, hi = np.percentile(r, [tail, 100.0 - tail])
-    return float(lo), float(hi)
+    ok = r[np.isfinite(r)]
+    u = 1.0 - ok.size / r.size  # the undefined share
+    tail = (100.0 - level) / 200.0
+    q_lo, q_hi = (tail - u) / (1.0 - u) if u < 1 else -1.0, (1.0 - tail) / (1.0 - u) if u < 1 else 2.0
+    lo = -math.inf if q_lo < 0 else float(np.percentile(ok, 100.0 * q_lo))
+    hi = math.inf if q_hi > 1 else float(np.percentile(ok, 100.0 * q_hi))
+    return lo, hi
+
+
+def trial_mean_interval(values, reps: int = BOOTSTRAP_REPS,
+                        seed: int = BOOTSTRAP_SEED) -> tuple[float, float, float, int]:
+    """(mean, lo, hi, n) of per-trial values (non-finite ones dropped): the mean with a 95%
+    percentile bootstrap over the trials (independent starts, so the trial is the unit)."""
+    v = np.asarray(values, np.float64).ravel()
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return float("nan"), float("nan"), float("nan"), 0
+    rng = np.random.default_rng([seed, v.size])
+    means = v[rng.integers(0, v.size, size=(reps, v.size))].mean(axis=1)
+    return (float(v.mean()), *percentile_interval(means), int(v.size))

@@ -272,7 +272,17 @@ CHOICES = {
                        "axis k, directive d) the sign of the Spearman between mu_k and d's weak labels "
                        "on the validation windows (latents.json per_dim, written for every model); "
                        "where it is negative x = 1 - x. Never decided from rollouts. (Before: only the "
-                       "proposed models were mirrored, by their heads; the README quoted that value.)",
+                       "proposed models were mirrored, by their heads; the README quoted that value.) "
+                       "Where the latent carries no information the sign is noise, so the axis is "
+                       "left raw and marked 'undetermined': |Spearman| below the two-sided 5% "
+                       "critical value of a rank correlation over the 1024 validation windows "
+                       "(1.96 / sqrt(1023) = 0.061; the windows overlap, so the true bar would be "
+                       "higher: this one only catches a sign that not even a lenient test tells "
+                       "from 0), or KL per dim below 0.0019 nats, the information -1/2 log(1 - "
+                       "rho^2) of a Gaussian pair at that correlation (the KL bounds the information "
+                       "z_k carries about its window, hence about the label: a dim below it cannot "
+                       "carry that correlation in any usable amount). Both fixed from these "
+                       "reasons before the tables were read (common/results.py ORIENT_MIN_*).",
     "matched_starts": "every z_cmd setting of a model's grid starts from the same initial conditions "
                       "(object offset, start pose: common/rollout.py grid_specs), so z_cmd is the "
                       "only difference; matched set 0 (one rollout per setting) is the paper's "
@@ -284,13 +294,26 @@ CHOICES = {
                  "set, not the rollout, is resampled because a collapsed latent makes one set's "
                  "settings near-copies. TSRs of independent trials (starts, chunking) carry Wilson "
                  "95% intervals (common/metrics.py).",
+    "undefined_resamples": "a bootstrap resample in which a cell is undefined (an MDE with fewer "
+                           "than MDE_MIN_POINTS points or one z) is counted at whichever end of "
+                           "the 95% interval is worse: the lower end is the 2.5% quantile with "
+                           "the undefined resamples at -inf, the upper the 97.5% one with them at "
+                           "+inf; the share of defined resamples is reported beside the cell. An "
+                           "interval over the defined resamples alone is conditioned on the cell "
+                           "being defined and comes out implausibly tight; resampling so that the "
+                           "cell stays defined conditions the same way. Counting them at the "
+                           "worse end needs no threshold: with up to 2.5% undefined the interval "
+                           "only widens, beyond that an end is unbounded and the verdict "
+                           "inconclusive (common/metrics.py percentile_interval).",
     "verdicts": "a claim is judged on the pooled values: 'reproduced' when the 95% interval of every "
                 "condition's margin lies on the claim's side of its threshold (comparisons of two "
                 "grid cells use the paired bootstrap of their difference), 'not reproduced' when one "
                 "lies wholly on the other side, 'inconclusive' when an interval straddles it, 'not "
                 "evaluable' when a cell is missing. An equality with 0% or 100% is reproduced when "
-                "the interval contains it. Raw and oriented verdicts are both given, raw first; a "
-                "point verdict on set 0 alone (the paper's protocol) is kept beside them.",
+                "the interval contains it (an unbounded interval: inconclusive). Raw and oriented "
+                "verdicts are both given, raw first; a point verdict on set 0 alone (the paper's "
+                "protocol) is kept beside them, '—' for the chunking claims, whose trials are "
+                "independent starts with no matched set 0.",
     "object_offset": "the eraser / block starts up to +-1 cm (common/scripted_operator.py OBJECT_OFFSET_M) "
                      "from its nominal place along x and y, in demos and rollouts, as when a person "
                      "puts it down; the paper does not say. The rollouts repeat matched set 0 at "
@@ -310,7 +333,14 @@ CHOICES = {
                             "neutral, each twice (common/rollout.py); trial k starts from the same "
                             "initial conditions under every weighting, and runs again with z_cmd held "
                             "(the no-switch control). The command's oscillation is the RMS of the "
-                            "second difference of the commanded arm joint angles.",
+                            "second difference of the commanded arm joint angles. 'Followed' is "
+                            "judged on the paired difference switched - control per trial (the "
+                            "control shares the start and everything before the switch), its mean "
+                            "with a bootstrap 95% interval over the trials; each window's "
+                            "half-cycles come from that window's samples alone. Beside the "
+                            "paper's TSR, the TSR over the trials that reached the switch "
+                            "(Wilson 95%): failures before it are failed grasps, which the "
+                            "weighting does not address.",
     "demos_per_combination": "4 demonstrations per 3x3 level combination (01_collect.py "
                              "DEMOS_PER_COMBINATION; --demos-per-combination N for more); the paper "
                              "does not give its count.",
@@ -334,7 +364,11 @@ CHOICES = {
     "command_hold": "the ensembled command s_{t+1} is held for the 20 control steps until the next "
                     "model query ('command values ... updated every 20 steps', Appendix).",
     "claims": "'proposed higher TSR than baselines' = each proposed >= its baseline and one strictly "
-              "higher; 'mostly > 1.00' = more than half of the evaluable cells; 'entangled' = all six "
+              "higher; 'mostly > 1.00' = more than half of the 20 cells the paper evaluates, judged only "
+              "when all 20 are evaluable (the 'verdicts' rule, no minimum share below all: a cell "
+              "is missing because its rollouts failed, which is not independent of how the model "
+              "responds to z, so the evaluable cells are not a fair sample of the 20); "
+              "'entangled' = all six "
               "baseline CVAE-LSTM wiping MDEs >= 0.90 (the paper's text says > 1.00, its table has "
               "0.92); 'high TSR' = >= 90% (05_tables.py).",
 }

@@ -28,6 +28,7 @@ import numpy as np
 import pandas as pd
 
 from common import metrics, paper
+from common.dataset import VAL_WINDOWS
 from common.io import StageError, read_json
 from common.paper import LATENT_AXES as AXES, TABLE_ROW_ORDER as ROW_ORDER, table_directives
 from common.rollout import SWITCH_SCHEMES
@@ -71,7 +72,8 @@ def read_rollouts(run_dir: Path, task: str, model: str) -> pd.DataFrame | None:
 
 
 def read_reference_lines(cfg, run_dir: Path, task: str) -> dict[str, tuple | None]:
-    """Our reference line (a, b, n trials) per directive from the successful reference trials."""
+    """Our reference line (a, b, n trials, {level: mean feature}) per directive from the
+    successful reference trials."""
     path = run_dir / "data" / task / "reference" / "features.csv"
     if not path.exists():
         warn(cfg, f"{path} missing: no reference lines, MDE cells of {task} show 'no ref'")
@@ -89,14 +91,27 @@ def read_reference_lines(cfg, run_dir: Path, task: str) -> dict[str, tuple | Non
             lines[d] = None
             continue
         a, b = metrics.reference_line(rows["level"], rows["feature"])
-        lines[d] = (a, b, len(rows))
+        means = rows.groupby("level")["feature"].mean()
+        lines[d] = (a, b, len(rows), {float(k): float(v) for k, v in means.items()})
     return lines
+
+
+# When a latent's orientation is undetermined (paper.CHOICES "mde_orientation", fixed from these
+# reasons before the tables were read): |Spearman| below the two-sided 5% critical value of a rank
+# correlation over the VAL_WINDOWS validation windows (z / sqrt(n - 1); the windows overlap, so
+# this is a lenient bar), or a KL per dim below the information a Gaussian pair with that
+# correlation carries, -1/2 log(1 - rho^2) nats (the KL bounds what z_k carries about the window,
+# hence about its label).
+ORIENT_MIN_ABS_SPEARMAN = metrics.Z95 / math.sqrt(VAL_WINDOWS - 1)  # 0.061
+ORIENT_MIN_KL = -0.5 * math.log(1.0 - ORIENT_MIN_ABS_SPEARMAN ** 2)  # 0.0019 nats
+UNDETERMINED = 0  # the orientation of an axis left raw because its latent carries no information
 
 
 def read_orientation(cfg, run_dir: Path, task: str, model: str) -> dict[tuple[int, str], int]:
     """+1 / -1 per (latent axis, directive): the sign of the Spearman between mu_k and the
     directive's labels on the validation windows (latents.json 'per_dim'), the same rule for every
-    model; +1 where the file or the value is missing (warned) or the correlation is exactly 0."""
+    model; UNDETERMINED (left raw) where the dim's KL is below ORIENT_MIN_KL or |Spearman| below
+    ORIENT_MIN_ABS_SPEARMAN; +1 where the file or the value is missing (warned)."""
     out = {(a, d): 1 for a in AXES for d in paper.DIRECTIVES[task]}
     path = run_dir / "checkpoints" / task / model / "latents.json"
     if not path.exists():
@@ -105,9 +120,12 @@ def read_orientation(cfg, run_dir: Path, task: str, model: str) -> dict[tuple[in
     per_dim = read_json(path).get("per_dim", {})
     for a in AXES:
         for d in paper.DIRECTIVES[task]:
-            rho = per_dim.get(f"z{a}", {}).get("spearman", {}).get(d)
+            dim = per_dim.get(f"z{a}", {})
+            rho, kl = dim.get("spearman", {}).get(d), dim.get("kl", math.nan)
             if rho is None or not np.isfinite(rho):
                 warn(cfg, f"{path}: no Spearman of z{a} with {d}; oriented as raw")
+            elif kl < ORIENT_MIN_KL or abs(rho) < ORIENT_MIN_ABS_SPEARMAN:
+                out[(a, d)] = UNDETERMINED
             elif rho < 0:
                 out[(a, d)] = -1
     return out
@@ -177,11 +195,12 @@ class Spread:
         self.set0 = float(self.per_set[0]) if self.per_set.size else math.nan
         self.pooled = float(pooled_stat)
         self.reps = None
-        self.lo = self.hi = math.nan
+        self.lo = self.hi = self.defined = math.nan
 
     def with_reps(self, reps: np.ndarray) -> "Spread":
         self.reps = np.asarray(reps, np.float64)
         self.lo, self.hi = metrics.percentile_interval(self.reps)
+        self.defined = metrics.defined_share(self.reps)
         return self
 
 
@@ -206,7 +225,9 @@ def results_frame(cfg, run_dir: Path, task: str, warn_missing: bool = True):
     """One task's results table as a tidy frame, and the bootstrap replicates of its cells.
 
     Rows: one per (model, metric, axis, directive). Columns: `set0` (matched set 0, the paper's
-    protocol), `pooled` (all sets), `ci_lo`/`ci_hi` (bootstrap 95% of the pooled value over sets),
+    protocol), `pooled` (all sets), `ci_lo`/`ci_hi` (bootstrap 95% of the pooled value over sets;
+    infinite where it is undefined in too many resamples), `defined_pct` (the resamples in which
+    it is defined),
     `per_set`, `n_points_set0`/`n_points` (rollouts behind the cell), the same for the oriented
     MDE (`oriented_*`, with `orientation`), the paper's value, `diff` = pooled - paper, `status`.
     `ours` repeats `pooled` (raw), the value the seeds summary and the claims read.
@@ -253,7 +274,8 @@ def results_frame(cfg, run_dir: Path, task: str, warn_missing: bool = True):
                     continue
                 rows = axis_rows(cfg, grid, axis)
                 cols = {"orientation": orient[(axis, d)]}
-                for v, o, prefix in (("raw", 1, ""), ("oriented", orient[(axis, d)], "oriented_")):
+                o_ = orient[(axis, d)] if orient[(axis, d)] != UNDETERMINED else 1  # left raw
+                for v, o, prefix in (("raw", 1, ""), ("oriented", o_, "oriented_")):
                     sp, n0, n = mde_spread(cell_sums(rows, axis, d, sets, o), refs[d][:2], counts)
                     cols.update(_spread_cols(sp, prefix))
                     reps[(model, "mde", axis, d, v)] = sp.reps
@@ -266,7 +288,8 @@ def results_frame(cfg, run_dir: Path, task: str, warn_missing: bool = True):
 
 def _spread_cols(sp: Spread, prefix: str) -> dict:
     return {f"{prefix}set0": sp.set0, f"{prefix}pooled": sp.pooled, f"{prefix}ci_lo": sp.lo,
-            f"{prefix}ci_hi": sp.hi, f"{prefix}per_set": _fmt_values(sp.per_set)}
+            f"{prefix}ci_hi": sp.hi, f"{prefix}defined_pct": 100.0 * sp.defined,
+            f"{prefix}per_set": _fmt_values(sp.per_set)}
 
 
 def response_points(cfg, run_dir: Path, task: str, model: str) -> pd.DataFrame | None:
@@ -321,8 +344,17 @@ def chunking_rows(df: pd.DataFrame | None, w: str, m: float = paper.EXP_WEIGHT_M
     return rows
 
 
+def reached_switch(rows: pd.DataFrame) -> pd.Series:
+    """Chunking trials that reached their switch: grasped, and the switch time inside the rollout."""
+    if "switch_t_s" not in rows.columns:
+        return pd.Series(False, index=rows.index)
+    return rows["switch_t_s"].notna() & (rows["switch_t_s"] <= rows["duration_s"])
+
+
 def chunking_frame(cfg, run_dir: Path) -> pd.DataFrame:
-    """The paper's action-chunking table: TSR per (proposed model, weighting), Wilson 95%."""
+    """The paper's action-chunking table: TSR per (proposed model, weighting), Wilson 95%; and
+    the TSR over the trials that reached the switch (`*_reached`; NaN where the records have no
+    switch times), which speaks to the weighting: a trial that fails before it failed to grasp."""
     records = []
     for model in PROPOSED:
         df = read_rollouts(run_dir, "wiping", model)
@@ -332,15 +364,21 @@ def chunking_frame(cfg, run_dir: Path) -> pd.DataFrame:
             if rows is None or len(rows) == 0:
                 if df is not None:
                     warn(cfg, f"wiping/{model}: no chunking rollouts with weighting {w!r}")
-                k, n, pct, st = 0, 0, math.nan, "not run"
+                rows, st = pd.DataFrame(columns=["success"]), "not run"
             else:
-                (k, n, pct), st = metrics.tsr(rows["success"]), "ok"
+                st = "ok"
+            k, n, pct = metrics.tsr(rows["success"].astype(bool))
             lo, hi = metrics.wilson(k, n)
+            has_switch = st == "ok" and "switch_t_s" in rows.columns
+            kr, nr, pr = metrics.tsr(rows.loc[reached_switch(rows), "success"].astype(bool)) \
+                if has_switch else (0, 0, math.nan)
+            lor, hir = metrics.wilson(kr, nr)
             ppct = 100.0 * pk / pn
             records.append({"task": "wiping", "model": model, "model_label": paper.MODEL_LABELS[model],
                             "weighting": w, "ours": pct, "ci_lo": lo, "ci_hi": hi, "paper": ppct,
                             "diff": pct - ppct, "k": k, "n": n, "paper_k": pk, "paper_n": pn,
-                            "status": st})
+                            "status": st, "k_reached": kr, "n_reached": nr, "tsr_reached": pr,
+                            "ci_lo_reached": lor, "ci_hi_reached": hir})
     return pd.DataFrame.from_records(records)
 
 
@@ -348,30 +386,52 @@ def scheme_label(w: str, m: float) -> str:
     return f"w_i=exp(-{m:g}*i)" if w == "exp" else paper.WEIGHTING_LABELS[w]
 
 
-def _follow(rows: pd.DataFrame, partner: pd.DataFrame | None, refs) -> dict:
-    """How far the motion followed each switched directive: (change of the wiping half-period or
-    of the tau4 minimum from before to after the switch) / (the change the reference line
-    predicts between the two commanded levels). For the no-switch controls (partner = the
-    switched trials they repeat) the same change is divided by the switched trial's prediction."""
+FOLLOW = (("temporal", 2, "half_period_s", 2 * paper.WIPING_CYCLES), ("physical", 1, "tau4_min", 1))
+
+
+def _follow_ratios(rows: pd.DataFrame, switched: pd.DataFrame, refs) -> dict[str, dict[int, float]]:
+    """Per directive, trial -> how far the motion followed the switch: (change of the wiping
+    half-period or of the tau4 minimum from before to after the switch) / (the change the
+    reference line predicts between the two levels the switched trial commands; raw, x from z
+    as commanded). `rows` are the switched trials or their no-switch controls, each divided by
+    the prediction of the switched trial it repeats (the same trial number)."""
     out = {}
-    for d, axis, col, per in (("temporal", 2, "half_period_s", 2 * paper.WIPING_CYCLES),
-                              ("physical", 1, "tau4_min", 1)):
-        ratios = []
+    by_trial = {int(p.trial): p for p in switched.itertuples()} if switched is not None else {}
+    for d, axis, col, per in FOLLOW:
+        out[d] = {}
         for r in rows.itertuples():
-            src = r if partner is None else next(
-                (p for p in partner.itertuples() if p.trial == r.trial), None)
-            if src is None:
+            src = by_trial.get(int(r.trial))
+            if src is None or refs[d] is None:
                 continue
-            dz = getattr(src, f"z{axis}_after") - getattr(src, f"z{axis}")
-            if refs[d] is None or not np.isfinite(dz) or dz == 0:
+            dz = getattr(src, f"z{axis}_after", math.nan) - getattr(src, f"z{axis}")
+            if not np.isfinite(dz) or dz == 0:
                 continue
             dx = dz / (paper.Z_LEVELS[-1] - paper.Z_LEVELS[0])  # raw: z as commanded
             expected = refs[d][0] * dx / per  # per half-cycle for the temporal feature
-            observed = getattr(r, f"post_{col}") - getattr(r, f"pre_{col}")
+            observed = getattr(r, f"post_{col}", math.nan) - getattr(r, f"pre_{col}", math.nan)
             if np.isfinite(observed):
-                ratios.append(observed / expected)
-        out[f"follow_{d}"] = float(np.mean(ratios)) if ratios else math.nan
-        out[f"follow_{d}_n"] = len(ratios)
+                out[d][int(r.trial)] = float(observed / expected)
+    return out
+
+
+def _follow(ratios: dict, control: dict | None) -> dict:
+    """The 'followed' columns of one row: its own mean ratio and n; for a switched row with
+    controls, the paired difference switched - control per trial (`*_paired_per_trial`, by trial
+    number), its mean with a bootstrap 95% interval over trials, and n (`*_paired*`)."""
+    out = {}
+    for d, *_ in FOLLOW:
+        vals = list(ratios[d].values())
+        out[f"follow_{d}"] = float(np.mean(vals)) if vals else math.nan
+        out[f"follow_{d}_n"] = len(vals)
+        if control is None:
+            continue
+        trials = sorted(set(ratios[d]) & set(control[d]))
+        diff = [ratios[d][t] - control[d][t] for t in trials]
+        mean, lo, hi, n = metrics.trial_mean_interval(diff)
+        out.update({f"follow_{d}_paired": mean, f"follow_{d}_paired_lo": lo,
+                    f"follow_{d}_paired_hi": hi, f"follow_{d}_paired_n": n,
+                    f"follow_{d}_paired_per_trial": " ".join(f"{t}:{v:.6g}"
+                                                             for t, v in zip(trials, diff))})
     return out
 
 
@@ -380,24 +440,29 @@ def switch_frame(cfg, run_dir: Path) -> pd.DataFrame:
     trials that reached the switch (grasped, and the switch time inside the rollout), failures
     before and after it, the command's oscillation (RMS of its second difference) over the trial
     and during steady wiping before / after the switch, the command jump around the switch, and
-    'followed' (raw: x from z as commanded, as the MDE), against the no-switch control."""
+    'followed' (raw: x from z as commanded, as the MDE): each row's own, and on a switched row
+    the paired difference from its no-switch controls, trial by trial, with its interval."""
     refs = read_reference_lines(cfg, run_dir, "wiping")
     records = []
     for model in PROPOSED:
         df = read_rollouts(run_dir, "wiping", model)
         for w, m in SWITCH_SCHEMES:
             switched = chunking_rows(df, w, m)
+            ok = {kind: rows for kind in ("chunking", "chunking_control")
+                  for rows in [chunking_rows(df, w, m, kind)]
+                  if rows is not None and len(rows) and "switch_t_s" in rows.columns}
+            ratios = {kind: _follow_ratios(rows, switched, refs) for kind, rows in ok.items()}
             for kind in ("chunking", "chunking_control"):
-                rows = chunking_rows(df, w, m, kind)
                 rec = {"model": model, "model_label": paper.MODEL_LABELS[model], "weighting": w,
                        "exp_m": m if w == "exp" else math.nan, "scheme": scheme_label(w, m),
                        "control": kind == "chunking_control", "k": 0, "n": 0}
-                if rows is None or len(rows) == 0 or "switch_t_s" not in rows.columns:
+                if kind not in ok:
                     records.append({**rec, "status": "not run"})
                     continue
+                rows = ok[kind]
                 k, n, _ = metrics.tsr(rows["success"])
                 lo, hi = metrics.wilson(k, n)
-                reached = rows["switch_t_s"].notna() & (rows["switch_t_s"] <= rows["duration_s"])
+                reached = reached_switch(rows)
                 fail = ~rows["success"]
                 rec.update(k=k, n=n, ci_lo=lo, ci_hi=hi, status="ok",
                            reached_switch=int(reached.sum()),
@@ -409,7 +474,8 @@ def switch_frame(cfg, run_dir: Path) -> pd.DataFrame:
                             "switch_jump_rad", "pre_switch_jump_rad"):
                     vals = rows[col].to_numpy(float) if col in rows.columns else np.array([np.nan])
                     rec[col] = float(np.nanmedian(vals)) if np.isfinite(vals).any() else math.nan
-                rec.update(_follow(rows, switched if kind == "chunking_control" else None, refs))
+                control = ratios.get("chunking_control") if kind == "chunking" else None
+                rec.update(_follow(ratios[kind], control))
                 records.append(rec)
     return pd.DataFrame.from_records(records)
 
@@ -425,7 +491,7 @@ def reference_frame(cfg, run_dir: Path, task: str) -> pd.DataFrame:
     records = []
     for d in table_directives(task):
         pa, pb = paper.REFERENCE_LINES[(task, d)]
-        a, b, n = refs[d] if refs[d] is not None else (math.nan, math.nan, 0)
+        a, b, n = refs[d][:3] if refs[d] is not None else (math.nan, math.nan, 0)
         records.append({"task": task, "directive": d, "slope": a, "paper_slope": pa,
                         "slope_diff": a - pa, "slope_rel_pct": 100 * (a - pa) / abs(pa),
                         "intercept": b, "paper_intercept": pb, "intercept_diff": b - pb,

@@ -265,6 +265,13 @@ def _wiping_finished(e: _Env, t: float) -> bool:
     return end is not None and t - end >= AFTER_CYCLES_S
 
 
+def z_commanded_at(ep: dict, t: float) -> np.ndarray:
+    """The z_cmd the rollout recorded at its first sample at or after t (NaN past its end)."""
+    zc, times = np.asarray(ep["z_cmd"]), np.asarray(ep["time_s"])[:len(ep["z_cmd"])]
+    after = np.flatnonzero(times >= t)
+    return zc[after[0]].astype(float) if len(after) else np.full(paper.LATENT_DIM, np.nan)
+
+
 def command_oscillation(ep: dict, t0: float, t1: float | None = None) -> float:
     """RMS of the second difference of the commanded arm joint angles (rad, joints 1-7, one
     difference per 40 ms command) over commands issued in [t0, t1): how much the command shakes

@@ -32,8 +32,8 @@ def style(text: str, bold: bool, fmt: str) -> str:
 
 
 def interval_text(lo: float, hi: float, digits: int) -> str:
-    """' [lo, hi]' of a 95% interval, '' when it has none."""
-    return "" if not (np.isfinite(lo) and np.isfinite(hi)) else f" [{lo:.{digits}f}, {hi:.{digits}f}]"
+    """' [lo, hi]' of a 95% interval, '' when it has none; an unbounded end reads -inf / inf."""
+    return "" if np.isnan(lo) or np.isnan(hi) else f" [{lo:.{digits}f}, {hi:.{digits}f}]"
 
 
 def num(v, fmt: str = "{:.2f}") -> str:

@@ -126,17 +126,20 @@ def switch_response(ep: dict, t_switch: float, t_from: float, settle_s: float = 
                     t_to: float | None = None) -> dict:
     """Wiping half-period and tau4 minimum before and after an online z_cmd switch.
 
-    Before: half-cycles that lie in [t_from, t_switch]; after: those in [t_switch + settle_s,
-    t_to]. half_period = median time between successive half-cycle crossings of q1; tau4_min =
-    mean over those half-cycles of each one's tau4 minimum (NaN where no half-cycle fits)."""
+    Before: the samples in [t_from, t_switch]; after: those in [t_switch + settle_s, t_to]. Each
+    window's half-cycle crossings of q1 come from that window's samples alone (its own midline),
+    so a trial and its no-switch control, which share everything before the switch, get the same
+    'before'. half_period = median time between successive crossings; tau4_min = mean over those
+    half-cycles of each one's tau4 minimum (NaN where no half-cycle fits)."""
     out = {f"{w}_{k}": np.nan for w in ("pre", "post") for k in ("half_period_s", "tau4_min")}
-    phase = wiping_crossings(ep)
-    if phase is None:
+    idx = wiping_phase(ep)
+    if len(idx) < 10:
         return out
-    t, s, cross = phase
+    t, s = np.asarray(ep["time_s"])[idx], np.asarray(ep["state"])[idx]
     t_to = float(np.asarray(ep["time_s"])[-1]) if t_to is None else t_to
     for w, lo, hi in (("pre", t_from, t_switch), ("post", t_switch + settle_s, t_to)):
-        c = cross[(cross >= lo) & (cross <= hi)]
+        win = (t >= lo) & (t <= hi)
+        c = half_cycle_crossings(t[win], s[win, Q1], WIPE_HYSTERESIS_RAD)
         if len(c) < 2:
             continue
         out[f"{w}_half_period_s"] = float(np.median(np.diff(c)))

@@ -68,3 +68,22 @@ def test_switch_response_of_a_period_change():
     assert out["pre_half_period_s"] == pytest.approx(1.0, abs=1e-6)
     assert out["post_half_period_s"] == pytest.approx(0.5, abs=1e-6)
     assert out["pre_tau4_min"] == -1.0 and out["post_tau4_min"] == -1.5
+
+
+def test_a_trial_and_its_control_share_their_pre_switch_features():
+    """Two trials identical up to the switch (a switched trial and its no-switch control): the
+    control keeps wiping as before, the switched one wipes faster around a shifted centre. What
+    is measured before the switch must be the same for both."""
+    t_grasp, t_switch = 1.0, 9.0
+    control = wiping_trace(2.0, t_grasp=t_grasp)
+    t = control["time_s"]
+    switched = {k: v.copy() for k, v in control.items()}
+    after = t > t_switch + 1e-9  # a rollout records the state at t_switch before the new z acts
+    switched["state"][after, tasks.Q1] = 0.15 + 0.3 * np.sin(2 * np.pi * (t[after] - t_switch) / 1.0)
+    switched["state"][after, tasks.TAU4] = -2.5
+    pre = {}
+    for name, ep in (("control", control), ("switched", switched)):
+        out = tasks.switch_response(ep, t_switch=t_switch, t_from=t_grasp)
+        pre[name] = (out["pre_half_period_s"], out["pre_tau4_min"])
+    assert pre["switched"] == pre["control"]
+    assert pre["control"][0] == pytest.approx(1.0, abs=1e-6)  # the 2 s period's half

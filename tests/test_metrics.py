@@ -138,3 +138,29 @@ def test_command_oscillation_on_synthetic_commands():
     assert np.isnan(rollout.command_oscillation({"time_s": t, "command": shaky}, 9.95))
     late = rollout.command_oscillation({"time_s": t, "command": shaky}, 0.0, 5.0)
     assert late == pytest.approx(osc_shaky, rel=0.05)
+
+
+def test_an_interval_counts_undefined_resamples_at_its_worse_end():
+    reps = np.linspace(0.0, 1.0, 3000)
+    assert metrics.percentile_interval(reps) == pytest.approx(tuple(np.percentile(reps, [2.5, 97.5])))
+    # a cell undefined in a third of the resamples: the defined ones alone would give a tight
+    # interval; counted at the worse end, it is unbounded, and the share is reported
+    third = reps.copy()
+    third[::3] = np.nan
+    assert metrics.percentile_interval(third) == (-math.inf, math.inf)
+    assert metrics.defined_share(third) == pytest.approx(2 / 3)
+    # 1% undefined (fewer than one tail): both ends stay finite, the interval only widens
+    few = reps.copy()
+    few[:30] = np.nan  # the lowest 1%
+    lo, hi = metrics.percentile_interval(few)
+    ok = few[np.isfinite(few)]
+    assert lo == pytest.approx(np.percentile(ok, 100 * (0.025 - 0.01) / 0.99))
+    assert hi == pytest.approx(np.percentile(ok, 100 * 0.975 / 0.99)) and hi > np.percentile(ok, 97.5)
+    assert all(math.isnan(v) for v in metrics.percentile_interval(np.array([])))
+
+
+def test_trial_mean_interval_bootstraps_the_trials():
+    mean, lo, hi, n = metrics.trial_mean_interval([1.0, 2.0, 3.0, np.nan])
+    assert (mean, n) == (2.0, 3) and 1.0 <= lo < 2.0 < hi <= 3.0
+    assert metrics.trial_mean_interval([0.5, 0.5])[:3] == (0.5, 0.5, 0.5)
+    assert metrics.trial_mean_interval([])[3] == 0

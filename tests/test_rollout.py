@@ -147,9 +147,10 @@ def test_chunking_switch_happens_after_the_grasp(wiping_demo, monkeypatch):
     q0 = wiping_demo["state"][0, :8].astype(float)
     obj = wiping_demo["object_pos"][0, :2].astype(float)
     monkeypatch.setattr(rollout, "initial_conditions", lambda task, seed: (q0, obj))
-    spec = rollout.chunking_specs(0)[0]  # slow -> fast, SWITCH_T1_S after the grasp
-    (res,) = rollout.run_batch("wiping", DemoPolicy(wiping_demo["state"]), [spec],
-                               horizon_s=float(wiping_demo["time_s"][-1]))
+    spec, control = rollout.chunking_specs(0)[:2]  # slow -> fast, SWITCH_T1_S after the grasp
+    assert control.hold_z and control.trial == spec.trial
+    res, res_control = rollout.run_batch("wiping", DemoPolicy(wiping_demo["state"]), [spec, control],
+                                         horizon_s=float(wiping_demo["time_s"][-1]))
     ep, t_grasp = res["episode"], res["grasp_t"]
     held = np.asarray(ep["held"], bool)
     assert t_grasp == ep["time_s"][np.argmax(held)]  # the first sample that holds the eraser
@@ -158,6 +159,11 @@ def test_chunking_switch_happens_after_the_grasp(wiping_demo, monkeypatch):
     z2 = ep["z_cmd"][:, 1]
     t = ep["time_s"][:len(z2)]
     assert np.all(z2[t < t_switch] == spec.z[1]) and np.all(z2[t >= t_switch] == 1.0)
+    # z*_after as 04_rollout.py records it: what was commanded, the held z in the control
+    after = t_switch + paper.LEARNING_PERIOD_S
+    assert list(rollout.z_commanded_at(ep, after)) == [0.0, 1.0, 0.0]
+    assert list(rollout.z_commanded_at(res_control["episode"], after)) == list(spec.z)
+    assert np.isnan(rollout.z_commanded_at(ep, ep["time_s"][-1] + 1.0)).all()
 
 
 def test_command_jump_reads_the_largest_step_after_the_switch():

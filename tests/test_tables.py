@@ -52,7 +52,10 @@ def grid_settings(model):
     return settings
 
 
-N_SETS = 3  # matched sets in the fixture: identical copies, so the pooled value equals set 0
+N_SETS = 3  # matched sets in the fixture
+# The sets differ: set k's wiping temporal features are shifted by SET_SHIFT_S[k] (set 0 not), so
+# a pooled line has set 0's slope and its intercept + the mean shift, and pooled != set 0.
+SET_SHIFT_S = (0.0, 0.3, 0.6)
 
 
 def write_fixture(run_dir: Path) -> None:
@@ -82,6 +85,7 @@ def write_fixture(run_dir: Path) -> None:
                     a, b = REF[(task, d)]
                     base = a * 0.5 + b  # the reference at x = 0.5
                     feats[d] = base + sum(s * (xk - 0.5) for s, xk in zip(slopes[d], x))
+                    feats[d] += SET_SHIFT_S[k] if (task, d) == ("wiping", "temporal") else 0.0
                 if not success:
                     feats = {d: math.nan for d in ds}
                 if task == "wiping" and model == "act_proposed" and z == (0.0, 2.0, 0.0):
@@ -129,7 +133,7 @@ def md_row(text: str, label: str, kind: str = "set 0") -> list[str]:
         i += RESULT_ROWS[kind]
     else:
         i = next(i for i, ln in enumerate(lines) if ln.startswith(f"| {label} | ours |"))
-        i += {"ours": 0, "chunk paper": 1, "chunk Δ": 2}[kind]
+        i += {"ours": 0, "reached switch": 1, "chunk paper": 2, "chunk Δ": 3}[kind]
     return [c.strip() for c in lines[i].strip("|").split("|")]
 
 
@@ -145,6 +149,8 @@ def run_dir(tmp_path):
 
 
 MDE_Z2 = math.sqrt(0.25**2 + 0.0625**2)  # CVAE-LSTM (Proposed) z2 temporal: c = -4.5, d = 11.25
+SHIFT = float(np.mean(SET_SHIFT_S))
+MDE_Z2_POOLED = math.sqrt(0.25**2 + ((0.75 - SHIFT) / 12) ** 2)  # d = 11.25 + the mean shift
 
 
 def test_wiping_cells(run_dir):
@@ -160,14 +166,16 @@ def test_wiping_cells(run_dir):
     # z1 temp: no effect, c = 0, d = 9: sqrt(1 + 0.25^2) = 1.0308
     assert prop[3] == "1.03"
     assert prop[7] == prop[8] == "--"  # proposed: no axis-3 grid, only the neutral point
-    # the sets are identical copies: the pooled value is set 0's, its interval a point; 5 points
-    # per set on the axis
+    # the sets differ in their temporal shift: the pooled line has the mean shift, so its MDE is
+    # not set 0's; 5 points per set on the axis
     sets = md_row(md, "CVAE-LSTM (Proposed)", "sets")
     assert sets[1] == f"{N_SETS} sets" and sets[2] == f"100.0% [{9 * N_SETS}/{9 * N_SETS}] [100, 100]"
-    assert sets[5] == f"**0.26** [0.26, 0.26] ({5 * N_SETS})"
+    assert sets[5].startswith(f"**{MDE_Z2_POOLED:.2f}** [") and sets[5].endswith(f"({5 * N_SETS})")
+    assert f"{MDE_Z2_POOLED:.2f}" != f"{MDE_Z2:.2f}"
+    assert sets[4].startswith("**0.00** [0.00, 0.00]")  # physical: the sets do not differ there
     assert md_row(md, "CVAE-LSTM (Proposed)", "oriented")[3:7] == ["="] * 4  # no latents.json
     assert md_row(md, "CVAE-LSTM (Proposed)", "paper")[5] == "**0.22**"
-    assert md_row(md, "CVAE-LSTM (Proposed)", "Δ")[5] == f"{MDE_Z2 - 0.22:+.2f}"
+    assert md_row(md, "CVAE-LSTM (Proposed)", "Δ")[5] == f"{MDE_Z2_POOLED - 0.22:+.2f}"
     base = md_row(md, "CVAE-LSTM")
     # phys with no effect: c = 0, d = -1.5 vs (-1, -1): sqrt(1 + 0.5^2) = 1.118
     assert base[2] == "100.0% [13/13]" and base[4] == "1.12" and base[8] == "1.12"
@@ -181,10 +189,12 @@ def test_wiping_cells(run_dir):
     csv = pd.read_csv(out / "wiping_results.csv")
     cell = csv[(csv.model == "cvae_lstm_proposed") & (csv.metric == "mde") & (csv.axis == 2)
                & (csv.directive == "temporal")].iloc[0]
-    assert cell.set0 == cell.pooled == cell.ours == pytest.approx(MDE_Z2)
-    assert cell.ci_lo == pytest.approx(MDE_Z2) and cell.ci_hi == pytest.approx(MDE_Z2)
-    assert cell.n_points == 5 * N_SETS and cell.n_points_set0 == 5
-    assert [float(v) for v in cell.per_set.split()] == pytest.approx([MDE_Z2] * N_SETS)
+    per_set = [math.sqrt(0.25**2 + ((0.75 - e) / 12) ** 2) for e in SET_SHIFT_S]
+    assert cell.set0 == pytest.approx(MDE_Z2) and per_set[0] == pytest.approx(MDE_Z2)
+    assert cell.pooled == cell.ours == pytest.approx(MDE_Z2_POOLED)
+    assert min(per_set) <= cell.ci_lo < cell.pooled < cell.ci_hi <= max(per_set)
+    assert cell.n_points == 5 * N_SETS and cell.n_points_set0 == 5 and cell.defined_pct == 100
+    assert [float(v) for v in cell.per_set.split()] == pytest.approx(per_set, rel=1e-5)
     assert cell.paper == 0.22
     tex = (out / "wiping_results.tex").read_text()
     assert "\\textbf{0.26}" in tex and "88.9\\% [8/9]" in tex
@@ -243,13 +253,17 @@ def test_other_tables(run_dir):
 def test_claims_follow_the_tables(run_dir):
     out = run(run_dir)
     claims_ = json.loads((out / "claims.json").read_text())
-    for variant in ("raw", "oriented", "set0"):
+    for variant in ("raw", "oriented"):
         assert [c[f"verdict_{variant}"] for c in claims_] == ["reproduced"] * len(claims_)
+    # the chunking claims (6, 7) have no set 0: their trials are independent starts, not sets
+    assert [c["verdict_set0"] for c in claims_] == ["reproduced"] * 5 + ["—"] * 2 + ["reproduced"] * 4
+    assert "2 — (chunking trials: no matched set 0)" in (out / "claims.md").read_text()
     assert all(c["holds_in_paper"] for c in claims_)  # each claim's reading fits the paper's numbers
-    assert claim(out, 2)["ours_raw"]["MDE z2-temp"] == f"MDE z2-temp {MDE_Z2:.2f} [{MDE_Z2:.2f}, {MDE_Z2:.2f}]"
+    assert claim(out, 2)["ours_raw"]["MDE z2-temp"].startswith(f"MDE z2-temp {MDE_Z2_POOLED:.2f} [")
     # 20 of 20 cells above 1.00: margin 20 - 0; the paper's 12 of 20: 12 - 8
     assert claim(out, 9)["ours_raw"]["cells > 1.00 minus the others"].endswith(" 20 [20, 20]")
-    assert claim(out, 9)["paper"] == {"cells > 1.00 minus the others": 4.0, "evaluable cells": 20.0}
+    assert claim(out, 9)["paper"] == {"cells > 1.00 minus the others": 4.0, "evaluable cells": 20.0,
+                                      "cells": 20.0}
     # one invlog chunking failure for ACT (Proposed) flips claim 7: Wilson of 4/5 excludes 100%
     path = run_dir / "rollouts" / "wiping" / "act_proposed" / "rollouts.csv"
     df = pd.read_csv(path)
@@ -367,7 +381,8 @@ def test_oriented_mde_follows_the_validation_spearman_for_every_model(run_dir):
     md = (out / "wiping_results.md").read_text()
     assert md_row(md, "CVAE-LSTM (Proposed)", "sets")[4] == f"2.24 [2.24, 2.24] ({5 * N_SETS})"
     assert md_row(md, "CVAE-LSTM (Proposed)", "oriented")[4] == "**0.00** [0.00, 0.00]"
-    assert md_row(md, "CVAE-LSTM (Proposed)", "oriented")[3] == "="  # temporal: rho > 0
+    # temporal: |rho| = 0.05 is below the orientation threshold: left raw, undetermined
+    assert md_row(md, "CVAE-LSTM (Proposed)", "oriented")[3] == "undetermined"
     base = csv[(csv.model == "cvae_lstm") & (csv.metric == "mde") & (csv.axis == 1)
                & (csv.directive == "physical")].iloc[0]
     assert base.orientation == -1  # the same rule for a baseline
@@ -375,6 +390,43 @@ def test_oriented_mde_follows_the_validation_spearman_for_every_model(run_dir):
     assert (act.orientation == 1).all()  # no latents.json: raw (warned)
     c1 = claim(out, 1)
     assert (c1["verdict_raw"], c1["verdict_oriented"]) == ("not reproduced", "reproduced")
+
+
+def test_a_collapsed_latent_is_left_raw_as_undetermined(run_dir):
+    """A latent whose KL is ~0 (collapsed) has a Spearman, but its sign is noise: the oriented
+    variant keeps the raw axis and says 'undetermined'; an open latent with that sign mirrors."""
+    path = run_dir / "rollouts" / "wiping" / "cvae_lstm" / "rollouts.csv"
+    df = pd.read_csv(path)
+    df["z1"] = -df["z1"]
+    df.loc[df.z1 != 0, "feature_physical"] = -1.5 + 0.25 * df.loc[df.z1 != 0, "z1"]  # a z1 slope
+    df.to_csv(path, index=False)
+    lat = run_dir / "checkpoints" / "wiping" / "cvae_lstm" / "latents.json"
+    lat.parent.mkdir(parents=True)
+    spearman = {k: {"physical": -0.9, "temporal": 0.5} for k in (1, 2, 3)}
+    summary = json.loads(latents(spearman))
+    summary["per_dim"]["z1"]["kl"] = 1e-5  # collapsed
+    lat.write_text(json.dumps(summary))
+    csv = pd.read_csv(run(run_dir) / "wiping_results.csv")
+    mde = csv[(csv.model == "cvae_lstm") & (csv.metric == "mde")].set_index(["axis", "directive"])
+    z1 = mde.loc[(1, "physical")]
+    assert z1.orientation == 0 and z1.oriented_pooled == z1.pooled  # left raw
+    assert mde.loc[(2, "physical")].orientation == -1  # KL 0.5, rho -0.9: mirrored
+    md = (run_dir / "tables" / "wiping_results.md").read_text()
+    assert md_row(md, "CVAE-LSTM", "oriented")[4] == "undetermined"
+
+
+def test_a_claim_over_many_cells_with_most_undefined_is_not_evaluable(run_dir):
+    """Claim 9 reads all 20 pick-and-place MDE cells: with most of them undefined (their
+    rollouts failed) it is not evaluable, whatever the evaluable ones say."""
+    for model in ("cvae_lstm", "act", "cvae_lstm_proposed"):
+        path = run_dir / "rollouts" / "pick_and_place" / model / "rollouts.csv"
+        df = pd.read_csv(path)
+        df.loc[(df.kind == "grid") & ((df.z1 != 0) | (df.z2 != 0) | (df.z3 != 0)), "success"] = False
+        df.to_csv(path, index=False)
+    c9 = claim(run(run_dir), 9)
+    assert c9["verdict_raw"] == c9["verdict_oriented"] == c9["verdict_set0"] == "not evaluable"
+    assert c9["ours_raw"]["evaluable cells"] == "evaluable cells 4"
+    assert c9["ours_raw"]["cells"] == "cells 20"
 
 
 def test_paper_table_uses_matched_set_0_and_the_sets_row_all_sets(run_dir):
@@ -425,3 +477,54 @@ def test_nothing_to_tabulate_is_refused_in_one_line(tmp_path):
     with pytest.raises(StageError, match="nothing to tabulate"):
         tables.main(tables.Config(run_dir=tmp_path / "empty"))
     assert not (tmp_path / "empty" / "tables").exists()
+
+
+def test_followed_is_the_paired_difference_from_the_control(run_dir):
+    """Switched slow -> fast trials and their controls: the switched row's own mean says 'moved
+    the wrong way' (one trial drifts, and its control has no value), while paired by trial every
+    switched trial sped up against its control. The paired difference reads the pairs only."""
+    path = run_dir / "rollouts" / "wiping" / "cvae_lstm_proposed" / "rollouts.csv"
+    df = pd.read_csv(path)
+    df = df[df.kind != "chunking"]
+    sw = pd.DataFrame([row("wiping", "cvae_lstm_proposed", "chunking", k, 0, (0.0, -1.0, 0.0), "inv",
+                           True, {"temporal": math.nan, "physical": math.nan}) for k in range(5)])
+    sw = sw.assign(exp_m=paper.EXP_WEIGHT_M, grasp_t_s=2.5, switch_t_s=7.5, z1_after=0.0,
+                   z2_after=1.0, z3_after=0.0, pre_half_period_s=2.0,
+                   post_half_period_s=[1.75, 1.75, 3.0, np.nan, np.nan],
+                   pre_tau4_min=-1.2, post_tau4_min=-1.2)
+    ctl = sw.assign(kind="chunking_control", z2_after=-1.0,  # z held: what was commanded
+                    post_half_period_s=[2.0, 2.0, np.nan, 2.0, 2.0])
+    pd.concat([df, sw, ctl]).to_csv(path, index=False)
+    out = run(run_dir)
+    frame = pd.read_csv(out / "chunking_switch.csv")
+    r = frame[(frame.model == "cvae_lstm_proposed") & (frame.weighting == "inv") & ~frame.control].iloc[0]
+    c = frame[(frame.model == "cvae_lstm_proposed") & (frame.weighting == "inv") & frame.control].iloc[0]
+    # -0.5 s per half-cycle predicted: ratios 0.5, 0.5, -2 (switched), 0 (controls)
+    assert r.follow_temporal == pytest.approx(-1 / 3) and c.follow_temporal == 0.0
+    assert r.follow_temporal - c.follow_temporal < 0  # unpaired: the wrong sign
+    assert (r.follow_temporal_paired, r.follow_temporal_paired_n) == (pytest.approx(0.5), 2)
+    assert (r.follow_temporal_paired_lo, r.follow_temporal_paired_hi) == pytest.approx((0.5, 0.5))
+    assert r.follow_temporal_paired_per_trial == "0:0.5 1:0.5"
+    assert "0.50 [0.50, 0.50] (2)" in (out / "chunking_switch.md").read_text()
+
+
+def test_chunking_table_adds_the_tsr_of_the_trials_that_reached_the_switch(run_dir):
+    path = run_dir / "rollouts" / "wiping" / "act_proposed" / "rollouts.csv"
+    df = pd.read_csv(path)
+    chunk = df.kind == "chunking"
+    df["switch_t_s"] = np.where(chunk & df.success, 7.5, np.nan)  # every failure before the switch
+    df.loc[chunk & (df.weighting == "inv") & (df.trial == 0), "switch_t_s"] = 7.5  # one after it
+    df.to_csv(path, index=False)
+    out = run(run_dir)
+    ch = pd.read_csv(out / "chunking.csv").set_index(["model", "weighting"])
+    inv, exp = ch.loc[("act_proposed", "inv")], ch.loc[("act_proposed", "exp")]
+    assert (inv.k, inv.n, inv.k_reached, inv.n_reached) == (0, 5, 0, 1)
+    assert (exp.k_reached, exp.n_reached, exp.tsr_reached) == (5, 5, 100.0)
+    none = ch.loc[("act_proposed", "none")]
+    assert none.n_reached == 0 and np.isnan(none.tsr_reached)  # none reached the switch
+    assert np.isnan(ch.loc[("cvae_lstm_proposed", "inv")].tsr_reached)  # no switch times recorded
+    md = (out / "chunking.md").read_text()
+    lines = md.splitlines()
+    i = next(i for i, ln in enumerate(lines) if ln.startswith("| ACT (Proposed) | ours |"))
+    assert lines[i + 1].split("|")[2:7] == [" reached switch ", " -- ", " 0.0% [0/1] [0, 79] ",
+                                            " 100.0% [5/5] [57, 100] ", " 100.0% [5/5] [57, 100] "]
