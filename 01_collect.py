@@ -50,7 +50,7 @@ SMOKE_COMBINATIONS = ((0.0, 0.0), (1.0, 1.0))
 @dataclass
 class Config:
     profile: str = "cpu"
-    """smoke | cpu | paper (DESIGN.md, "Profiles")"""
+    """smoke | cpu | paper (docs/DESIGN.md, "Profiles")"""
     run_dir: Path | None = None
     """run directory; default results/<profile>"""
     tasks: tuple = paper.TASKS
@@ -93,7 +93,7 @@ class Config:
 
 
 def episode_file(ep: dict, task: str, levels, seed_key) -> dict:
-    """The arrays stored for one episode (DESIGN.md contract plus what the checks need)."""
+    """The arrays stored for one episode (docs/DESIGN.md contract plus what the checks need)."""
     reason = tasks.check(task, ep)
     feats = tasks.features(task, ep)
     out = {k: v for k, v in ep.items() if k not in ("unstable",)}

@@ -45,7 +45,7 @@ from common.io import (PROFILES, StageError, check_choice, default_run_dir,
 plt = pyplot()
 
 EPISODE_RE = re.compile(r"episode_(\d+)\.npz$")
-# Units of each directive's measured feature (DESIGN.md, "Features").
+# Units of each directive's measured feature (docs/DESIGN.md, "Features").
 FEATURE_UNITS = {
     ("wiping", "physical"): "mean per-cycle tau4 minimum (N m)",
     ("wiping", "temporal"): "time for 3 wiping cycles (s)",

@@ -208,7 +208,7 @@ def training_forward(cfg: TrainConfig, net, device: torch.device):
 
     The compiled module shares net's parameters, so checkpoints keep saving net's state_dict.
     Elsewhere the request falls back to eager mode with a note (compilation on this CPU was
-    measured slower for training, DESIGN.md)."""
+    measured slower for training, docs/DESIGN.md)."""
     if cfg.compile == "none":
         return net
     if device.type != "cuda":

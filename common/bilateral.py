@@ -7,7 +7,7 @@ that is not the nominal inertia `J_n` times the acceleration, and the reaction-f
 minus the modelled gravity, Coriolis and friction). Both observers use the pseudo-derivative form
 with a first-order low-pass filter of cutoff `g` (rad/s), so no acceleration is measured.
 
-The 4-channel bilateral law (DESIGN.md, "Four-channel bilateral control") couples the two:
+The 4-channel bilateral law (docs/DESIGN.md, "Four-channel bilateral control") couples the two:
 `ddq_ref = Kp/2 (q_other - q) + Kd/2 (dq_other - dq)` and
 `tau_m = J_n ddq_ref - Kf/2 (tau_res_other + tau_res) + tau_dis_hat`,
 which drives `q_l - q_f -> 0` and `tau_l + tau_f -> 0`. In autonomous operation the model's

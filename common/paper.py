@@ -146,7 +146,7 @@ EXP_WEIGHT_M = 0.01
 Z_LEVELS = (-2.0, -1.0, 0.0, 1.0, 2.0)
 # Proposed: vary z1^c or z2^c only (9 settings); baselines: vary each of z1, z2, z3 (13 settings).
 GRID_AXES = {"proposed": (0, 1), "baseline": (0, 1, 2)}
-# Action-chunking table: 5 trials per (model, weighting), z_cmd changed online (DESIGN.md).
+# Action-chunking table: 5 trials per (model, weighting), z_cmd changed online (docs/DESIGN.md).
 CHUNKING_TRIALS = 5
 
 # --------------------------------------------------------------------------------------------
@@ -163,7 +163,7 @@ REFERENCE_LINES = {
     ("wiping", "physical"): (-1.115, -1.017),  # N m, per-cycle minimum of tau4
     ("pick_and_place", "temporal"): (-7.097, 16.525),  # seconds, motion start to placing
     # rad, "final joint angle q2 of joint 2"; the values look like raw servo angles (offset by pi):
-    # compare slopes, not absolute values (DESIGN.md).
+    # compare slopes, not absolute values (docs/DESIGN.md).
     ("pick_and_place", "spatial"): (-0.725, 3.526),
 }
 

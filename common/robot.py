@@ -1,6 +1,6 @@
 """A MuJoCo CRANE-X7 built from primitive geometry, and the two task scenes.
 
-The published numbers (RT Corporation's robot description, DESIGN.md "The robot") fix the joint
+The published numbers (RT Corporation's robot description, docs/DESIGN.md "The robot") fix the joint
 offsets, axes, ranges, efforts and link masses; links are capsules with their mass at mid-link.
 One model holds the follower (in the scene) and, for data collection, the leader (off to the side,
 colliding with nothing), so one `mj_step` advances both arms of the bilateral pair.
@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-# Published CRANE-X7 numbers (DESIGN.md): offset along z from the previous joint (m), axis,
+# Published CRANE-X7 numbers (docs/DESIGN.md): offset along z from the previous joint (m), axis,
 # range (rad), effort (N m), child link mass (kg).
 DEG = np.pi / 180.0
 # Joint 4's lower limit as the maker's ROS 2 description gives it (-2.775 rad; ROS 1: -2.807; the
@@ -44,7 +44,7 @@ FINGER_MASS = 0.0158  # moving finger; the fixed jaw's 0.0139 kg is added to the
 JAW_MASS = 0.0139
 BASE_MASS = 0.388
 MOUNT_HEIGHT = 0.005  # base plate
-JOINT_FRICTION = 0.2  # N m, arm joints (DESIGN.md)
+JOINT_FRICTION = 0.2  # N m, arm joints (docs/DESIGN.md)
 FINGER_FRICTION = 0.8  # N m
 # The maker's velocity limit, every joint (rad/s). Not applied as a constraint: the arm joints stay
 # far below it (paper.CHOICES["velocity_limit"]); the finger does not, which belongs to the finger
@@ -60,7 +60,7 @@ GRIPPER_OPEN = 1.0  # rad, finger angle of an open hand
 GRIPPER_CLOSED = 0.05  # rad, finger angle of a closed hand (fingers pass through objects)
 
 # The hand's grasp geometry, from RT Corporation's crane_x7_description
-# (urdf/crane_x7_wide_two_finger_gripper.xacro; DESIGN.md "The robot"). Published: the two
+# (urdf/crane_x7_wide_two_finger_gripper.xacro; docs/DESIGN.md "The robot"). Published: the two
 # finger pivots at (-/+0.012, 0, 0.024) in the hand's frame (x = the axis the jaws close along,
 # z = out of the palm), axes -/+y (finger B mimics A), range -5..90 deg, and each finger's mass,
 # centre of mass and inertia tensor. Not published as numbers: the finger's length and width

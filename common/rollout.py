@@ -138,7 +138,7 @@ def grid_specs(model_name: str, seed0: int, n_sets: int = INIT_SETS,
     return specs
 
 
-# Online directive changes for the action-chunking table (DESIGN.md: z_cmd changed during the
+# Online directive changes for the action-chunking table (docs/DESIGN.md: z_cmd changed during the
 # run): slow -> fast, fast -> slow, weak -> strong, strong -> weak, and neutral -> fast+strong ->
 # neutral. Coordinates: z1 = physical, z2 = temporal on wiping (Experimental Setup).
 # Choice: each trial starts with its first directive, grasps the eraser under it, and switches

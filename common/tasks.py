@@ -19,7 +19,7 @@ import numpy as np
 
 from common import paper, robot
 
-# Columns of the state s = [q, dq, tau] (DESIGN.md: joints 1..7, then the gripper as 8).
+# Columns of the state s = [q, dq, tau] (docs/DESIGN.md: joints 1..7, then the gripper as 8).
 _N = paper.N_JOINTS
 Q1 = 0  # the base joint's angle
 Q_ARM = slice(0, _N - 1)  # the arm joints' angles q1..q7

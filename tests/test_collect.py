@@ -1,5 +1,5 @@
 """The collector (issue 2): directive levels order the paper's features, the success checks accept
-a good demo and reject broken ones, and 01_collect.py's CLI and files follow DESIGN.md."""
+a good demo and reject broken ones, and 01_collect.py's CLI and files follow docs/DESIGN.md."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """The simulated CRANE-X7, the 4-channel controller and the demo loop (issue 2).
 
 - the scene compiles for both tasks, with and without the leader, and carries the published
-  CRANE-X7 numbers (DESIGN.md, "The robot"), checked against the table written out here;
+  CRANE-X7 numbers (docs/DESIGN.md, "The robot"), checked against the table written out here;
 - Controller.step (the compiled matrix) equals Controller.law plus friction model and clipping;
 - a bilateral demo tracks: leader-follower joint error small, tau_l + tau_f ~ 0 while pressing;
 - replaying a demo's follower states as commands (no leader) redoes the task and passes its check;
@@ -103,7 +103,7 @@ def test_model_matches_published_numbers(prefix):
 
 
 def test_upper_arm_and_forearm_are_025_m():
-    """DESIGN.md: upper arm and forearm each 0.25 m (joint 2 -> 4 and joint 4 -> 6), measured on
+    """docs/DESIGN.md: upper arm and forearm each 0.25 m (joint 2 -> 4 and joint 4 -> 6), measured on
     the compiled model in a bent pose (the joints' anchors in the world)."""
     scene = robot.build_scene("wiping")
     m, d = scene.model, scene.data

@@ -8,7 +8,7 @@ Prints, for both tasks, in one process on one thread (as 01_collect.py runs on t
     pressing / carrying pose: mj_step, Controller.step, Grasp.update, the rest of
     Simulator._step, the operator's torque (every 5th step) and the recording (every 20th);
   * with --profile, cProfile's top functions (by own time) of one demo per task.
-The target is >= 40x real time (DESIGN.md measured 44x with a simpler controller).
+The target is >= 40x real time (docs/DESIGN.md measured 44x with a simpler controller).
 
 Usage: .venv/bin/python scripts/bench/bench_collect.py [--demos 3] [--profile]
 """
