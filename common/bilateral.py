@@ -35,8 +35,17 @@ class Gains:
     g_rfob: float = 150.0  # RFOB cutoff, rad/s
 
 
-FRICTION = np.array([JOINT_FRICTION] * 7 + [FINGER_FRICTION / 8])
-FRICTION_VEL = 0.02  # rad/s, smoothing of the Coulomb friction model used by the RFOB
+FRICTION = np.array([JOINT_FRICTION] * 7 + [FINGER_FRICTION])
+# The friction model F tanh(dq / v) that the RFOB subtracts (and so the 4-channel force channel
+# adds back to the motors), per joint. It must not exceed the plant's real friction at any speed,
+# else the pair is over-compensated: net negative damping, and the finger runs to its limits
+# against the operator's grip (paper.CHOICES["finger_friction"]). Arm joints: v = 0.02 rad/s.
+# Finger: identified like a real joint's, from a constant-torque creep test of the plant's finger
+# (tests/test_sim.py): it creeps at dq = tau / 2.39 N m s/rad below 0.8 N m, so the model's slope
+# at rest, F / v, is set just under that: v = 0.35 rad/s (2.29 N m s/rad, 96% of the plant's).
+ARM_FRICTION_VEL = 0.02  # rad/s
+FINGER_FRICTION_VEL = 0.35  # rad/s
+FRICTION_VEL = np.array([ARM_FRICTION_VEL] * 7 + [FINGER_FRICTION_VEL])
 SWAP = np.r_[8:16, 0:8]  # follower <-> leader
 
 
@@ -75,6 +84,7 @@ class Controller:
         self.n = 8 * n_arms
         assert len(self.jn) == self.n and gains.g_dob == gains.g_rfob
         self.friction = np.tile(FRICTION, n_arms)
+        self.inv_friction_vel = np.tile(1.0 / FRICTION_VEL, n_arms)
         self.effort = np.tile(EFFORTS, n_arms)
         self.neg_effort = -self.effort
         n_in = 6 * self.n + (24 if n_arms == 1 else 0)
@@ -138,7 +148,7 @@ class Controller:
     def model_torque(self, dq: np.ndarray, bias: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Gravity + Coriolis (MuJoCo's qfrc_bias) plus a smoothed Coulomb friction model:
         bias + friction * tanh(dq / FRICTION_VEL), written into out when given."""
-        t = np.multiply(dq, 1.0 / FRICTION_VEL, out=self._tmp)
+        t = np.multiply(dq, self.inv_friction_vel, out=self._tmp)
         np.tanh(t, out=t)
         np.multiply(self.friction, t, out=t)
         return np.add(bias, t, out=out)

@@ -41,6 +41,11 @@ JAW_MASS = 0.0139
 BASE_MASS = 0.388
 MOUNT_HEIGHT = 0.005  # base plate
 JOINT_FRICTION = 0.2  # N m, arm joints (DESIGN.md)
+# The gripper joint's friction, 0.8 N m as published (crane_x7_description; the project's docs).
+# MuJoCo's frictionloss is a soft constraint: below a saturation speed it acts as a viscous
+# damper (measured at the finger: 2.39 N m s/rad, 0.8 N m reached at 0.33 rad/s; the arm
+# joints' larger inertia makes theirs stiffer). The controller's friction model is identified
+# against that (common/bilateral.py FINGER_FRICTION_VEL; paper.CHOICES["finger_friction"]).
 FINGER_FRICTION = 0.8  # N m
 MAX_JOINT_SPEED = 4.817  # rad/s
 # Choice: servo rotor inertia is not published; 0.01 kg m^2 reflected through the gear is typical
@@ -146,7 +151,7 @@ def _arm_xml(prefix: str, collide: bool, rgba: str) -> str:
     parts.append(f'<site name="{prefix}grasp" pos="0 0 {GRASP_SITE_Z}" size="0.006" rgba="1 0 0 1"/>')
     parts.append(f'<body name="{prefix}finger" pos="{-px} 0 {pz}">')
     parts.append(f'<joint name="{prefix}gripper" axis="0 -1 0" range="{GRIPPER_RANGE[0]} {GRIPPER_RANGE[1]}" '
-                 f'limited="true" armature="{ARMATURE / 4}" frictionloss="{FINGER_FRICTION / 8}" damping="0.01"/>')
+                 f'limited="true" armature="{ARMATURE / 4}" frictionloss="{FINGER_FRICTION}" damping="0.01"/>')
     parts.append(f'<inertial pos="0 0 {FINGER_INERTIA[0][4]}" mass="{FINGER_MASS}" diaginertia="4e-6 4e-6 1e-6"/>')
     parts.append(f'<geom type="box" size="0.004 {half_w} {half_l}" pos="0 0 {half_l}" rgba="0.2 0.2 0.2 1" '
                  f'contype="0" conaffinity="0"/>')

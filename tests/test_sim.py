@@ -5,7 +5,9 @@
 - Controller.step (the compiled matrix) equals Controller.law plus friction model and clipping;
 - a bilateral demo tracks: leader-follower joint error small, tau_l + tau_f ~ 0 while pressing;
 - replaying a demo's follower states as commands (no leader) redoes the task and passes its check;
-- same seed -> identical episode, different seed -> different.
+- same seed -> identical episode, different seed -> different;
+- the finger at the maker's friction (0.8 N m): the controller's friction model is identified
+  against the plant's, and the finger holds the operator's open and closed targets in a demo.
 """
 
 from __future__ import annotations
@@ -14,8 +16,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from common import robot, tasks
-from common.bilateral import Controller, Gains
+from common import robot, scripted_operator as op, tasks
+from common.bilateral import FINGER_FRICTION_VEL, FRICTION, FRICTION_VEL, Controller, Gains
 from common.paper import CONTROL_PERIOD_S, DOWNSAMPLE
 from common.sim import Record, Simulator, Unstable, run_demo
 
@@ -38,6 +40,13 @@ BASE_MASS, FINGER_MASS, JAW_MASS = 0.388, 0.0158, 0.0139
 JOINT_ERROR_MAX_RAD = 0.02  # measured max 0.006 (fast, strong wiping)
 ACTION_REACTION_RATIO = 0.25  # sum_j |tau_l + tau_f| / sum_j |tau_f| in contact; measured 0.09-0.12
 REPLAY_ERROR_MAX_RAD = 0.05  # measured max 0.028 (q1, fast wiping, 40 ms zero-order hold)
+# The finger while the operator holds it open or closed (seed [0, 0, 1], 0.8 N m, model 0.35
+# rad/s): measured max |q8 - target| 0.0002 rad open, 0.0027 closed, dq8 RMS 0.0032 rad/s. The
+# earlier 0.1 N m with a 0.02 rad/s model wandered +-0.031 rad (a stick-slip cycle, dq8 RMS 0.12);
+# 0.8 N m with the 0.02 rad/s model ran off by 0.3-0.57 rad (paper.CHOICES["finger_friction"]).
+FINGER_HOLD_MAX_RAD = 0.01
+FINGER_HOLD_DQ_RMS = 0.03
+FINGER_LF_ERROR_MAX_RAD = 0.08  # leader-follower q8, measured max 0.049 (the fast closing)
 
 
 @pytest.fixture(scope="module")
@@ -97,6 +106,7 @@ def test_model_matches_published_numbers(prefix):
     g = m.joint(f"{prefix}gripper").id
     np.testing.assert_allclose(m.jnt_range[g], np.array(GRIPPER_RANGE_DEG) * DEG, atol=1e-9)
     np.testing.assert_allclose(m.actuator(f"{prefix}gripper").ctrlrange, [-4.0, 4.0])
+    np.testing.assert_allclose(m.dof_frictionloss[m.jnt_dofadr[g]], 0.8)  # crane_x7_description
     np.testing.assert_allclose(robot.EFFORTS, [t[3] for t in DESIGN_TABLE] + [4.0])
     assert (m.actuator_ctrllimited[:]).all()
 
@@ -140,8 +150,11 @@ def test_controller_step_equals_law(n_arms):
 
 def test_controller_model_torque_is_bias_plus_smoothed_coulomb():
     ctrl = Controller(np.full(16, 0.05), Gains(), 2)
-    dq = np.r_[np.full(8, 1.0), np.full(8, -1.0)]
+    dq = np.r_[np.full(8, 20.0), np.full(8, -20.0)]  # saturated on every joint (finger: v = 0.35)
     np.testing.assert_allclose(ctrl.model_torque(dq, np.zeros(16)), np.sign(dq) * ctrl.friction, rtol=1e-6)
+    dq = np.tile(np.linspace(-0.5, 0.5, 8), 2)
+    np.testing.assert_allclose(ctrl.model_torque(dq, np.zeros(16)),
+                               ctrl.friction * np.tanh(dq / np.tile(FRICTION_VEL, 2)), rtol=1e-12)
     np.testing.assert_allclose(ctrl.model_torque(np.zeros(16), np.ones(16)), np.ones(16))
 
 
@@ -163,6 +176,39 @@ def test_four_channel_law_is_symmetric_and_quiet_at_rest():
     np.testing.assert_allclose(u, np.clip(bias, -ctrl.effort, ctrl.effort), atol=1e-12)
 
 
+def test_finger_friction_model_is_identified_against_the_plant():
+    """A creep test of the plant's finger, as one would identify a servo's friction: a constant
+    torque below the friction (arm joints pinned, no gravity) makes it creep at a steady speed.
+    MuJoCo's soft frictionloss gives a viscous slope (N m s/rad) up to 0.8 N m; the controller's
+    model F tanh(dq / v) has slope F / v at rest and lies under its tangent, so with F / v at or a
+    little below the plant's slope the model never exceeds the plant's friction (no negative
+    damping), and with it no more than 10% below, the model compensates most of it."""
+    scene = robot.build_scene("pick_and_place")
+    m, d = scene.model, scene.data
+    m.opt.gravity[:] = 0
+    j = m.jnt_dofadr[m.joint("f_gripper").id]
+    f_max = m.dof_frictionloss[j]
+    assert FRICTION[7] == f_max == robot.FINGER_FRICTION == 0.8
+    speeds, forces = [], []
+    for frac in (0.25, 0.5, 0.75):
+        mujoco.mj_resetData(m, d)
+        d.qpos[:8] = op.HOME_Q
+        d.qpos[7] = 0.2
+        for _ in range(250):
+            d.qfrc_applied[j] = frac * f_max
+            mujoco.mj_step(m, d)
+            d.qpos[:7], d.qvel[:7] = op.HOME_Q[:7], 0.0
+        speeds.append(d.qvel[j])
+        forces.append(-d.qfrc_constraint[j])
+    np.testing.assert_allclose(forces, np.array([0.25, 0.5, 0.75]) * f_max, rtol=0.01)
+    slope = np.polyfit(speeds, forces, 1)[0]  # measured 2.39 N m s/rad
+    model_slope = FRICTION[7] / FINGER_FRICTION_VEL
+    assert 0.9 * slope <= model_slope <= slope, (slope, model_slope)
+    dq = np.linspace(0.0, 2.0, 201)
+    plant = np.minimum(f_max, slope * dq)
+    assert (FRICTION[7] * np.tanh(dq / FINGER_FRICTION_VEL) <= plant + 1e-9).all()
+
+
 # ---- bilateral tracking --------------------------------------------------------------------------
 @pytest.mark.parametrize("key", [("wiping", (1.0, 1.0)), ("wiping", (0.0, 0.5)), ("pick_and_place", (1.0, 0.0))])
 def test_demo_tracks_leader(demos, key):
@@ -174,6 +220,26 @@ def test_demo_tracks_leader(demos, key):
     np.testing.assert_allclose(np.diff(ep["time_s"]), DOWNSAMPLE * CONTROL_PERIOD_S, atol=1e-9)
     err = np.abs(s[:, :7] - lead[:, :7])
     assert err.max() < JOINT_ERROR_MAX_RAD, f"leader-follower error {err.max(axis=0)}"
+
+
+@pytest.mark.parametrize("key", [("wiping", (1.0, 1.0)), ("pick_and_place", (1.0, 0.0))])
+def test_finger_holds_its_target_at_the_makers_friction(demos, key):
+    """At 0.8 N m the finger pair holds the operator's grip: open before the closing, closed
+    while the object is held (from 1.5 s after it is taken to just before it is let go), without
+    a stick-slip cycle; the follower's finger follows the leader's throughout."""
+    ep = demos[key]
+    assert tasks.check(key[0], ep) == ""
+    t, q_f, q_l, dq_f = ep["time_s"], ep["state"][:, 7], ep["leader_state"][:, 7], ep["state"][:, 15]
+    held = ep["held"].astype(bool)
+    close = t[np.argmax(q_l < robot.GRIPPER_OPEN - 0.1)]
+    first, last = t[np.argmax(held)], t[len(held) - 1 - np.argmax(held[::-1])]
+    open_hold = (t > 0.5) & (t < close - 0.1)
+    closed_hold = held & (t > first + 1.5) & (t < last - 0.1)
+    assert open_hold.sum() > 25 and closed_hold.sum() > 50
+    assert np.abs(q_f[open_hold] - robot.GRIPPER_OPEN).max() < FINGER_HOLD_MAX_RAD
+    assert np.abs(q_f[closed_hold] - robot.GRIPPER_CLOSED).max() < FINGER_HOLD_MAX_RAD
+    assert np.sqrt(np.mean(dq_f[open_hold | closed_hold] ** 2)) < FINGER_HOLD_DQ_RMS
+    assert np.abs(q_f - q_l).max() < FINGER_LF_ERROR_MAX_RAD
 
 
 @pytest.mark.parametrize("key", [("wiping", (1.0, 1.0)), ("wiping", (0.0, 0.5))])
