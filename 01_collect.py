@@ -211,7 +211,8 @@ def _collect_into(cfg: Config, task: str, tmp: Path) -> dict:
             "seed": cfg.seed, "profile": cfg.profile, "config": {k: str(v) for k, v in asdict(cfg).items()},
             "n_demos": len(demos), "n_demo_success": n_ok, "n_reference": len(refs),
             "n_reference_success": int(refs["success"].sum()) if len(refs) else 0,
-            "habits": asdict(habits), "sim_seconds": sim_s, "wall_seconds": wall, "real_time_factor": sim_s / wall,
+            "habits": asdict(habits), "finger_friction_nm": float(sim.m.dof_frictionloss[7]),
+            "sim_seconds": sim_s, "wall_seconds": wall, "real_time_factor": sim_s / wall,
             "tracking": track}
     write_json(tmp / "meta.json", meta)
     return meta

@@ -367,12 +367,14 @@ CHOICES = {
                        "with probability 0.25 before the reach and before the carry. "
                        "experiments/demos_ablation.toml measures each (tables/ablation_demos).",
     "velocity_limit": "the maker's limit, 4.8171 rad/s on every joint (robot.MAX_JOINT_SPEED), is not "
-                      "enforced: no controller or constraint clips the speed. Measured over the 60 "
-                      "pick-and-place episodes of a cpu collection: the arm joints reach at most "
-                      "0.92 rad/s (1.44 with the person's habits), a fifth of the limit, so it never "
-                      "binds on the arm; the finger reaches 13.8 rad/s when it snaps shut, nearly "
-                      "three times the limit, with its friction reduced to 0.1 N m (see "
-                      "finger_friction): the finger is where the model departs from the servo.",
+                      "enforced: no controller or constraint clips the speed. Measured in demos (one "
+                      "per level, both tasks, the finger at its 0.8 N m): the arm joints reach at "
+                      "most 1.0 rad/s on pick-and-place and 1.7 on wiping (1.44 on pick-and-place "
+                      "with the person's habits), a third of the limit or less, so it never binds on "
+                      "the arm. The finger reaches 13 rad/s: the operator steps its grip target from "
+                      "open to closed and the finger snaps shut, which a servo limited to 4.8 rad/s "
+                      "could not do. Left as a known difference (it does not depend on the friction: "
+                      "13.8 rad/s at 0.1 N m, 13.2 at 0.8).",
     "finger_latch": "a deviation from the paper, measured as an option, not adopted: 04_rollout.py "
                     "--finger latch commands the finger fully open or fully closed, switching only "
                     "once the predicted finger angle has travelled two thirds of the way from one "
