@@ -103,7 +103,8 @@ def job_rows(case: str, operator: list, job_dir: Path, task: str, model: str) ->
         lo, hi = metrics.wilson(k, n)
         reasons = r.loc[~r["success"], "failure_reason"].value_counts()
         row = {"case": case, "operator": " ".join(operator) or "(clean)", "task": task, "model": model,
-               "finger": finger, "demos": meta["n_demos"], "demos_ok": meta["n_demo_success"],
+               "finger": finger, "finger_friction_nm": meta.get("finger_friction_nm", np.nan),
+               "demos": meta["n_demos"], "demos_ok": meta["n_demo_success"],
                "steps": max(steps) if steps else np.nan, "n": n, "successes": k,
                "tsr": 100.0 * k / n if n else np.nan, "tsr_lo": lo, "tsr_hi": hi,
                "failures": "; ".join(f"{why} {c}" for why, c in reasons.items()),
@@ -142,14 +143,16 @@ def collect_rows(run_dir: Path) -> list[dict]:
 
 
 def render(rows: list[dict]) -> str:
-    head = ["case", "task", "model", "finger", "TSR [95%]", "failures", "close t (s): policy / demos",
+    head = ["case", "task", "model", "finger friction (N m)", "finger", "demos", "steps", "TSR [95%]", "failures", "close t (s): policy / demos",
             "hand speed at close (mm/s): policy / demos", "grasp offset (mm)", "placed L/C/R of placed",
             "KL z1 / z2 / z3"]
     body = []
     for r in rows:
         placed = (f"{r['placed_left']}/{r['placed_centre']}/{r['placed_right']} of {r['placed']}"
                   if "placed" in r else "--")
-        body.append([r["case"], r["task"], paper.MODEL_LABELS[r["model"]], r["finger"],
+        body.append([r["case"], r["task"], paper.MODEL_LABELS[r["model"]],
+                     tables.num(r["finger_friction_nm"], "{:.1f}"), r["finger"], str(r["demos"]),
+                     tables.num(r["steps"], "{:.0f}"),
                      tables.tsr_text(r["successes"], r["n"]) + tables.interval_text(r["tsr_lo"], r["tsr_hi"], 0),
                      r["failures"] or "--",
                      f"{tables.num(r['close_t_s'])} / {tables.num(r['demo_close_t_s'])}",
@@ -163,7 +166,8 @@ def render(rows: list[dict]) -> str:
     legend = "\n".join(f"- `{c}`: 01_collect.py {o}" for c, o in cases)
     footer = ("Each row: one training (seed 0, the cpu budget unless the case says otherwise) rolled out "
               "from the 50 independent starts at neutral z (the seeds of tables/starts.csv); TSR with its "
-              "Wilson 95% interval. Close t: median time of the policy's first closing / mean over the "
+              "Wilson 95% interval. Finger friction: the finger joint's friction the demos were collected "
+              "and the rollouts run with ('--': not recorded, before the maker's 0.8 N m). Close t: median time of the policy's first closing / mean over the "
               "demos at the moderate temporal level; hand speed at that moment (median); grasp offset: "
               "median hand-object offset at the closing. Placed L/C/R: of the starts that let go of the "
               "block, how many did so within an area's bearing. Finger: as predicted (model) or the "
