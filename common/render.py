@@ -67,8 +67,11 @@ def render_states(task: str, ep: dict, indices, path: Path, titles=None) -> Path
     return save_figure(path, fig)
 
 
-def write_video(task: str, ep: dict, path: Path, caption: str) -> Path:
-    """An MP4 of the episode in real time with the caption, the time and z_cmd drawn on it."""
+def write_video(task: str, ep: dict, path: Path, caption: str, overlay=None) -> Path:
+    """An MP4 of the episode in real time with the caption, the time and z_cmd drawn on it.
+
+    overlay: optional callable, sample index -> lines drawn under the caption instead of the
+    time and z_cmd line (scripts/steer.py: z_cmd, its level, the live feature, success)."""
     import imageio_ffmpeg
     from PIL import Image, ImageDraw
 
@@ -84,13 +87,18 @@ def write_video(task: str, ep: dict, path: Path, caption: str) -> Path:
             for i in range(0, len(ep["time_s"]), VIDEO_EVERY):
                 img = Image.fromarray(r.frame(ep, i))
                 draw = ImageDraw.Draw(img)
-                line = f"t = {ep['time_s'][i]:5.2f} s"
-                if len(z):
-                    zi = z[min(i, len(z) - 1)]
-                    line += "   z_cmd = (" + ", ".join(f"{v:+.0f}" for v in zi) + ")"
-                draw.rectangle((0, 0, width, 24), fill=(0, 0, 0))
+                if overlay is not None:
+                    lines = list(overlay(i))
+                else:
+                    line = f"t = {ep['time_s'][i]:5.2f} s"
+                    if len(z):
+                        zi = z[min(i, len(z) - 1)]
+                        line += "   z_cmd = (" + ", ".join(f"{v:+.0f}" for v in zi) + ")"
+                    lines = [line]
+                draw.rectangle((0, 0, width, 13 + 11 * len(lines)), fill=(0, 0, 0))
                 draw.text((4, 1), caption, fill=(255, 255, 255))
-                draw.text((4, 12), line, fill=(255, 255, 0))
+                for k, line in enumerate(lines):
+                    draw.text((4, 12 + 11 * k), line, fill=(255, 255, 0))
                 writer.send(np.ascontiguousarray(np.asarray(img)))
     finally:
         writer.close()

@@ -216,33 +216,55 @@ def object_offset(task: str, spec: RolloutSpec) -> np.ndarray:
     return spec_start(task, spec)[1] - robot.nominal_object_xy(task)
 
 
-def run_batch(task: str, policy, specs: list, horizon_s: float | None = None,
-              progress=None, starts: list | None = None, finger: str = "model") -> list:
-    """Run rollouts in lockstep with one policy call per 40 ms; returns one result dict each.
+class Lockstep:
+    """The closed loop of run_batch, one learning step at a time: B rollouts in lockstep, one
+    batched policy call per 40 ms, eq. (WAC), the finger mode, the 2 ms controller and the
+    task-over rules. run_batch drives it to the horizon; scripts/steer.py drives one env live,
+    with z_cmd from a person (`step(z=...)`) and `reset()` to start the scene again.
 
     starts: optional (q0, object_xy) per spec instead of initial_conditions(task, spec.seed).
-    finger: FINGER_MODES, how the predicted finger angle is commanded."""
-    if finger not in FINGER_MODES:
-        raise ValueError(f"finger must be one of {FINGER_MODES}, got {finger!r}")
-    horizon_s = horizon_s or HORIZON_S[task]
-    envs = []
-    for i, spec in enumerate(specs):
-        sim = Simulator(task, with_leader=False)
-        q0, obj = spec_start(task, spec) if starts is None else starts[i]
-        sim.reset(q0, obj)
-        envs.append(_Env(spec, sim))
-    ensemblers = {}
-    for key in sorted({(e.spec.weighting, e.spec.exp_m) for e in envs}):
-        idx = [i for i, e in enumerate(envs) if (e.spec.weighting, e.spec.exp_m) == key]
-        ensemblers[key] = (idx, TemporalEnsembler(key[0], window=policy.window, m=key[1],
-                                                  batch=len(idx)))
-    latch = FingerLatch(len(envs)) if finger == "latch" else None
-    n_learn = int(round(horizon_s / paper.LEARNING_PERIOD_S))
-    for step in range(n_learn):
+    finger: FINGER_MODES. end_when_over: a rollout is done once its task is over (run_batch);
+    False keeps it running until it goes unstable (a live session)."""
+
+    def __init__(self, task: str, policy, specs: list, starts: list | None = None,
+                 finger: str = "model", end_when_over: bool = True):
+        if finger not in FINGER_MODES:
+            raise ValueError(f"finger must be one of {FINGER_MODES}, got {finger!r}")
+        self.task, self.policy, self.specs, self.starts = task, policy, specs, starts
+        self.finger, self.end_when_over = finger, end_when_over
+        self.sims = [Simulator(task, with_leader=False) for _ in specs]
+        self.reset()
+
+    def reset(self) -> None:
+        """Every env back to its start: the scene, its record, the ensemblers, the finger."""
+        task, specs, starts = self.task, self.specs, self.starts
+        self.envs = []
+        for i, (spec, sim) in enumerate(zip(specs, self.sims)):
+            q0, obj = spec_start(task, spec) if starts is None else starts[i]
+            sim.reset(q0, obj)
+            self.envs.append(_Env(spec, sim))
+        envs = self.envs
+        self.ensemblers = {}
+        for key in sorted({(e.spec.weighting, e.spec.exp_m) for e in envs}):
+            idx = [i for i, e in enumerate(envs) if (e.spec.weighting, e.spec.exp_m) == key]
+            self.ensemblers[key] = (idx, TemporalEnsembler(key[0], window=self.policy.window,
+                                                           m=key[1], batch=len(idx)))
+        self.latch = FingerLatch(len(envs)) if self.finger == "latch" else None
+        self.n_steps = 0  # learning steps taken since the start
+
+    @property
+    def t(self) -> float:
+        """The time of the next learning step (s)."""
+        return self.n_steps * paper.LEARNING_PERIOD_S
+
+    def step(self, z: np.ndarray | None = None) -> bool:
+        """One learning step (40 ms) of every env still running; False (and nothing done) when
+        none is. z: (B, 3) z_cmd for this step instead of each spec's own (z_at)."""
+        envs, task, step = self.envs, self.task, self.n_steps
         t = step * paper.LEARNING_PERIOD_S
         active = [e for e in envs if not e.done]
         if not active:
-            break
+            return False
         states = np.zeros((len(envs), paper.STATE_DIM))
         zs = np.zeros((len(envs), paper.LATENT_DIM))
         for i, e in enumerate(envs):
@@ -253,13 +275,14 @@ def run_batch(task: str, policy, specs: list, horizon_s: float | None = None,
                     e.grasp_t = t
                     if e.spec.switch_from_grasp and e.spec.schedule:
                         e.end_t = t + e.spec.schedule[-1][0] + SWITCH_WINDOW_S
-            zs[i] = e.spec.z_at(t, e.grasp_t if e.spec.switch_from_grasp else 0.0)
-        chunks = policy.predict(states, zs)  # (B, W, 24): one batched call for every env
+            zs[i] = (e.spec.z_at(t, e.grasp_t if e.spec.switch_from_grasp else 0.0) if z is None
+                     else z[i])
+        chunks = self.policy.predict(states, zs)  # (B, W, 24): one batched call for every env
         cmds = np.zeros((len(envs), paper.STATE_DIM))
-        for idx, ens in ensemblers.values():
+        for idx, ens in self.ensemblers.values():
             cmds[idx] = ens.step(chunks[idx])  # eq. (WAC)
-        if latch is not None:
-            latch.apply(cmds, np.array([not e.done for e in envs]))
+        if self.latch is not None:
+            self.latch.apply(cmds, np.array([not e.done for e in envs]))
         for i, e in enumerate(envs):
             if e.done:
                 continue
@@ -276,15 +299,35 @@ def run_batch(task: str, policy, specs: list, horizon_s: float | None = None,
             if task == "pick_and_place":
                 if e.release_t is None and e.rec.held and e.rec.held[-1] and not e.sim.grasp.held:
                     e.release_t = t
-                if e.release_t is not None and t - e.release_t >= AFTER_RELEASE_S:
+                if (self.end_when_over and e.release_t is not None
+                        and t - e.release_t >= AFTER_RELEASE_S):
                     e.done = True
-            elif e.grasp_t is not None and step % 25 == 0:
+            elif self.end_when_over and e.grasp_t is not None and step % 25 == 0:
                 # Wiping is over once three cycles are done (and, in a chunking trial, the
                 # window after its last switch has passed); until then it runs to the horizon.
                 e.done = (e.end_t is None or t >= e.end_t) and _wiping_finished(e, t)
+        self.n_steps += 1
+        return True
+
+    def results(self) -> list:
+        """One result dict per env (run_batch's)."""
+        return [_result(self.task, e) for e in self.envs]
+
+
+def run_batch(task: str, policy, specs: list, horizon_s: float | None = None,
+              progress=None, starts: list | None = None, finger: str = "model") -> list:
+    """Run rollouts in lockstep with one policy call per 40 ms; returns one result dict each.
+
+    starts: optional (q0, object_xy) per spec instead of initial_conditions(task, spec.seed).
+    finger: FINGER_MODES, how the predicted finger angle is commanded."""
+    loop = Lockstep(task, policy, specs, starts=starts, finger=finger)
+    horizon_s = horizon_s or HORIZON_S[task]
+    for _ in range(int(round(horizon_s / paper.LEARNING_PERIOD_S))):
+        if not loop.step():
+            break
         if progress is not None:
             progress.update(1)
-    return [_result(task, e) for e in envs]
+    return loop.results()
 
 
 def _wiping_finished(e: _Env, t: float) -> bool:
