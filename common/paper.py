@@ -428,6 +428,17 @@ CHOICES = {
                        "the hold wanders (0.10 rad at 0.25), above it friction is left uncompensated "
                        "(0.22 rad off target at 1.0). tests/test_sim.py checks the identification and "
                        "the held finger.",
+    "steer": "scripts/steer.py (issue 26; the paper has no interactive tool): a level sets z = "
+             "sign * (4x - 2) from x = (z + 2) / 4, sign = the orientation read_orientation gives "
+             "(latents.json), and a latent it calls undetermined does not steer; z is clipped to "
+             "+-3 (the grid spans +-2; nudges of 0.5 may go one step past it); reset restarts the "
+             "same start (the --seed's initial conditions) with z_cmd kept; a live rollout never "
+             "ends when its task is over (Lockstep end_when_over=False), only when unstable; the "
+             "live wiping half-period and tau4 minimum are tasks.switch_response over the last "
+             "6 s since the grasp (about three slow half-cycles), recomputed every 0.48 s; the "
+             "default seed 10100 is 04_rollout's first online-switch trial, which grasps with "
+             "CVAE-LSTM (Proposed); keys avoid digits 0-5 and letters, which the MuJoCo viewer "
+             "binds to geom groups and rendering flags.",
     "claims": "'proposed higher TSR than baselines' = each proposed >= its baseline and one strictly "
               "higher; 'mostly > 1.00' = more than half of the 20 cells the paper evaluates, judged only "
               "when all 20 are evaluable (the 'verdicts' rule, no minimum share below all: a cell "

@@ -1,0 +1,149 @@
+"""scripts/steer.py: the keys move z_cmd in the model's orientation, a collapsed latent does not
+steer, a scripted switch to "fast" shortens CVAE-LSTM (Proposed)'s wiping half-period, the headless
+outputs are written, and (under Xvfb) a key sent to the real viewer window changes z_cmd."""
+
+import importlib.util
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from common import tasks
+from common.io import StageError
+
+ROOT = Path(__file__).resolve().parents[1]
+RUN_DIR = ROOT / "results" / "cpu"
+WEIGHTS = RUN_DIR / "checkpoints" / "wiping" / "cvae_lstm_proposed" / "weights.pt"
+_spec = importlib.util.spec_from_file_location("steer", ROOT / "scripts" / "steer.py")
+steer = importlib.util.module_from_spec(_spec)
+sys.modules["steer"] = steer
+_spec.loader.exec_module(steer)
+
+needs_weights = pytest.mark.skipif(not WEIGHTS.exists(), reason=f"{WEIGHTS} not committed here")
+
+
+def cfg(**kw):
+    return steer.parse_args([f"--run-dir={RUN_DIR}"] + [f"--{k.replace('_', '-')}={v}" for k, v in kw.items()])
+
+
+def test_parse_keys():
+    assert steer.parse_keys("8.0:z2=fast; 2.0:z1=strong;") == [(2.0, "z1=strong"), (8.0, "z2=fast")]
+    with pytest.raises(StageError):
+        steer.parse_keys("z1=strong")
+
+
+@needs_weights
+def test_levels_follow_the_committed_orientation_and_collapsed_latents_do_not_steer():
+    # CVAE-LSTM (Proposed) on wiping: z1 <-> physical is mirrored (Spearman -0.84 in latents.json),
+    # z2 <-> temporal is not (+0.90); z3 is unconstrained and collapsed.
+    axes = steer.model_axes(RUN_DIR, "wiping", "cvae_lstm_proposed")
+    assert [(a.directive, a.sign) for a in axes] == [("physical", -1), ("temporal", 1), (None, 0)]
+    s = steer.open_session(cfg(task="wiping", model="cvae_lstm_proposed"))
+    for action, z in (("z1=strong", (-2, 0, 0)), ("z2=fast", (-2, 2, 0)), ("z2-", (-2, 1.5, 0)),
+                      ("select=1", (-2, 1.5, 0)), ("level=low", (2, 1.5, 0)), ("up", (2.5, 1.5, 0)),
+                      ("z3=1", (2.5, 1.5, 0))):
+        s.apply(action)
+        assert tuple(s.z) == z, action
+    assert "moderate" in axes[1].level_text(0.0) and "fast" in axes[1].level_text(2.0)
+    # ACT (Proposed) on wiping: every latent collapsed (KL ~1e-5 nats): nothing steers.
+    act = steer.open_session(cfg(task="wiping", model="act_proposed"))
+    act.apply("z1=strong")
+    assert tuple(act.z) == (0, 0, 0) and "does not steer" in act.message
+    assert "collapsed" in act.overlay()[1]
+
+
+@needs_weights
+def test_scripted_fast_key_shortens_the_wiping_half_period(tmp_path):
+    """Headless, the same Session.tick as live: slow, then at 8 s fast (z2 = -2 -> +2)."""
+    c = cfg(task="wiping", model="cvae_lstm_proposed", keys="0:z2=slow; 8:z2=fast",
+            duration=16, csv=tmp_path / "steer.csv")
+    session, rows, frames = steer.run_headless(c)
+    df = pd.read_csv(tmp_path / "steer.csv")
+    assert len(df) == len(rows) == len(frames) == 400
+    before, after = df[df.clock_s < 8.0], df[df.clock_s > 8.05]
+    assert (before.z2 == -2).all() and (after.z2 == 2).all()
+    assert {"half_period_s", "tau4_min_Nm", "status"} <= set(df.columns)
+    ep = session.episode()
+    grasp = session.env.grasp_t
+    assert grasp is not None and grasp < 4.0
+    r = tasks.switch_response(ep, t_switch=8.0, t_from=grasp + 1.0, settle_s=2.0)
+    # The commanded direction: fast = a shorter half-period (measured 1.96 s -> 1.43 s).
+    assert r["post_half_period_s"] < r["pre_half_period_s"] - 0.2, r
+    assert df.status.iloc[-1] == "SUCCESS"
+
+
+@needs_weights
+def test_headless_video_strip_and_reset(tmp_path):
+    c = cfg(task="pick_and_place", model="cvae_lstm_proposed", keys="0.5:z2=right; 1.0:reset; 1.2:pause",
+            duration=1.6, video=tmp_path / "s.mp4", strip=tmp_path / "s.png")
+    session, rows, _ = steer.run_headless(c)
+    assert (tmp_path / "s.mp4").stat().st_size > 1000 and (tmp_path / "s.png").exists()
+    assert (tmp_path / "s.csv").exists()  # the CSV goes next to the video
+    # reset: the scene starts again, z_cmd is kept; pause: the arm stops, the clock runs on.
+    assert rows[24]["t_s"] > 0.9 and rows[25]["t_s"] < 0.1 and rows[-1]["z2"] != 0
+    assert rows[-1]["paused"] and rows[-1]["t_s"] == rows[-3]["t_s"]
+
+
+def _xwd_image(data: bytes) -> np.ndarray:
+    """An XWD screenshot (ZPixmap, 24 or 32 bits per pixel, masks ff0000/ff00/ff) as (H, W, 3)."""
+    h = np.frombuffer(data[:100], ">u4")
+    header, width, height, order, bpp, bpl, ncolors = h[0], h[4], h[5], h[7], h[11], h[12], h[19]
+    assert bpp in (24, 32), f"{bpp} bits per pixel"
+    raw = np.frombuffer(data[header + 12 * ncolors:], np.uint8, count=height * bpl).reshape(height, bpl)
+    px = raw[:, :width * (bpp // 8)].reshape(height, width, bpp // 8)
+    rgb = px[..., [2, 1, 0]] if order == 0 else px[..., -3:]  # LSB first: b, g, r(, pad)
+    return np.ascontiguousarray(rgb)
+
+
+_X_TOOLS = ("Xvfb", "xdotool", "xwd")
+
+
+@needs_weights
+@pytest.mark.skipif(not all(shutil.which(t) for t in _X_TOOLS),
+                    reason="needs Xvfb, xdotool and xwd: apt-get install -y xvfb xdotool x11-apps")
+def test_live_window_under_xvfb(tmp_path):
+    display = f":{90 + os.getpid() % 100}"
+    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "800x600x24", "-nolisten", "tcp"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    env = dict(os.environ, DISPLAY=display, MUJOCO_GL="glfw", PYTHONPATH=str(ROOT),
+               OMP_NUM_THREADS="1")
+    csv = tmp_path / "live.csv"
+    proc = None
+    try:
+        time.sleep(1.0)
+        proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "steer.py"), "--task", "wiping",
+                                 "--model", "cvae_lstm_proposed", f"--run-dir={RUN_DIR}",
+                                 "--duration", "5", "--csv", str(csv)], env=env, cwd=ROOT,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        win = ""
+        for _ in range(60):  # the window, once GLFW has opened it
+            win = subprocess.run(["xdotool", "search", "--name", "MuJoCo"], env=env,
+                                 capture_output=True, text=True).stdout.split()
+            if win or proc.poll() is not None:
+                break
+            time.sleep(0.5)
+        assert win, f"no viewer window: {proc.communicate()[0][-2000:] if proc.poll() is not None else ''}"
+        time.sleep(2.0)
+        subprocess.run(["xdotool", "windowfocus", win[0]], env=env, check=True)
+        subprocess.run(["xdotool", "key", "9"], env=env, check=True)  # z1 (selected) -> strong
+        time.sleep(1.5)
+        shot = subprocess.run(["xwd", "-root", "-silent"], env=env, capture_output=True, check=True).stdout
+        out = proc.communicate(timeout=60)[0]
+        assert proc.returncode == 0, out[-2000:]
+    finally:
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+        xvfb.terminate()
+        xvfb.wait()
+    img = _xwd_image(shot)
+    from PIL import Image
+    Image.fromarray(img).save(tmp_path / "screenshot.png")
+    assert img.std() > 10 and len(np.unique(img.reshape(-1, 3), axis=0)) > 100, "blank frame"
+    df = pd.read_csv(csv)
+    assert df.z1.iloc[0] == 0 and df.z1.iloc[-1] == -2  # strong, mirrored (orientation -1)
