@@ -164,7 +164,7 @@ def render(rows: list[dict]) -> str:
         if (r["case"], r["operator"]) not in cases:
             cases.append((r["case"], r["operator"]))
     legend = "\n".join(f"- `{c}`: 01_collect.py {o}" for c, o in cases)
-    footer = ("Each row: one training (seed 0, the cpu budget unless the case says otherwise) rolled out "
+    footer = ("Each row: one training (seed 0 and the cpu budget unless the case says otherwise) rolled out "
               "from the 50 independent starts at neutral z (the seeds of tables/starts.csv); TSR with its "
               "Wilson 95% interval. Finger friction: the finger joint's friction the demos were collected "
               "and the rollouts run with ('--': not recorded, before the maker's 0.8 N m). Close t: median time of the policy's first closing / mean over the "
