@@ -375,14 +375,19 @@ CHOICES = {
                       "open to closed and the finger snaps shut, which a servo limited to 4.8 rad/s "
                       "could not do. Left as a known difference (it does not depend on the friction: "
                       "13.8 rad/s at 0.1 N m, 13.2 at 0.8).",
-    "finger_latch": "a deviation from the paper, measured as an option, not adopted: 04_rollout.py "
+    "finger_latch": "a deviation from the paper, measured as an option and not adopted: 04_rollout.py "
                     "--finger latch commands the finger fully open or fully closed, switching only "
                     "once the predicted finger angle has travelled two thirds of the way from one "
                     "state to the other (close below 0.367 rad, open above 0.683 rad; open 1.0, "
                     "closed 0.05), the same for all four models. The thresholds follow from that "
-                    "rule alone: a sag of the predicted open finger by 0.15 rad (seen in the "
-                    "closed loop) never closes it, and a decision to close is taken while the "
-                    "predicted finger is still moving. The default is 'model' (as predicted).",
+                    "rule alone, fixed before any latched rollout. Measured (tables/ablation_demos, "
+                    "50 starts each): on pick-and-place it fails every start of every pilot, as the "
+                    "ensembled finger command after a grasp never climbs back past 0.683 rad, so the "
+                    "hand holds the block and never lets go ('gripper did not open (stopped)'), "
+                    "while it does take the block more often; on wiping, where the hand never "
+                    "opens, it raised the ACT baseline from 27/50 to 44/50. Decided: the finger stays "
+                    "as predicted, for every model (the paper's way); the latch is kept as an option, "
+                    "and its thresholds are not re-tuned on rollouts.",
     "act_proposed_collapse": "at the paper's wiping weights (alpha, beta, gamma) = (1, 1, 0.5) a "
                              "collapsed posterior is the optimum of the stated objective on our "
                              "data, not a defect: the weak-label loss can gain at most the "

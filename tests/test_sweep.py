@@ -116,15 +116,27 @@ def test_only_runs_the_named_jobs(tmp_path):
 
 def test_demos_ablation_declares_every_setting_with_its_flags():
     """experiments/demos_ablation.toml: one job per (case, task, model), each collecting with its
-    case's operator flags, and rolling out the starts with both finger modes."""
+    case's habits stated in full (base: every habit off; person: PERSON_HABITS, whatever
+    01_collect.py's defaults are), and rolling out the starts with both finger modes."""
+    import importlib.util
+    from common import scripted_operator as op
+    spec_ = importlib.util.spec_from_file_location("collect_stage", ROOT / "01_collect.py")
+    collect = importlib.util.module_from_spec(spec_)
+    sys.modules["collect_stage"] = collect  # dataclasses look their module up
+    spec_.loader.exec_module(collect)
     spec, jobs = sweep.load_experiment("demos_ablation")
     cases = [c["case"] for c in spec["case"]]
     assert len(jobs) == len(cases) and cases[0] == "base"
-    base = jobs[0].commands[0]
-    assert base[0] == "01_collect.py" and "--noise-m" not in base
-    person = next(j for j in jobs if j.name == "person_pick_and_place_act").commands
-    assert "--settle-s" in person[0] and "--noise-m" in person[0]
-    rollouts = [c for c in person if c[0] == "04_rollout.py"]
+    habits = {j.name: collect.parse_args(j.commands[0][1:]).habits() for j in jobs}
+    person = op.PERSON_HABITS
+    assert habits["base_pick_and_place_act"] == op.Habits(hesitation_s=person.hesitation_s)
+    got = habits["person_pick_and_place_act"]
+    assert (got.settle_s, got.noise_m, got.phase_jitter, got.hesitation_p) == (
+        person.settle_s, person.noise_m, person.phase_jitter, person.hesitation_p)
+    assert habits["person_no_noise_pick_and_place_act"].noise_m == 0.0
+    assert habits["person_no_settle_pick_and_place_act"].settle_s == (0.0, 0.0)
+    cmds = next(j for j in jobs if j.name == "person_pick_and_place_act").commands
+    rollouts = [c for c in cmds if c[0] == "04_rollout.py"]
     assert len(rollouts) == 2 and all("--sets" in c and "0" in c for c in rollouts)
     assert rollouts[1][rollouts[1].index("--finger") + 1] == "latch"
     _, more = sweep.load_experiment("demos_ablation", grid={"model": ["act", "cvae_lstm"]})
