@@ -61,15 +61,15 @@ class Config:
     """replace an existing task folder"""
     demos_per_combination: int = 0
     """demonstrations per 3x3 level combination (0 = the profile's: smoke 1, cpu and paper 4)"""
-    settle_s: tuple[float, ...] = ()
+    settle_s: tuple[float, ...] = op.PERSON_HABITS.settle_s
     """operator habit: dwell range LO HI (s) at rest over the object before the finger closes and
-    before it opens (none by default; a person's values: common/scripted_operator.py PERSON_HABITS)"""
-    noise_m: float = 0.0
-    """operator habit: std (m) of the corrective noise on the hand's target (fades out near contact)"""
-    phase_jitter: float = 0.0
-    """operator habit: std of each phase's own log duration factor"""
-    hesitation_p: float = 0.0
-    """operator habit: probability of a hesitation (0.2-0.6 s) before the reach and the carry"""
+    before it opens (give the flag with no values for none; common/paper.py CHOICES["operator_habits"])"""
+    noise_m: float = op.PERSON_HABITS.noise_m
+    """operator habit: std (m) of the corrective noise on the hand's target (fades out near contact; 0 = none)"""
+    phase_jitter: float = op.PERSON_HABITS.phase_jitter
+    """operator habit: std of each phase's own log duration factor (0 = none)"""
+    hesitation_p: float = op.PERSON_HABITS.hesitation_p
+    """operator habit: probability of a hesitation (0.2-0.6 s) before the reach and the carry (0 = none)"""
 
     def __post_init__(self):
         check_choice("profile", self.profile, PROFILES)

@@ -13,7 +13,8 @@ CHOICES["operator_habits"]): a settle, in which the hand comes to rest over the 
 random dwell before the finger closes and before it opens; corrective noise on the hand's target,
 which the operator's arm then corrects, fading to zero near contact so that grasps and placements
 stay clean; phase durations that vary independently of each other, and hesitations before a
-free-space phase. All are off in Habits() (the scripted operator of the committed runs).
+free-space phase. All are off in Habits() (the clean scripted operator of the committed runs);
+01_collect.py collects with PERSON_HABITS unless its flags say otherwise.
 
 Calibration: the level -> period/force/time maps below were set so that the reference trials
 reproduce the paper's reference lines (common/paper.py REFERENCE_LINES) within about 15%.
