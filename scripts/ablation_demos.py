@@ -77,6 +77,12 @@ def job_rows(case: str, operator: list, job_dir: Path, task: str, model: str) ->
     if not meta_path.exists():
         return []
     meta = json.loads(meta_path.read_text())
+    h = meta.get("habits")  # what the demos were collected with (None: before the habits existed)
+    habits = ("none (before the habits existed)" if h is None else ", ".join(
+        part for part in (f"settle {h['settle_s'][0]:g}-{h['settle_s'][1]:g} s" if h["settle_s"][1] > 0 else "",
+                          f"noise {h['noise_m']:g} m" if h["noise_m"] > 0 else "",
+                          f"phase jitter {h['phase_jitter']:g}, hesitation p {h['hesitation_p']:g}"
+                          if h["phase_jitter"] > 0 or h["hesitation_p"] > 0 else "") if part) or "none")
     demos = demo_closings(job_dir, task)
     neutral = demos[demos["temporal"] == 0.5] if len(demos) else demos
     ckpt = job_dir / "checkpoints" / task / model
@@ -102,7 +108,7 @@ def job_rows(case: str, operator: list, job_dir: Path, task: str, model: str) ->
         k, n = int(r["success"].sum()), len(r)
         lo, hi = metrics.wilson(k, n)
         reasons = r.loc[~r["success"], "failure_reason"].value_counts()
-        row = {"case": case, "operator": " ".join(operator) or "(clean)", "task": task, "model": model,
+        row = {"case": case, "operator": " ".join(operator) or "(clean)", "habits": habits, "task": task, "model": model,
                "finger": finger, "finger_friction_nm": meta.get("finger_friction_nm", np.nan),
                "demos": meta["n_demos"], "demos_ok": meta["n_demo_success"],
                "steps": max(steps) if steps else np.nan, "n": n, "successes": k,
@@ -161,9 +167,9 @@ def render(rows: list[dict]) -> str:
                      " / ".join(tables.num(r[f"kl_{d}"], "{:.1e}") for d in ("z1", "z2", "z3"))])
     cases = []
     for r in rows:
-        if (r["case"], r["operator"]) not in cases:
-            cases.append((r["case"], r["operator"]))
-    legend = "\n".join(f"- `{c}`: 01_collect.py {o}" for c, o in cases)
+        if (r["case"], r["habits"]) not in cases:
+            cases.append((r["case"], r["habits"]))
+    legend = "\n".join(f"- `{c}`: {h}" for c, h in cases)
     footer = ("Each row: one training (seed 0 and the cpu budget unless the case says otherwise) rolled out "
               "from the 50 independent starts at neutral z (the seeds of tables/starts.csv); TSR with its "
               "Wilson 95% interval. Finger friction: the finger joint's friction the demos were collected "
@@ -171,7 +177,8 @@ def render(rows: list[dict]) -> str:
               "demos at the moderate temporal level; hand speed at that moment (median); grasp offset: "
               "median hand-object offset at the closing. Placed L/C/R: of the starts that let go of the "
               "block, how many did so within an area's bearing. Finger: as predicted (model) or the "
-              "latch (common/rollout.py FINGER_MODES). Cases (experiments/demos_ablation.toml):\n" + legend)
+              "latch (common/rollout.py FINGER_MODES). Cases (experiments/demos_ablation.toml) and the "
+              "habits their demos were collected with (data/<task>/meta.json):\n" + legend)
     return tables.markdown("The demonstrations study: operator habits, finger mode, training budget "
                            "(pilots, 50 starts each)", head, body, footer)
 
