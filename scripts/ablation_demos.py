@@ -186,7 +186,7 @@ def render(rows: list[dict]) -> str:
 def figures(rows: list[dict], out: Path) -> None:
     plt = pyplot()
     pick = [r for r in rows if r["finger"] == "model"] or rows
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    fig, ax = plt.subplots(2, 1, figsize=(max(8.0, 0.75 * len(pick) + 2), 8), sharex=True)
     for i, r in enumerate(pick):
         s = r["_starts"]
         lab = f"{r['case']} {r['task'][:4]} {r['model']}"
@@ -195,8 +195,9 @@ def figures(rows: list[dict], out: Path) -> None:
         ax[1].scatter(np.full(len(s), i), s["close_speed_mm_s"], s=8, alpha=0.6, label=lab)
         ax[1].plot([i - 0.3, i + 0.3], [r["demo_close_speed_mm_s"]] * 2, "k-", lw=2)
     for a, yl in zip(ax, ("first closing (s)", "hand speed at closing (mm/s)")):
-        a.set_xticks(range(len(pick)), [f"{r['case']}\n{r['model']}" for r in pick], fontsize=7, rotation=30)
         a.set_ylabel(yl)
+    ax[1].set_xticks(range(len(pick)), [f"{r['case']}\n{r['task'].replace('_and_', '&')}\n{r['model']}"
+                                        for r in pick], fontsize=7, rotation=60, ha="right")
     ax[0].set_title("policy starts (dots) against the demos (bar)")
     save_figure(out / "ablation_demos_closing.png", fig)
 
