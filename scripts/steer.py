@@ -32,6 +32,7 @@ import math
 import os
 import queue
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -391,6 +392,7 @@ def run_live(cfg: Config) -> Session:
     keys: queue.Queue = queue.Queue()
     rows = []
     sim = session.sim
+    before = set(threading.enumerate())
     with mujoco.viewer.launch_passive(sim.m, sim.d, key_callback=keys.put,
                                       show_left_ui=False, show_right_ui=False) as viewer:
         viewer.cam.lookat[:] = render.CAMERA["lookat"]
@@ -417,6 +419,11 @@ def run_live(cfg: Config) -> Session:
                 next_t = time.perf_counter()
             if cfg.csv and len(rows) % 25 == 0:
                 _write_rows(cfg.csv, rows)
+    # Leaving the block only asks the viewer's (daemon) thread to exit. Wait for it: otherwise GLFW's
+    # atexit glfw.terminate() can run on this thread while that one still renders, which aborted or
+    # segfaulted the process in about one run in three under Xvfb (CI, 2026-12-16).
+    for t in set(threading.enumerate()) - before:
+        t.join(timeout=10.0)
     if cfg.csv:
         _write_rows(cfg.csv, rows)
     return session
