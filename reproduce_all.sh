@@ -86,11 +86,13 @@ else
 fi
 stage "03_train" $PY 03_train.py --profile "$profile" --run-dir "$run_dir" "${train_or_check[@]}"
 stage "04_rollout" $PY 04_rollout.py --profile "$profile" --run-dir "$run_dir"
-# The ceiling (recorded demos replayed through the same loop) and the closed-loop figures of the
-# finger and the grasp; both read what 01 and 04 wrote and take about a minute.
+# The ceiling (recorded demos replayed through the same loop), the closed-loop figures of the
+# finger and the grasp, and which latents steer (the README's steer table); they read what 01 and
+# 04 wrote and take about a minute.
 if [ "$profile" != smoke ]; then
     stage "oracle" $PY scripts/oracle.py --run-dir "$run_dir"
     stage "closed_loop_figures" $PY scripts/closed_loop_figures.py --run-dir "$run_dir"
+    stage "steer_axes" $PY scripts/steer_axes.py --run-dir "$run_dir"
 fi
 extra=()
 if [ "$seeds" -gt 1 ]; then

@@ -60,20 +60,23 @@ def test_levels_follow_the_committed_orientation_and_collapsed_latents_do_not_st
 
 @needs_weights
 def test_scripted_fast_key_shortens_the_wiping_half_period(tmp_path):
-    """Headless, the same Session.tick as live: slow, then at 8 s fast (z2 = -2 -> +2)."""
-    c = cfg(task="wiping", model="cvae_lstm_proposed", keys="0:z2=slow; 8:z2=fast",
-            duration=16, csv=tmp_path / "steer.csv")
+    """Headless, the same Session.tick as live: slow, then at 11 s fast (z2 = -2 -> +2)."""
+    c = cfg(task="wiping", model="cvae_lstm_proposed", keys="0:z2=slow; 11:z2=fast",
+            duration=20, csv=tmp_path / "steer.csv")
     session, rows, frames = steer.run_headless(c)
     df = pd.read_csv(tmp_path / "steer.csv")
-    assert len(df) == len(rows) == len(frames) == 400
-    before, after = df[df.clock_s < 8.0], df[df.clock_s > 8.05]
+    assert len(df) == len(rows) == len(frames) == 500
+    before, after = df[df.clock_s < 11.0], df[df.clock_s > 11.05]
     assert (before.z2 == -2).all() and (after.z2 == 2).all()
     assert {"half_period_s", "tau4_min_Nm", "status"} <= set(df.columns)
     ep = session.episode()
     grasp = session.env.grasp_t
-    assert grasp is not None and grasp < 4.0
-    r = tasks.switch_response(ep, t_switch=8.0, t_from=grasp + 1.0, settle_s=2.0)
-    # The commanded direction: fast = a shorter half-period (measured 1.96 s -> 1.43 s).
+    # Grasped early enough to leave at least 4 s of slow wiping (two half-periods) before the
+    # switch; a person's demos settle before closing, so the grasp comes later than the clean
+    # operator's did (measured 5.2 s against 3.4 s).
+    assert grasp is not None and grasp < 7.0
+    r = tasks.switch_response(ep, t_switch=11.0, t_from=grasp + 1.0, settle_s=2.0)
+    # The commanded direction: fast = a shorter half-period (measured 1.90 s -> 1.45 s).
     assert r["post_half_period_s"] < r["pre_half_period_s"] - 0.2, r
     assert df.status.iloc[-1] == "SUCCESS"
 
@@ -147,3 +150,33 @@ def test_live_window_under_xvfb(tmp_path):
     assert img.std() > 10 and len(np.unique(img.reshape(-1, 3), axis=0)) > 100, "blank frame"
     df = pd.read_csv(csv)
     assert df.z1.iloc[0] == 0 and df.z1.iloc[-1] == -2  # strong, mirrored (orientation -1)
+
+
+def test_steer_axes_table_on_a_hand_built_run(tmp_path):
+    """scripts/steer_axes.py: rho over the axis's own successful grid rows, medians at the ends,
+    and a collapsed latent marked as not steering."""
+    import json
+    spec = importlib.util.spec_from_file_location("steer_axes", ROOT / "scripts" / "steer_axes.py")
+    sa = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(sa)
+    rows = []
+    for z, tau, t3, ok in ((-2, -2.0, 12.0, True), (-1, -1.5, 12.0, True), (0, -1.2, 12.0, True),
+                           (1, -1.0, 12.0, True), (2, -0.8, 12.0, True), (2, -9.0, 12.0, False)):
+        rows.append(dict(kind="grid", axis=1, z1=z, z2=0, success=ok, feature_physical=tau,
+                         feature_temporal=t3))
+    rows.append(dict(kind="starts", axis=0, z1=0, z2=0, success=True, feature_physical=5.0,
+                     feature_temporal=1.0))
+    folder = tmp_path / "rollouts" / "wiping" / "cvae_lstm_proposed"
+    folder.mkdir(parents=True)
+    pd.DataFrame(rows).to_csv(folder / "rollouts.csv", index=False)
+    ck = tmp_path / "checkpoints" / "wiping" / "cvae_lstm_proposed"
+    ck.mkdir(parents=True)
+    per_dim = {"z1": {"kl": 1.0, "spearman": {"physical": -0.8, "temporal": 0.0}},
+               "z2": {"kl": 1e-6, "spearman": {"physical": 0.0, "temporal": 0.9}},
+               "z3": {"kl": 1e-6, "spearman": {"physical": 0.0, "temporal": 0.0}}}
+    (ck / "latents.json").write_text(json.dumps({"per_dim": per_dim}))
+    z1, z2 = sa.axis_rows(tmp_path, "wiping", "cvae_lstm_proposed")
+    assert (z1["n"], z1["feature_at_minus2"], z1["feature_at_plus2"]) == (5, -2.0, -0.8)
+    assert z1["spearman"] == pytest.approx(1.0)
+    assert z1["orientation"] == -1 and z2["orientation"] == "undetermined" and z2["n"] == 0
+    assert "does not steer" in sa.markdown(pd.DataFrame([z1, z2])).splitlines()[-3]
