@@ -343,14 +343,17 @@ CHOICES = {
                             "weighting does not address.",
     "demos_per_combination": "4 demonstrations per 3x3 level combination (01_collect.py "
                              "DEMOS_PER_COMBINATION; --demos-per-combination N for more); the paper "
-                             "does not give its count.",
+                             "does not give its count. Measured with a person's habits (ACT, "
+                             "pick-and-place, 50 starts, the same 3200 steps): N = 8 gave 27/50, "
+                             "N = 4 gave 34/50 and 21/50 with another training seed, so twice the "
+                             "demos at the cpu budget show no gain beyond what a seed does; N stays "
+                             "at the 4 it was before the measurement.",
     "operator_habits": "the paper's demonstrations come from a person at the leader; the scripted "
                        "operator is cleaner than a person (it closes the hand the instant the "
                        "descent ends, never corrects, and varies only its overall timing, amplitude "
                        "and force). common/scripted_operator.py Habits adds what a person does, "
-                       "each a flag of 01_collect.py, on by default from this commit (the committed "
-                       "results/cpu demos and weights predate them: the next regeneration adopts "
-                       "them). The values (PERSON_HABITS), fixed from what a person does before "
+                       "each a flag of 01_collect.py, on by default; results/cpu was regenerated on "
+                       "them (commit 62752e6). The values (PERSON_HABITS), fixed from what a person does before "
                        "any pilot ran, not from rollouts: "
                        "a settle of 0.2-0.6 s with the hand at rest over the object before the "
                        "finger closes and before it opens (a visual confirmation, at least a "
