@@ -1,10 +1,10 @@
 """Stage 1: demonstrations and reference trials by simulated 4-channel bilateral teleoperation.
 
 A scripted operator drives the leader CRANE-X7 through the task plan at the directive levels of
-each demonstration; the follower, coupled by the 4-channel law (common/bilateral.py), does the
-task in the MuJoCo scene (common/robot.py). The follower's state s = [q, dq, tau] is controlled
+each demonstration; the follower, coupled by the 4-channel law (common/sim/bilateral.py), does the
+task in the MuJoCo scene (common/sim/robot.py). The follower's state s = [q, dq, tau] is controlled
 at 2 ms and stored every 20th step (25 Hz), as in the paper's Appendix "Robot Control
-Configuration". Every episode is judged by the task's success check (common/tasks.py); failed
+Configuration". Every episode is judged by the task's success check (common/sim/tasks.py); failed
 demos are kept on disk with their reason but not used for training.
 
 Inputs:  none (the scene, the operator and the seed).
@@ -32,11 +32,12 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from common import cli, paper, tasks
-from common import scripted_operator as op
+from common import cli, paper
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
                        folder_in_place, pyplot, run_stage, save_figure, write_csv, write_json, write_npz)
-from common.sim import Simulator, run_demo
+from common.sim import scripted_operator as op, tasks
+from common.sim.scripted_operator import run_demo
+from common.sim.simulator import Simulator
 
 # Demonstrations per 3x3 level combination. The paper does not give its demo count; 4 per
 # combination (36 per task, about 12k windows) is what the cpu training budget can use, and the
@@ -162,7 +163,7 @@ def snapshot(task: str, ep: dict, path: Path) -> bool:
     """Render the scene at the episode's middle pose (EGL); returns False where GL is unavailable."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
-        from common.render import render_states
+        from common.sim.render import render_states
         render_states(task, ep, [len(ep["time_s"]) // 2], path)
         return True
     except Exception as err:  # no GL on this machine: the data are still complete

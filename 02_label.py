@@ -13,7 +13,7 @@ Inputs (written by 01_collect.py):
     DIR/data/<task>/demos/episode_NNNN.npz   state (T,24), time_s, directive (T,2), success,
                                              failure_reason, feature_<directive>
 Outputs:
-    DIR/datasets/<task>.npz          the WindowDataset (common/dataset.py), self-describing
+    DIR/datasets/<task>.npz          the WindowDataset (common/learn/dataset.py), self-describing
     DIR/datasets/<task>_audit.csv    feature mean/std/n per directive and level, flagged demos
     DIR/datasets/<task>_audit.md     the same as a Markdown table
     DIR/datasets/<task>_audit.png    feature vs level, one panel per directive, a point per demo
@@ -35,8 +35,8 @@ import pandas as pd
 from tqdm import tqdm
 
 from common import cli, paper
-from common.tables import markdown_rows
-from common.dataset import (STD_FLOOR, WindowDataset, dataset_path,
+from common.evaluate.tables import markdown_rows
+from common.learn.dataset import (STD_FLOOR, WindowDataset, dataset_path,
                             save_dataset)
 from common.io import (PROFILES, StageError, check_choice, default_run_dir,
                        ensure_writable_dir, git_revision, pyplot, read_json, run_stage,

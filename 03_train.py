@@ -3,7 +3,7 @@
 Loss: eq. (loss) alpha L_rec + beta L_kl (+ gamma L_modi), weights from Table "Loss function
 weights"; Adam, lr, clip and batch from Table "Training parameters" (all via common/paper.py).
 
-Inputs:  DIR/datasets/<task>.npz                       (02_label.py; common.dataset.load_dataset)
+Inputs:  DIR/datasets/<task>.npz                       (02_label.py; common.learn.dataset.load_dataset)
 Outputs: DIR/checkpoints/<task>/<model>/model.pt       self-describing checkpoint (weights, model
                                                        args, config, mean/std, label names, seed,
                                                        git revision, step, optimizer + RNG states)
@@ -11,8 +11,6 @@ Outputs: DIR/checkpoints/<task>/<model>/model.pt       self-describing checkpoin
          DIR/checkpoints/<task>/<model>/curves.png     learning curves
          DIR/checkpoints/<task>/<model>/weights.pt     the same without optimizer and RNG states
                                                        (committed; all 04_rollout needs)
-         DIR/checkpoints/<task>/<model>/log.jsonl      train/val loss terms every log_every steps
-         DIR/checkpoints/<task>/<model>/curves.png     learning curves
          DIR/checkpoints/<task>/<model>/latents.png    mu of z1, z2 on val windows per label level
          DIR/checkpoints/<task>/<model>/latents.json   every model: KL, sigma and Spearman (vs every
                                                        directive) per latent dim; proposed models also
@@ -38,10 +36,14 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from common import cli, models, paper
-from common.dataset import VAL_WINDOWS, WindowDataset, dataset_path, load_dataset
+from common import cli, paper
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
-                       git_revision, pyplot, run_stage, save_figure, write_json, write_text)
+                       git_revision, run_stage, write_text)
+from common.learn import models
+from common.learn.dataset import VAL_WINDOWS, WindowDataset, dataset_path, load_dataset
+from common.learn.latents import compare_latents, dead_heads, latent_summary, write_latents
+from common.learn.training import (BatchSampler, Windows, make_optimizer, training_forward, validate,
+                                  write_curves)
 
 # The `cpu` profile: a training protocol chosen by measurement for 2 cores (paper.py CHOICES
 # "cpu_protocol"; timings and the comparison in tables/ablation_latent.md). The paper's CVAE-LSTM
@@ -196,211 +198,8 @@ def model_args(cfg: TrainConfig, model_name: str) -> dict:
     return margs
 
 
-def make_optimizer(cfg: TrainConfig, net, device: torch.device) -> torch.optim.Adam:
-    """Adam with the paper's betas; fused on CUDA when asked (the GPU check measures it)."""
-    fused = cfg.fused_adam and device.type == "cuda"
-    return torch.optim.Adam(net.parameters(), lr=cfg.lr, betas=paper.ADAM_BETAS,
-                            **({"fused": True} if fused else {}))
-
-
-def training_forward(cfg: TrainConfig, net, device: torch.device):
-    """The module the training loss calls: net itself, or torch.compile(net) on CUDA when asked.
-
-    The compiled module shares net's parameters, so checkpoints keep saving net's state_dict.
-    Elsewhere the request falls back to eager mode with a note (compilation on this CPU was
-    measured slower for training, docs/DESIGN.md)."""
-    if cfg.compile == "none":
-        return net
-    if device.type != "cuda":
-        print(f"note: --compile {cfg.compile} applies to CUDA only; training eagerly on {device.type}")
-        return net
-    return torch.compile(net, mode=None if cfg.compile == "default" else cfg.compile)
-
-
 def every(value: int, budget: int, fraction: int) -> int:
     return value if value > 0 else max(1, budget // fraction)
-
-
-class BatchSampler:
-    """Epoch-wise shuffled batches driven by a saved torch.Generator (exact resume)."""
-
-    def __init__(self, n: int, batch_size: int, seed: int):
-        self.n, self.batch_size = n, min(batch_size, n)
-        self.per_epoch = max(1, n // self.batch_size)
-        self.gen = torch.Generator().manual_seed(seed)
-        self.perm = torch.arange(n)
-
-    def batch(self, step: int) -> torch.Tensor:
-        pos = step % self.per_epoch
-        if pos == 0:
-            self.perm = torch.randperm(self.n, generator=self.gen)
-        return self.perm[pos * self.batch_size:(pos + 1) * self.batch_size]
-
-    def state(self) -> dict:
-        return dict(gen=self.gen.get_state(), perm=self.perm.clone())
-
-    def load(self, state: dict) -> None:
-        self.gen.set_state(state["gen"])
-        self.perm = state["perm"].clone()
-
-
-class Windows:
-    """All windows of one split as one pre-normalised tensor gather (no per-step numpy copies)."""
-
-    def __init__(self, ds: WindowDataset, idx: np.ndarray, device: torch.device):
-        self.states = torch.from_numpy(ds.normalize(ds.states)).to(device)  # (N, 24)
-        self.starts = torch.from_numpy(ds.starts[idx]).to(device)  # (M,)
-        self.labels = torch.from_numpy(ds.labels[idx]).to(device)  # (M, 2)
-        self.offsets = torch.arange(ds.window, device=device)  # (W,)
-
-    def __len__(self) -> int:
-        return int(self.starts.shape[0])
-
-    def get(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        rows = rows.to(self.starts.device)
-        # index_select on flat row ids: 2x faster than advanced indexing with a (B, W) index
-        flat = (self.starts[rows, None] + self.offsets).view(-1)  # (B*W,)
-        windows = self.states.index_select(0, flat).view(rows.shape[0], -1, self.states.shape[1])
-        return windows, self.labels[rows]  # (B, W, 24), (B, 2)
-
-
-@torch.no_grad()
-def validate(net, val: Windows, weights, batch_size: int, cfg: TrainConfig) -> dict:
-    """Deterministic pass (eval mode: no dropout, z = mu) over the validation windows."""
-    net.eval()
-    sums, mus, logvars = {}, [], []
-    for start in range(0, len(val), batch_size):
-        A, y = val.get(torch.arange(start, min(start + batch_size, len(val))))
-        terms = models.compute_losses(net, A, y, weights, cfg.label_input, cfg.rec_reduction)
-        for k, v in terms.items():
-            if k not in ("mu", "logvar"):
-                sums[k] = sums.get(k, 0.0) + float(v) * A.shape[0]
-        mus.append(terms["mu"].float().cpu())
-        logvars.append(terms["logvar"].float().cpu())
-    net.train()
-    out = {k: v / len(val) for k, v in sums.items()}
-    out["_mu"] = torch.cat(mus).numpy()
-    out["_logvar"] = torch.cat(logvars).numpy()
-    return out
-
-
-def dead_heads(net, A: torch.Tensor, label_input: str, seed: int = 0) -> list[bool]:
-    """Which weak-label heads get no input gradient on the inputs they would read now.
-
-    A head is dead when d logit / d input is exactly 0 for every window of A (every ReLU path cut),
-    so L_modi cannot move its latent. Inputs: mu, or mu + sigma * eps with eps from a private
-    generator (the run's RNG streams are untouched). Eval mode, so dropout draws nothing."""
-    was_training = net.training
-    net.eval()
-    with torch.no_grad():
-        mu, logvar = net.encode(A)
-        if label_input == "sample":
-            eps = torch.randn(mu.shape, generator=torch.Generator().manual_seed(seed))
-            mu = mu + eps.to(mu.device) * torch.exp(0.5 * logvar)
-    dead = []
-    for s, head in enumerate(net.label_heads):
-        x = mu[:, s:s + 1].clone().requires_grad_(True)
-        (g,) = torch.autograd.grad(head(x).sum(), x)
-        dead.append(bool((g == 0).all()))
-    net.train(was_training)
-    return dead
-
-
-def spearman(x: np.ndarray, y: np.ndarray) -> float:
-    """Spearman rank correlation with average ranks for ties (labels have 3 levels)."""
-    def ranks(a):
-        order = np.argsort(a, kind="stable")
-        r = np.empty(len(a))
-        r[order] = np.arange(len(a))
-        for v in np.unique(a):  # average ties
-            r[a == v] = r[a == v].mean()
-        return r
-    rx, ry = ranks(x), ranks(y)
-    if rx.std() == 0 or ry.std() == 0:
-        return float("nan")
-    return float(np.corrcoef(rx, ry)[0, 1])
-
-
-def head_orientation(head, levels=paper.Z_LEVELS) -> tuple[int, list[float]]:
-    """+1 if a trained weak-label head's logit rises from z = -2 to z = +2, -1 if it falls (0: flat).
-
-    The MDE orients each constrained axis by this (05_tables.py): a head that learned "higher
-    label = lower z" mirrors the axis, which is as good a disentanglement as the increasing one."""
-    with torch.no_grad():
-        x = torch.tensor(levels, dtype=torch.float32).view(-1, 1)
-        logits = head(x.to(next(head.parameters()).device)).float().cpu().numpy().tolist()
-    d = logits[-1] - logits[0]
-    return (1 if d > 0 else -1 if d < 0 else 0), [float(v) for v in logits]
-
-
-def latent_summary(net, val: dict, labels: np.ndarray, names, dead_at_init) -> dict:
-    """latents.json: per latent dim KL and sigma, the Spearman matrix, per-level stats, heads."""
-    mu, logvar = val["_mu"], val["_logvar"]
-    kl = models.kl_per_dim(torch.from_numpy(mu), torch.from_numpy(logvar)).mean(0).numpy()
-    sigma = np.exp(0.5 * logvar).mean(0)
-    summary = {"per_dim": {}}
-    for k in range(mu.shape[1]):
-        summary["per_dim"][f"z{k + 1}"] = dict(
-            kl=float(kl[k]), sigma=float(sigma[k]), mu_std=float(mu[:, k].std()),
-            spearman={d: spearman(mu[:, k], labels[:, j]) for j, d in enumerate(names)})
-    for s, name in enumerate(names[:net.n_constrained]):
-        groups = {lv: mu[labels[:, s] == lv, s] for lv in paper.WEAK_LABEL_LEVELS
-                  if np.any(labels[:, s] == lv)}
-        per_level = {f"{lv:.1f}": dict(mean=float(g.mean()), std=float(g.std()), n=int(g.size))
-                     for lv, g in groups.items()}
-        orientation, logits = head_orientation(net.label_heads[s])
-        summary[f"z{s + 1}"] = dict(directive=name,
-                                    spearman=summary["per_dim"][f"z{s + 1}"]["spearman"][name],
-                                    per_level=per_level, orientation=orientation,
-                                    head_logits_at_z=dict(zip([f"{v:g}" for v in paper.Z_LEVELS],
-                                                              logits)),
-                                    dead_at_init=bool(dead_at_init[s]) if dead_at_init else None)
-    return summary
-
-
-def write_latents(out_dir: Path, net, val: dict, labels: np.ndarray, names, dead_at_init) -> dict:
-    """latents.png (mu_s per label level, box + strip) and latents.json (latent_summary)."""
-    plt = pyplot()
-    summary = latent_summary(net, val, labels, names, dead_at_init)
-    mu = val["_mu"]
-    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.6), squeeze=False)
-    jitter = np.random.default_rng(0)  # plotting only; not part of training randomness
-    for s, name in enumerate(names):
-        ax = axes[0, s]
-        levels = [lv for lv in paper.WEAK_LABEL_LEVELS if np.any(labels[:, s] == lv)]
-        groups = [mu[labels[:, s] == lv, s] for lv in levels]
-        ax.boxplot(groups, positions=range(len(levels)), widths=0.5, showfliers=False)
-        for i, g in enumerate(groups):
-            pick = g[jitter.choice(g.size, min(g.size, 300), replace=False)] if g.size else g
-            ax.plot(i + jitter.uniform(-0.15, 0.15, pick.size), pick, ".", alpha=0.3, ms=3)
-        ax.set_xticks(range(len(levels)),
-                      [f"{paper.LEVEL_NAMES.get(name, ('0', '.5', '1'))[paper.WEAK_LABEL_LEVELS.index(lv)]}"
-                       f"\n(y={lv})" for lv in levels])
-        dim = summary["per_dim"][f"z{s + 1}"]
-        ax.set_ylabel(f"mu of z{s + 1} (val windows)")
-        ax.set_title(f"z{s + 1} <-> {name}: Spearman {dim['spearman'][name]:.2f}\n"
-                     f"sigma {dim['sigma']:.2f}, KL {dim['kl']:.2f}", fontsize=9)
-    save_figure(out_dir / "latents.png", fig)
-    write_json(out_dir / "latents.json", summary)
-    return summary
-
-
-def write_curves(out_dir: Path, rows: list[dict], title: str) -> None:
-    plt = pyplot()
-    keys = [k for k in ("total", "rec", "kl", "modi") if any(k in r for r in rows)]
-    fig, axes = plt.subplots(1, len(keys), figsize=(3.6 * len(keys), 3.2), squeeze=False)
-    for ax, k in zip(axes[0], keys):
-        for split, style in (("train", "-"), ("val", "o-")):
-            pts = [(r["step"], r[k]) for r in rows if r["split"] == split and k in r]
-            if pts:
-                ax.plot(*zip(*pts), style, ms=3, label=split)
-        ax.set_title(k)
-        ax.set_xlabel("step")
-        if k in ("total", "rec"):
-            ax.set_yscale("log")
-        ax.legend()
-    fig.suptitle(title)
-    save_figure(out_dir / "curves.png", fig)
 
 
 def loss_weights(cfg: TrainConfig, task: str, model_name: str) -> tuple:
@@ -452,29 +251,6 @@ def validate_finished(cfg: TrainConfig, ds: WindowDataset, model_name: str, out_
     weights = tuple(ckpt.get("loss_weights") or paper.LOSS_WEIGHTS[ds.task][model_name])
     last_val = validate(net, val, weights, int(ckpt.get("batch_size") or profile_batch(cfg)), cfg)
     return net, last_val, val, list(ckpt.get("dead_heads_at_init", []))
-
-
-def compare_latents(old: dict, new: dict, path: Path, rtol: float = 1e-5, atol: float = 1e-6) -> float:
-    """Largest absolute difference between two latents.json trees; StageError if any number
-    differs beyond rtol/atol (float noise across CPUs) or the keys differ."""
-    worst = 0.0
-
-    def walk(a, b, where):
-        nonlocal worst
-        if isinstance(a, dict) and isinstance(b, dict):
-            if set(a) != set(b):
-                raise StageError(f"{path}: keys differ at {where or 'top'}: {sorted(a)} vs {sorted(b)}")
-            for k in a:
-                walk(a[k], b[k], f"{where}.{k}" if where else k)
-        elif isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
-            if not (np.isnan(a) and np.isnan(b)):
-                worst = max(worst, abs(a - b))
-                if not np.isclose(a, b, rtol=rtol, atol=atol):
-                    raise StageError(f"{path}: {where} is {a} in the file, {b} from the model")
-        elif a != b:
-            raise StageError(f"{path}: {where} is {a!r} in the file, {b!r} from the model")
-    walk(old, new, "")
-    return worst
 
 
 def check_latents(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torch.device) -> dict:

@@ -1,6 +1,6 @@
 """Stage 4: closed-loop rollouts of every trained model for every z_cmd and weighting scheme.
 
-The follower alone in the task scene, the model in the leader's place (common/rollout.py): every
+The follower alone in the task scene, the model in the leader's place (common/evaluate/rollout.py): every
 40 ms one batched policy call across all rollouts of a model, eq. (WAC) per rollout, and the
 2 ms position/force controller on the resulting command. Each rollout is judged by the same
 success check as the demonstrations and yields the features the MDE needs.
@@ -14,7 +14,7 @@ Rollouts per (task, model):
   starts    N_STARTS = 50 independent starts at neutral z (tables/starts.csv);
   chunking  wiping, proposed models: CHUNKING_TRIALS = 10 trials per weighting scheme (none,
             1/(i+1), exp(-m i), 1/log(i+1), and exp(-m i) at m = 0.1) in which z_cmd changes
-            online once wiping is under way (common/rollout.py SWITCH_SCHEDULES, times counted
+            online once wiping is under way (common/evaluate/rollout.py SWITCH_SCHEDULES, times counted
             from the grasp), and each again as kind chunking_control with z_cmd held.
 
 Inputs:  DIR/checkpoints/<task>/<model>/weights.pt
@@ -43,11 +43,12 @@ import pandas as pd
 import torch
 from tqdm import tqdm
 
-from common import cli, paper, tasks
+from common import cli, paper
+from common.sim import tasks
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
                        folder_in_place, pyplot, run_stage, save_figure, write_csv, write_json, write_npz)
-from common.models import load_policy
-from common.rollout import (CHUNKING_TRIALS, FINGER_MODES, HORIZON_S, INIT_SETS, N_STARTS, chunking_specs,
+from common.learn.models import load_policy
+from common.evaluate.rollout import (CHUNKING_TRIALS, FINGER_MODES, HORIZON_S, INIT_SETS, N_STARTS, chunking_specs,
                             command_jump, command_oscillation, grid_specs, object_offset, run_batch,
                             z_commanded_at,
                             starts_specs, SWITCH_SCHEDULES)
@@ -89,7 +90,7 @@ class Config:
     """leave out the online-switch trials and their controls (wiping, proposed models)"""
     finger: str = "model"
     """how the predicted finger angle is commanded: model (as predicted, the paper) or latch (open
-    or closed with hysteresis, all models alike; common/rollout.py FINGER_MODES)"""
+    or closed with hysteresis, all models alike; common/evaluate/rollout.py FINGER_MODES)"""
     rollouts_dir: Path | None = None
     """where the rollouts go; default DIR/rollouts (a pilot's second finger mode goes beside it)"""
 
@@ -136,13 +137,13 @@ def switch_columns(r: dict) -> dict:
     """Every rollout: grasp_t_s, the first time the object is held; chunking trials: the
     (first) switch time, the command's jump in the second after the
     switch (and before it), and the wiping half-period and tau4 minimum before / after the switch
-    (common/tasks.py switch_response); NaN elsewhere."""
+    (common/sim/tasks.py switch_response); NaN elsewhere."""
     s, ep = r["spec"], r["episode"]
     out = {"grasp_t_s": np.nan if r["grasp_t"] is None else round(r["grasp_t"], 3),
            "switch_t_s": np.nan, "switch_jump_rad": np.nan, "pre_switch_jump_rad": np.nan,
            "z1_after": np.nan, "z2_after": np.nan, "z3_after": np.nan}
     out.update({f"{w}_{k}": np.nan for w in ("pre", "post") for k in ("half_period_s", "tau4_min")})
-    # How much the command shakes (common/rollout.py command_oscillation): over the whole rollout
+    # How much the command shakes (common/evaluate/rollout.py command_oscillation): over the whole rollout
     # after its first second, and in a chunking trial during steady wiping before the switch
     # (grasp + 1 s to the switch) and after it.
     out["cmd_osc_rad"] = command_oscillation(ep, 1.0)
@@ -203,7 +204,7 @@ def render_frames(task: str, results: list, out: Path) -> None:
     """A few rendered frames of one successful and one failed rollout (EGL)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
-        from common.render import render_states
+        from common.sim.render import render_states
     except Exception as err:
         print(f"warning: no rendering ({err})", file=sys.stderr)
         return
@@ -238,7 +239,7 @@ def video_picks(results: list) -> dict[str, dict]:
 def render_videos(task: str, model: str, results: list, out: Path) -> None:
     """video_<kind>.mp4 of the rollouts video_picks chooses (EGL and imageio-ffmpeg)."""
     try:
-        from common.render import write_video
+        from common.sim.render import write_video
         for kind, r in video_picks(results).items():
             caption = (f"{paper.MODEL_LABELS[model]} {r['spec'].name}: "
                        f"{r['failure_reason'] or 'success'}")

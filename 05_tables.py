@@ -4,7 +4,7 @@ Purpose: rebuild Tables "Success rate and modifier directive conformity index" (
 Pick-and-Place), "Relationship between weight parameters and TSR in action chunking" and
 "Reference line parameters (a, b)" from the files stages 01-04 wrote, with the paper's value
 (common/paper.py) and the difference beside ours, every cell with its spread, and check the
-paper's claims with intervals. The frames are computed in common/results.py; this file renders.
+paper's claims with intervals. The frames are computed in common/evaluate/results.py; this file renders.
 
 Inputs (only files):
   DIR/rollouts/<task>/<model>/rollouts.csv     one row per rollout (docs/INTERFACES.md)
@@ -39,15 +39,16 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from common import cli, metrics, paper, results as R
-from common.claims import check_claims, claims_markdown, claims_by_run, seeds_markdown
+from common import cli, paper
+from common.evaluate import metrics, results as R
+from common.evaluate.claims import check_claims, claims_markdown, claims_by_run, seeds_markdown
 from common.paper import (DIRECTIVE_ABBREV as ABBREV, LATENT_AXES as AXES,
                           PROPOSED_MODELS as PROPOSED, TABLE_ROW_ORDER as ROW_ORDER,
                           table_directives as column_directives)
-from common.figures import response_figure
+from common.evaluate.figures import response_figure
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, run_stage, write_csv,
                        write_json, write_text)
-from common.tables import diff_text, interval_text, latex, markdown, mde_cell, num, style, tsr_text
+from common.evaluate.tables import diff_text, interval_text, latex, markdown, mde_cell, num, style, tsr_text
 
 STAGE = "05_tables"
 TEX_WEIGHTING = {"none": "No weight", "inv": "$w_i=1/(i+1)$", "exp": "$w_i=\\exp(-m i)$",

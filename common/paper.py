@@ -239,7 +239,7 @@ CHOICES = {
     "loss_reductions": "L_rec = (1/W) sum_j of the per-step squared error, mean over the batch, with "
                        "the state dims reduced by REC_REDUCTION; L_kl = sum over latent dims, mean "
                        "over batch; L_modi = sum over the 2 constrained latents of each one's "
-                       "batch-mean BCE-with-logits (common/models.py).",
+                       "batch-mean BCE-with-logits (common/learn/models.py).",
     "rec_reduction": "mean over the 24 state dims. Eq. (L_rec) can be read either way; the ablation "
                      "(tables/ablation_latent.md, heads on the sample, same budget) decides: for "
                      "CVAE-LSTM (Proposed) the mean gives val L_modi 0.62 against 0.86 and "
@@ -282,9 +282,9 @@ CHOICES = {
                        "rho^2) of a Gaussian pair at that correlation (the KL bounds the information "
                        "z_k carries about its window, hence about the label: a dim below it cannot "
                        "carry that correlation in any usable amount). Both fixed from these "
-                       "reasons before the tables were read (common/results.py ORIENT_MIN_*).",
+                       "reasons before the tables were read (common/evaluate/results.py ORIENT_MIN_*).",
     "matched_starts": "every z_cmd setting of a model's grid starts from the same initial conditions "
-                      "(object offset, start pose: common/rollout.py grid_specs), so z_cmd is the "
+                      "(object offset, start pose: common/evaluate/rollout.py grid_specs), so z_cmd is the "
                       "only difference; matched set 0 (one rollout per setting) is the paper's "
                       "protocol, and the grid runs over INIT_SETS = 8 sets, shared by all models.",
     "intervals": "the paper gives points. Here a grid cell (TSR or MDE) has its set-0 value, its "
@@ -293,7 +293,7 @@ CHOICES = {
                  "resample matrix per task shared by all models, so comparisons are paired); the "
                  "set, not the rollout, is resampled because a collapsed latent makes one set's "
                  "settings near-copies. TSRs of independent trials (starts, chunking) carry Wilson "
-                 "95% intervals (common/metrics.py).",
+                 "95% intervals (common/evaluate/metrics.py).",
     "undefined_resamples": "a bootstrap resample in which a cell is undefined (an MDE with fewer "
                            "than MDE_MIN_POINTS points or one z) is counted at whichever end of "
                            "the 95% interval is worse: the lower end is the 2.5% quantile with "
@@ -304,7 +304,7 @@ CHOICES = {
                            "cell stays defined conditions the same way. Counting them at the "
                            "worse end needs no threshold: with up to 2.5% undefined the interval "
                            "only widens, beyond that an end is unbounded and the verdict "
-                           "inconclusive (common/metrics.py percentile_interval).",
+                           "inconclusive (common/evaluate/metrics.py percentile_interval).",
     "verdicts": "a claim is judged on the pooled values: 'reproduced' when the 95% interval of every "
                 "condition's margin lies on the claim's side of its threshold (comparisons of two "
                 "grid cells use the paired bootstrap of their difference), 'not reproduced' when one "
@@ -314,23 +314,23 @@ CHOICES = {
                 "verdicts are both given, raw first; a point verdict on set 0 alone (the paper's "
                 "protocol) is kept beside them, '—' for the chunking claims, whose trials are "
                 "independent starts with no matched set 0.",
-    "object_offset": "the eraser / block starts up to +-1 cm (common/scripted_operator.py OBJECT_OFFSET_M) "
+    "object_offset": "the eraser / block starts up to +-1 cm (common/sim/scripted_operator.py OBJECT_OFFSET_M) "
                      "from its nominal place along x and y, in demos and rollouts, as when a person "
                      "puts it down; the paper does not say. The rollouts repeat matched set 0 at "
                      "zero offset (tables/offset_cost.md) to show what the unseen offset costs.",
     "grasp_model": "the fingers do not collide; what the closing jaws take follows the CRANE-X7 "
-                   "hand's published geometry (common/robot.py Grasp: the swept jaw region, "
+                   "hand's published geometry (common/sim/robot.py Grasp: the swept jaw region, "
                    "centring, a closed hand takes nothing, opening releases), with the finger "
                    "length and width derived from the published inertia.",
     "no_weight": "'No weight' = one-hot weights (1, 0, ...): the newest chunk's next step alone, "
                  "through the same eq. (WAC) code path as the other schemes.",
     "spatial_joint": "'joint 2' of the paper is read as Dynamixel ID 2 = the base joint q1, and its "
-                     "angles as raw servo angles q1 + pi (common/tasks.py SPATIAL_OFFSET_RAD).",
+                     "angles as raw servo angles q1 + pi (common/sim/tasks.py SPATIAL_OFFSET_RAD).",
     "online_switch_trials": "10 action-chunking trials per (model, weighting) (paper: 5) grasp under "
                             "their first directive and switch z_cmd 5 s after the grasp, once wiping "
                             "is under way (and back 13 s after it in the neutral->fast+strong trials): "
                             "slow->fast, fast->slow, weak->strong, strong->weak, neutral->fast+strong->"
-                            "neutral, each twice (common/rollout.py); trial k starts from the same "
+                            "neutral, each twice (common/evaluate/rollout.py); trial k starts from the same "
                             "initial conditions under every weighting, and runs again with z_cmd held "
                             "(the no-switch control). The command's oscillation is the RMS of the "
                             "second difference of the commanded arm joint angles. 'Followed' is "
@@ -347,7 +347,7 @@ CHOICES = {
     "operator_habits": "the paper's demonstrations come from a person at the leader; the scripted "
                        "operator is cleaner than a person (it closes the hand the instant the "
                        "descent ends, never corrects, and varies only its overall timing, amplitude "
-                       "and force). common/scripted_operator.py Habits adds what a person does, "
+                       "and force). common/sim/scripted_operator.py Habits adds what a person does, "
                        "each a flag of 01_collect.py, on by default from this commit (the committed "
                        "results/cpu demos and weights predate them: the next regeneration adopts "
                        "them). The values (PERSON_HABITS), fixed from what a person does before "
@@ -414,7 +414,7 @@ CHOICES = {
     "command_hold": "the ensembled command s_{t+1} is held for the 20 control steps until the next "
                     "model query ('command values ... updated every 20 steps', Appendix).",
     "finger_friction": "the gripper joint's friction is the maker's 0.8 N m (crane_x7_description; "
-                       "common/robot.py FINGER_FRICTION), in the MJCF and in the controller's friction "
+                       "common/sim/robot.py FINGER_FRICTION), in the MJCF and in the controller's friction "
                        "model; it was 0.1 (FINGER_FRICTION / 8, unexplained). Mechanism of the old "
                        "failure: MuJoCo's frictionloss is a soft constraint, a 2.39 N m s/rad damper "
                        "below 0.33 rad/s on the finger's small inertia, while the RFOB's model "
@@ -425,7 +425,7 @@ CHOICES = {
                        "every held grip; at 0.8 N m the finger ran to its limits against the operator's "
                        "2 N m/rad grip (9 demos per task: 0/9 and 0/9, reference 0/24 and 0/24). Fix, as "
                        "a real servo's friction would be identified: the finger's model velocity is set "
-                       "from a creep test of the plant (common/bilateral.py FINGER_FRICTION_VEL = 0.35 "
+                       "from a creep test of the plant (common/sim/bilateral.py FINGER_FRICTION_VEL = 0.35 "
                        "rad/s, slope 2.29 = 96% of the plant's, so the model never exceeds the plant's "
                        "friction; arm joints keep 0.02). Measured, 9 demos per task (one per level "
                        "combination, seeds [0, 0, 4k]): demos 9/9 and 9/9, reference trials 24/24 and "
@@ -437,7 +437,7 @@ CHOICES = {
                        "error unchanged (mean 0.03 / 0.29 mrad). "
                        "Model velocity 0.25-1.0 rad/s all pass 9/9 pick-and-place demos; below 0.33 "
                        "the hold wanders (0.10 rad at 0.25), above it friction is left uncompensated "
-                       "(0.22 rad off target at 1.0). tests/test_sim.py checks the identification and "
+                       "(0.22 rad off target at 1.0). tests/sim/test_sim.py checks the identification and "
                        "the held finger.",
     "steer": "scripts/steer.py (issue 26; the paper has no interactive tool): a level sets z = "
              "sign * (4x - 2) from x = (z + 2) / 4, sign = the orientation read_orientation gives "

@@ -18,6 +18,9 @@ failed job is named with its log. scripts/sweep.py is the command line.
     [[case]]                        # optional: listed jobs (each case x each grid point)
     variant = "a"
     flags = ["--batch-size", "32"]  # spliced into a command by the element "{*flags}"
+    [[case]]                        # a case with a grid of its own: one case per combination
+    variant = "b"
+    grid = {batch = [32, 64], lr = [1e-4, 3e-4]}
     [job]
     name = "seed{seed}"
     run_dir = "{run_dir}/seeds/seed{seed}"
@@ -114,6 +117,23 @@ def _fill(template, values: dict):
     return template
 
 
+def _case_points(case: dict, axes: dict, path: Path) -> list[dict]:
+    """A [[case]] with a `grid` table of its own (key -> list of values) stands for one case per
+    combination of that grid, in the order it is written (the last key varies fastest), each with
+    the case's other values; a case without one stands for itself."""
+    grid = case.get("grid")
+    if grid is None:
+        return [case]
+    if not isinstance(grid, dict) or not all(isinstance(v, list) for v in grid.values()):
+        raise SweepError(f"{path}: a case's grid is a table of lists (key = [v1, v2, ...])")
+    fixed = {k: v for k, v in case.items() if k != "grid"}
+    clash = set(grid) & (set(fixed) | set(axes))
+    if clash:
+        raise SweepError(f"{path}: {', '.join(sorted(clash))} both in a case's grid and in its "
+                         f"values or the experiment's [grid]")
+    return [{**fixed, **dict(zip(grid, combo))} for combo in itertools.product(*grid.values())]
+
+
 def load_experiment(name: str, params: dict | None = None, grid: dict | None = None,
                     folder: Path = EXPERIMENTS) -> tuple[dict, list[Job]]:
     """The experiment's spec and its jobs, with --set params and --grid lists applied."""
@@ -130,7 +150,8 @@ def load_experiment(name: str, params: dict | None = None, grid: dict | None = N
             raise SweepError(f"{path}: no [{key}] table")
     base = {**spec.get("params", {}), **(params or {})}
     axes = {**spec.get("grid", {}), **(grid or {})}
-    cases = spec.get("case", [{}])  # [[case]] tables: listed jobs, each its own values
+    # [[case]] tables: listed jobs, each its own values (a case's own grid: one case per point)
+    cases = [point for case in spec.get("case", [{}]) for point in _case_points(case, axes, path)]
     unknown = set(params or {}) - set(spec.get("params", {})) - set(axes)
     if unknown:
         raise SweepError(f"{path}: unknown param(s) {', '.join(sorted(unknown))}")

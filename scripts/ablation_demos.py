@@ -30,10 +30,12 @@ import pandas as pd
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from common import metrics, paper, robot, sweep, tables, tasks  # noqa: E402
+from common import paper, sweep  # noqa: E402
+from common.sim import robot, tasks  # noqa: E402
+from common.evaluate import metrics, tables  # noqa: E402
 from common.io import StageError, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
-from common.rollout import initial_conditions  # noqa: E402
-from common.scripted_operator import HOME_Q  # noqa: E402
+from common.evaluate.rollout import initial_conditions  # noqa: E402
+from common.sim.scripted_operator import HOME_Q  # noqa: E402
 
 EXPERIMENT = "demos_ablation"
 FINGERS = {"rollouts": "model", "rollouts_latch": "latch"}

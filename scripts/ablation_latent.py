@@ -30,7 +30,9 @@ import torch
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from common import models, paper, sweep, tables  # noqa: E402
+from common import paper, sweep  # noqa: E402
+from common.learn import models  # noqa: E402
+from common.evaluate import tables  # noqa: E402
 from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
 
 TASK = "wiping"

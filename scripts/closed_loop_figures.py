@@ -21,7 +21,8 @@ import numpy as np
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from common import paper, robot, tasks  # noqa: E402
+from common import paper  # noqa: E402
+from common.sim import robot, tasks  # noqa: E402
 from common.io import pyplot, run_stage, save_figure  # noqa: E402
 
 ORDER = ("cvae_lstm", "cvae_lstm_proposed", "act", "act_proposed")

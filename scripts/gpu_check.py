@@ -34,8 +34,9 @@ import torch
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from common import models, paper  # noqa: E402
-from common.dataset import dataset_path, load_dataset  # noqa: E402
+from common import paper  # noqa: E402
+from common.learn import models  # noqa: E402
+from common.learn.dataset import dataset_path, load_dataset  # noqa: E402
 
 VARIANTS = {"plain": dict(fused_adam=False, compile="none"),
             "fused": dict(fused_adam=True, compile="none"),
@@ -65,8 +66,8 @@ def rollout_check(run_dir: Path) -> dict:
         import mujoco  # noqa: F401
     except ImportError:
         return {"status": "skipped: MuJoCo is not installed here (run --rollout-only elsewhere)"}
-    from common import rollout
-    from common.models import load_policy
+    from common.evaluate import rollout
+    from common.learn.models import load_policy
     ckpt = run_dir / "checkpoints" / "wiping" / "act_proposed" / "model.pt"
     policy = load_policy(ckpt, device="cpu")  # trained on the device, loaded on the CPU
     spec = rollout.grid_specs("act_proposed", 10_000, 1)[0]

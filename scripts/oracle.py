@@ -9,7 +9,7 @@ from three kinds of start:
                must pass ~100%, else the simulator or the checks are wrong);
   nominal      the object at its nominal place and the home pose (what the demo's own +-1 cm
                object offset costs a replay that cannot see the object);
-  rollout k    the initial conditions of the models' matched set k (common/rollout.py grid_specs).
+  rollout k    the initial conditions of the models' matched set k (common/evaluate/rollout.py grid_specs).
 
 Inputs:  DIR/data/<task>/demos/episode_*.npz (01_collect.py)
 Outputs: DIR/oracle/<task>/oracle.csv   one row per oracle rollout (levels, start, success, offsets,
@@ -32,9 +32,11 @@ import pandas as pd
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from common import metrics, paper, robot, rollout, scripted_operator as op, tables, tasks  # noqa: E402
-from common.bilateral import leader_as_command  # noqa: E402
-from common.dataset import dataset_path, load_dataset  # noqa: E402
+from common import paper  # noqa: E402
+from common.sim import robot, scripted_operator as op, tasks  # noqa: E402
+from common.evaluate import metrics, rollout, tables  # noqa: E402
+from common.sim.bilateral import leader_as_command  # noqa: E402
+from common.learn.dataset import dataset_path, load_dataset  # noqa: E402
 from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
 
 EVAL_SEED0 = 10_000  # = 04_rollout.py EVAL_SEED0: the models' matched sets of initial conditions

@@ -1,6 +1,6 @@
 """Steer a learned policy live: change the directive (z_cmd) while the arm moves.
 
-The policy runs closed loop exactly as in 04_rollout.py (common/rollout.py Lockstep: one policy
+The policy runs closed loop exactly as in 04_rollout.py (common/evaluate/rollout.py Lockstep: one policy
 call per 40 ms, eq. (WAC) with 1/log(i+1), the 2 ms position/force controller), for one env, with
 z_cmd set by a person. Live, the MuJoCo passive viewer shows the follower scene in real time and
 takes keys; headless (--keys and/or --video), a timed key script drives the same loop and the run
@@ -16,7 +16,7 @@ Keys (live)                         Key script (--keys "2.0:z1=strong; 8.0:z2=fa
   Space         pause / resume
 
 A level maps to z through the paper's x = (z + 2) / 4 (x = 0, 0.5, 1 for the three levels), with
-the sign of the model's orientation (latents.json, common/results.py read_orientation): where the
+the sign of the model's orientation (latents.json, common/evaluate/results.py read_orientation): where the
 latent's Spearman with its directive is negative, "strong" is z = -2. A latent whose orientation
 is undetermined (collapsed: KL per dim or |Spearman| below the bar) says so in the overlay and does
 not steer: its z stays where it is.
@@ -41,10 +41,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from common import cli, paper, tasks  # noqa: E402
+from common import cli, paper  # noqa: E402
+from common.sim import tasks  # noqa: E402
 from common.io import StageError, check_choice, run_stage, write_csv  # noqa: E402
-from common.results import UNDETERMINED, latent_kl, read_orientation  # noqa: E402
-from common.rollout import FINGER_MODES, Lockstep, RolloutSpec  # noqa: E402
+from common.evaluate.results import UNDETERMINED, latent_kl, read_orientation  # noqa: E402
+from common.evaluate.rollout import FINGER_MODES, Lockstep, RolloutSpec  # noqa: E402
 
 DT = paper.LEARNING_PERIOD_S
 NUDGE = 0.5  # the issue's step
@@ -80,7 +81,7 @@ class Config:
     weighting: str = paper.DEFAULT_WEIGHTING
     """eq. (WAC) weighting: none | inv | exp | invlog"""
     finger: str = "model"
-    """model | latch (common/rollout.py FINGER_MODES)"""
+    """model | latch (common/evaluate/rollout.py FINGER_MODES)"""
     keys: str = ""
     """headless key script, 'TIME:ACTION; ...' (seconds from the start), e.g. '2.0:z1=strong; 8.0:z2=fast'"""
     video: Path | None = None
@@ -324,7 +325,7 @@ def _num(v, unit: str) -> str:
 
 
 def open_session(cfg: Config) -> Session:
-    from common.models import load_policy
+    from common.learn.models import load_policy
     path = cfg.run_dir / "checkpoints" / cfg.task / cfg.model / "weights.pt"
     if not path.exists():
         raise StageError(f"{path} missing (03_train.py writes it)")
@@ -356,7 +357,7 @@ def run_headless(cfg: Config, session: Session | None = None) -> tuple[Session, 
 
 
 def write_pictures(cfg: Config, rows: list[dict], frames: list) -> None:
-    from common import render
+    from common.sim import render
     ep = {"time_s": np.array([r["clock_s"] for r in rows]),
           "state": np.array([np.concatenate([q, np.zeros(16)]) for q, _, _ in frames]),
           "object_pos": np.array([o for _, o, _ in frames])}
@@ -387,7 +388,7 @@ def run_live(cfg: Config) -> Session:
     import mujoco
     import mujoco.viewer
 
-    from common import render
+    from common.sim import render
     session = open_session(cfg)
     keys: queue.Queue = queue.Queue()
     rows = []

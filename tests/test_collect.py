@@ -10,8 +10,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from common import robot, tasks
-from common.sim import Simulator, run_demo
+from common.sim import robot, tasks
+from common.sim.scripted_operator import run_demo
+from common.sim.simulator import Simulator
 from helpers import run_stage
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -60,8 +60,8 @@ def test_files_the_code_names_exist():
     """Every docs/*.md and tests/test_*.py that a module, stage or test names in its text exists
     (the robot model once pointed to a design card and a robot test file that were not there)."""
     named = set()
-    for path in [*ROOT.glob("*.py"), *ROOT.glob("common/*.py"), *ROOT.glob("scripts/**/*.py"), *ROOT.glob("tests/*.py")]:
-        named |= {(m, path.name) for m in re.findall(r"\b((?:docs/[\w.-]+\.md)|(?:tests/test_\w+\.py))", path.read_text())}
+    for path in [*ROOT.glob("*.py"), *ROOT.glob("common/**/*.py"), *ROOT.glob("scripts/**/*.py"), *ROOT.glob("tests/**/*.py")]:
+        named |= {(m, path.name) for m in re.findall(r"\b((?:docs/[\w.-]+\.md)|(?:tests/(?:\w+/)?test_\w+\.py))", path.read_text())}
     assert named, "no reference found: the pattern is broken"
     missing = sorted(f"{ref} (in {src})" for ref, src in named if not (ROOT / ref).exists())
     assert not missing, missing

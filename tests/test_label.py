@@ -1,4 +1,4 @@
-"""Weak labels and window datasets: 02_label.py and common/dataset.py on tiny synthetic demos."""
+"""Weak labels and window datasets: 02_label.py and common/learn/dataset.py on tiny synthetic demos."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # the repo has no package config; import common/ from the checkout
 
 from common import paper  # noqa: E402
-from common.dataset import SCHEMA_VERSION, STD_FLOOR, dataset_path, load_dataset  # noqa: E402
+from common.learn.dataset import SCHEMA_VERSION, STD_FLOOR, dataset_path, load_dataset  # noqa: E402
 from common.io import StageError  # noqa: E402
 
 W = paper.WINDOW

@@ -11,7 +11,7 @@ import pandas as pd
 import torch
 
 from common import paper
-from common.dataset import load_dataset
+from common.learn.dataset import load_dataset
 
 ROOT = Path(__file__).resolve().parent.parent
 

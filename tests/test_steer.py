@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from common import tasks
+from common.sim import tasks
 from common.io import StageError
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -49,6 +49,30 @@ def test_declared_experiment_expands_into_jobs(tmp_path):
     assert seeds[0].commands[0][0] == "03_train.py" and "--seed" in seeds[0].commands[0]
 
 
+def test_a_case_with_its_own_grid_expands_like_the_listed_cases(tmp_path):
+    """experiments/weights_grid.toml states three grids (task; beta x gamma of the proposed models;
+    beta of the baselines): the same 48 jobs, in the same order and with the same names, params and
+    commands, as the 24 [[case]] tables it was written as before."""
+    listed = [dict(model=m, beta=b, gamma=g) for m in ("act_proposed", "cvae_lstm_proposed")
+              for b in (0.3, 1, 2) for g in (0.5, 2.5, 5)]
+    listed += [dict(model=m, beta=b, gamma=-1) for m in ("act", "cvae_lstm") for b in (0.3, 1, 4)]
+    _, jobs = sweep.load_experiment("weights_grid")
+    want = [(c, task) for c in listed for task in ("wiping", "pick_and_place")]
+    assert [j.name for j in jobs] == [f"{t}_{c['model']}_b{c['beta']}_g{c['gamma']}" for c, t in want]
+    assert jobs[0].name == "wiping_act_proposed_b0.3_g0.5" and jobs[-1].name == "pick_and_place_cvae_lstm_b4_g-1"
+    for job, (case, task) in zip(jobs, want):
+        assert job.params == {"run_dir": "results/cpu", "steps": 800, **case, "task": task,
+                              "job_dir": str(job.job_dir)}
+        assert job.commands[0][job.commands[0].index("--beta") + 1] == str(case["beta"])
+    path = tmp_path / "clash.toml"
+    path.write_text(TOY.replace("OUT", str(tmp_path)) + "[[case]]\ngrid = {k = [3]}\n")
+    with pytest.raises(sweep.SweepError, match="both in a case's grid"):
+        sweep.load_experiment(str(path))
+    path.write_text(TOY.replace("OUT", str(tmp_path)) + "[[case]]\ngrid = {m = 3}\n")
+    with pytest.raises(sweep.SweepError, match="table of lists"):
+        sweep.load_experiment(str(path))
+
+
 def run_cli(*args):
     return subprocess.run([sys.executable, str(ROOT / "scripts" / "sweep.py"), *args], cwd=ROOT,
                           capture_output=True, text=True, timeout=300)
@@ -119,7 +143,7 @@ def test_demos_ablation_declares_every_setting_with_its_flags():
     case's habits stated in full (base: every habit off; person: PERSON_HABITS, whatever
     01_collect.py's defaults are), and rolling out the starts with both finger modes."""
     import importlib.util
-    from common import scripted_operator as op
+    from common.sim import scripted_operator as op
     spec_ = importlib.util.spec_from_file_location("collect_stage", ROOT / "01_collect.py")
     collect = importlib.util.module_from_spec(spec_)
     sys.modules["collect_stage"] = collect  # dataclasses look their module up

@@ -16,8 +16,9 @@ import torch
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # import common/ from the checkout
 
-from common import models, paper  # noqa: E402
-from common.dataset import WindowDataset, dataset_path, save_dataset  # noqa: E402
+from common import paper  # noqa: E402
+from common.learn import models  # noqa: E402
+from common.learn.dataset import WindowDataset, dataset_path, save_dataset  # noqa: E402
 from common.io import StageError  # noqa: E402
 
 spec = importlib.util.spec_from_file_location("train_stage", ROOT / "03_train.py")
@@ -176,21 +177,6 @@ def test_cli_smoke_and_missing_dataset(tmp_path, ds):
                          capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert run.returncode == 2 and "missing dataset" in run.stderr
     assert "Traceback" not in run.stderr
-
-
-def test_axis_orientation_follows_its_head():
-    head = models.LabelPredictor()
-    with torch.no_grad():  # a synthetic head whose logit falls with z: -(relu(z) - relu(-z))
-        for lin in head.net[::2]:
-            lin.weight.zero_(), lin.bias.zero_()
-        head.net[0].weight[:2, 0] = torch.tensor([1.0, -1.0])
-        head.net[2].weight[0, 0], head.net[2].weight[1, 1] = 1.0, 1.0
-        head.net[4].weight[0, :2] = torch.tensor([-1.0, 1.0])
-    orientation, logits = train_stage.head_orientation(head)
-    assert orientation == -1 and logits[0] > logits[-1]
-    with torch.no_grad():
-        head.net[4].weight.neg_()
-    assert train_stage.head_orientation(head)[0] == 1
 
 
 def test_fused_and_compiled_requests_fall_back_to_the_plain_path_without_cuda(tmp_path, ds, capsys):

@@ -32,9 +32,10 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # the repository root
-from common import scripted_operator as op  # noqa: E402
+from common.sim import scripted_operator as op  # noqa: E402
 from common.paper import CONTROL_PERIOD_S, DOWNSAMPLE  # noqa: E402
-from common.sim import HUMAN_UPDATE_STEPS, Record, Simulator, hand_position, run_demo  # noqa: E402
+from common.sim.scripted_operator import run_demo  # noqa: E402
+from common.sim.simulator import HUMAN_UPDATE_STEPS, Record, Simulator, hand_position  # noqa: E402
 
 LEVELS = ((0.0, 0.0), (0.5, 0.5), (1.0, 1.0), (0.0, 1.0), (1.0, 0.0))
 

@@ -26,8 +26,9 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # the repository root
-from common import models, paper  # noqa: E402
-from common.dataset import WindowDataset  # noqa: E402
+from common import paper  # noqa: E402
+from common.learn import models  # noqa: E402
+from common.learn.dataset import WindowDataset  # noqa: E402
 
 
 def synthetic_dataset(n_rows=16_000, n_windows=15_000) -> WindowDataset:

@@ -1,7 +1,7 @@
 """Benchmark of the closed-loop rollouts (not a test): simulated seconds per wall second.
 
 For each architecture (an untrained network of the paper's size: the cost does not depend on the
-weights) and for 1 environment and a batch of environments, runs `common.rollout.run_batch` (one
+weights) and for 1 environment and a batch of environments, runs `common.evaluate.rollout.run_batch` (one
 batched policy call per 40 ms, eq. (WAC), the 2 ms follower controller) on the wiping scene and
 prints the throughput and the split between policy calls and physics.
 
@@ -19,7 +19,9 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # the repository root
-from common import models, paper, rollout  # noqa: E402
+from common import paper  # noqa: E402
+from common.learn import models  # noqa: E402
+from common.evaluate import rollout  # noqa: E402
 
 
 class TimedPolicy:

@@ -9,7 +9,7 @@ the gripper does not open, or the motion stops.
 Appendix "Evaluation Metrics Details" fixes the features: wiping temporal = time to complete three
 wiping cycles; wiping physical = per-cycle minimum of tau4, averaged over three cycles;
 pick-and-place temporal = time from motion start to placing; spatial = final angle of the joint
-that carries the placement. Everything here reads the episode arrays recorded by common.sim
+that carries the placement. Everything here reads the episode arrays recorded by common.sim.simulator
 (`state`, `time_s`, `held`, `contact`, `object_pos`), never the simulator itself.
 """
 
@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from common import paper, robot
+from common import paper
+from common.sim import robot
 
 # Columns of the state s = [q, dq, tau] (docs/DESIGN.md: joints 1..7, then the gripper as 8).
 _N = paper.N_JOINTS

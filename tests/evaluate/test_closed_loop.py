@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 import torch
 
-from common import models, paper, rollout
-from common.sim import Simulator
+from common import paper
+from common.learn import models
+from common.evaluate import rollout
+from common.sim.simulator import Simulator
 
 W, D = paper.WINDOW, paper.STATE_DIM
 

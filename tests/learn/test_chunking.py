@@ -6,10 +6,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # repo root, for `common`
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # repo root, for `common`
 
 from common import paper  # noqa: E402
-from common.chunking import TemporalEnsembler, weights  # noqa: E402
+from common.learn.chunking import TemporalEnsembler, weights  # noqa: E402
 
 B, W, D, STEPS = 3, 8, 5, 120  # small W so that 120 steps cover t = 0, t < W-1 and t >= W-1
 

@@ -7,9 +7,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from common import robot, tasks
-from common import scripted_operator as op
-from common.sim import Simulator, run_demo
+from common.sim import robot, tasks
+from common.sim import scripted_operator as op
+from common.sim.scripted_operator import run_demo
+from common.sim.simulator import Simulator
 
 LEVELS = (0.5, 0.5)
 START = np.array([0.2, 0.0, 0.2])

@@ -1,7 +1,7 @@
 """One renderer for every generated table: Markdown (a caption, a pipe table, a footer) and
 LaTeX (the paper's tabular layout), plus the cell formats the tables share.
 
-05_tables.py (and common/claims.py) build rows of cell strings and hand them here; nothing else
+05_tables.py (and common/evaluate/claims.py) build rows of cell strings and hand them here; nothing else
 writes a `|---|` line or a `\\begin{tabular}`.
 """
 

@@ -23,17 +23,14 @@ reproduce the paper's reference lines (common/paper.py REFERENCE_LINES) within a
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
-from common import robot
+from common.sim import robot
+from common.sim.simulator import Simulator, hand_position, run_bilateral
 
-if TYPE_CHECKING:
-    from common.sim import Simulator
-
-HOME_Q = np.array([0.0, -0.5, 0.0, -1.9, 0.0, -0.75, 0.0, robot.GRIPPER_OPEN])
+HOME_Q = robot.HOME_Q  # demonstrations start here (plus Variation.start_dq)
 
 # Wiping: period of one back-and-forth cycle (s) for temporal levels slow/moderate/fast, and the
 # downward pressing force (N) for physical levels weak/moderate/strong. Linear in the level.
@@ -349,3 +346,32 @@ class Operator:
             a = np.exp(-dt / h.noise_tau_s)
             self.noise = a * self.noise + h.noise_m * np.sqrt(1 - a * a) * self.noise_rng.standard_normal(3)
         return self.noise * self.plan.noise_scale(t, h.noise_fade_s)
+
+
+def run_demo(sim: Simulator, levels: tuple[float, float], rng: np.random.Generator,
+             habits: Habits = Habits()) -> dict:
+    """Simulate one bilateral demonstration at the given directive levels, by an operator with
+    the given habits (Habits() = none: the clean scripted operator)."""
+    var = Variation.draw(rng)
+    draws = Draws.draw(habits, rng)
+    q0 = HOME_Q + var.start_dq
+    obj_xy = robot.nominal_object_xy(sim.task) + np.asarray(var.object_dxy)
+    start_p = hand_position(sim, q0)
+    if sim.task == "wiping":
+        plan = wiping_plan(levels[0], levels[1], var, start_p, obj_xy, draws)
+    else:
+        plan = pick_and_place_plan(levels[0], levels[1], var, start_p, obj_xy, draws)
+    sim.reset(q0, obj_xy)
+    hand = Operator(sim, plan, habits=habits, rng=rng)
+    noise_log = []
+    rec, error = run_bilateral(sim, hand.torque, plan.duration_s,
+                               on_record=lambda: noise_log.append(hand.applied.copy()))
+    out = rec.arrays()
+    out["directive"] = np.tile(np.asarray(levels, np.float32), (len(out["time_s"]), 1))
+    out["unstable"] = error
+    out["variation"] = np.array([var.timing, var.amplitude, var.force, *var.object_dxy])
+    # The habits' draws: settle before closing / opening, hesitation before reach / carry (s).
+    out["habit_draws"] = np.array([draws.settle_close, draws.settle_open, *draws.hesitate])
+    # The hand's corrective-noise offset at each recorded step (m): zero near contact.
+    out["target_noise"] = np.asarray(noise_log, np.float32).reshape(-1, 3)
+    return out

@@ -16,13 +16,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from common import robot, scripted_operator as op, tasks
-from common.bilateral import FINGER_FRICTION_VEL, FRICTION, FRICTION_VEL, Controller, Gains
+from common.sim import robot, scripted_operator as op, tasks
+from common.sim.bilateral import FINGER_FRICTION_VEL, FRICTION, FRICTION_VEL, Controller, Gains
 from common.paper import CONTROL_PERIOD_S, DOWNSAMPLE
-from common.sim import Record, Simulator, Unstable, run_demo
+from common.sim.scripted_operator import run_demo
+from common.sim.simulator import Record, Simulator, Unstable
 
 DEG = np.pi / 180.0
-# docs/DESIGN.md's table, typed in independently of common/robot.py:
+# docs/DESIGN.md's table, typed in independently of common/sim/robot.py:
 # offset z (m), axis, range (deg), effort (N m), child link mass (kg). Joint 4's lower limit is the
 # maker's ROS 2 value in radians (-2.775; the table's -161 deg is a rounding of it).
 DESIGN_TABLE = [

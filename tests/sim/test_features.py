@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from common import paper, tasks
+from common import paper
+from common.sim import tasks
 
 DT = paper.LEARNING_PERIOD_S
 

@@ -49,7 +49,7 @@ JOINT_FRICTION = 0.2  # N m, arm joints (docs/DESIGN.md)
 # MuJoCo's frictionloss is a soft constraint: below a saturation speed it acts as a viscous
 # damper (measured at the finger: 2.39 N m s/rad, 0.8 N m reached at 0.33 rad/s; the arm
 # joints' larger inertia makes theirs stiffer). The controller's friction model is identified
-# against that (common/bilateral.py FINGER_FRICTION_VEL; paper.CHOICES["finger_friction"]).
+# against that (common/sim/bilateral.py FINGER_FRICTION_VEL; paper.CHOICES["finger_friction"]).
 FINGER_FRICTION = 0.8  # N m
 # The maker's velocity limit, every joint (rad/s). Not applied as a constraint: the arm joints stay
 # far below it (paper.CHOICES["velocity_limit"]); the finger does not, which belongs to the finger
@@ -63,6 +63,9 @@ RANGES = np.array([j[3] for j in JOINTS] + [GRIPPER_RANGE])
 
 GRIPPER_OPEN = 1.0  # rad, finger angle of an open hand
 GRIPPER_CLOSED = 0.05  # rad, finger angle of a closed hand (fingers pass through objects)
+# The home pose: where demos and rollouts start (plus their start-pose variation), where the
+# controller's nominal inertia is taken, and the posture the operator's elbow spring keeps.
+HOME_Q = np.array([0.0, -0.5, 0.0, -1.9, 0.0, -0.75, 0.0, GRIPPER_OPEN])
 
 # The hand's grasp geometry, from RT Corporation's crane_x7_description
 # (urdf/crane_x7_wide_two_finger_gripper.xacro; docs/DESIGN.md "The robot"). Published: the two
@@ -73,7 +76,7 @@ GRIPPER_CLOSED = 0.05  # rad, finger angle of a closed hand (fingers pass throug
 # the uniform box with a finger's mass and principal moments is 66/58 mm long (A/B), 58/56 mm
 # wide and 20/21 mm thick, and the centres of mass lie 27/31 mm from the pivots (a uniform
 # finger twice that long: 54/62 mm). FINGER_LENGTH is the mean of the four length estimates,
-# FINGER_WIDTH of the two widths (tests/test_grasp.py recomputes both).
+# FINGER_WIDTH of the two widths (tests/sim/test_grasp.py recomputes both).
 FINGER_PIVOT = (0.012, 0.024)  # (|x|, z) of the pivots in the hand's frame (m)
 FINGER_INERTIA = (  # (mass kg, ixx, iyy, izz kg m^2 in the frame rpy (90 deg, 0, 0), COM z m)
     (0.0158, 1.01e-5, 4.95e-6, 6.24e-6, 0.0269),  # finger A

@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from common import scripted_operator as op
-from common import paper, robot, tasks
-from common.chunking import TemporalEnsembler
-from common.sim import Record, Simulator, Unstable
+from common import paper
+from common.learn.chunking import TemporalEnsembler
+from common.sim import robot, scripted_operator as op, tasks
+from common.sim.simulator import Record, Simulator, Unstable
 
 # Rollout length. Choice: long enough for the slowest commanded setting to finish three wiping
 # cycles (the slow demos need ~15.5 s with the grasp; z_cmd = +-2 extrapolates beyond the slow
@@ -31,7 +31,7 @@ AFTER_RELEASE_S = 1.5
 AFTER_CYCLES_S = 1.0
 # Matched initial conditions (object offset, start pose): K sets per grid setting. Set 0 is the
 # paper's table (one rollout per setting); the robustness row pools sets 0..K-1, and every MDE
-# cell's interval is a bootstrap over the K sets (common/results.py). Choice: K = 8, the fewest the
+# cell's interval is a bootstrap over the K sets (common/evaluate/results.py). Choice: K = 8, the fewest the
 # verdicts issue accepts; a collapsed latent makes the settings of one set near-copies, so the set,
 # not the rollout, is the independent unit, and 3 sets left one bad start deciding a cell.
 INIT_SETS = 8
@@ -350,7 +350,7 @@ def command_oscillation(ep: dict, t0: float, t1: float | None = None) -> float:
     difference per 40 ms command) over commands issued in [t0, t1): how much the command shakes
     on top of its motion, RMS over the 7 joints and the commands. A smooth stroke A sin(w t)
     gives about A (w dt)^2 / sqrt(2) on its joint (0.3 mrad for a 4 s stroke of 0.3 rad); one
-    joint alternating by +-e every command adds 4 e on it (tests/test_metrics.py). NaN with fewer
+    joint alternating by +-e every command adds 4 e on it (tests/evaluate/test_metrics.py). NaN with fewer
     than 3 commands."""
     t, cmd = np.asarray(ep["time_s"]), np.asarray(ep["command"])[:, :7]
     n = min(len(t), len(cmd))

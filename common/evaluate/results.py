@@ -2,7 +2,7 @@
 online-switch measures, the reference lines, independent starts, seeds and the object-offset cost.
 
 Every function reads the files stages 01-04 wrote and returns a pandas frame (05_tables.py writes
-them as CSV and renders Markdown / LaTeX). Nothing here decides a verdict (common/claims.py does).
+them as CSV and renders Markdown / LaTeX). Nothing here decides a verdict (common/evaluate/claims.py does).
 
 MDE, as the paper writes it (Appendix "Evaluation Metrics Details"): x = (z_k + 2) / 4 with z_k as
 commanded, a least-squares line through the successful rollouts' features, compared with the
@@ -12,7 +12,7 @@ only, namely the sign of the Spearman correlation between the latent mean mu_k a
 labels on the validation windows (latents.json, 03_train.py); where it is negative, x = 1 - x.
 
 Spread (paper.CHOICES "intervals"): the grid is run over K matched sets of initial conditions
-(common/rollout.py INIT_SETS). Set 0 is the paper's protocol (one rollout per z setting); "pooled"
+(common/evaluate/rollout.py INIT_SETS). Set 0 is the paper's protocol (one rollout per z setting); "pooled"
 fits all K sets' points together, and its 95% interval is a percentile bootstrap over the sets
 (metrics.set_resamples: one resample matrix per task, shared by every model, so model
 comparisons are paired). The per-set values are kept in the CSVs.
@@ -27,11 +27,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from common import metrics, paper
-from common.dataset import VAL_WINDOWS
+from common import paper
+from common.evaluate import metrics
+from common.learn.dataset import VAL_WINDOWS
 from common.io import StageError, read_json
 from common.paper import LATENT_AXES as AXES, TABLE_ROW_ORDER as ROW_ORDER, table_directives
-from common.rollout import SWITCH_SCHEMES
+from common.evaluate.rollout import SWITCH_SCHEMES
 
 PROPOSED = paper.PROPOSED_MODELS
 VARIANTS = ("raw", "oriented")

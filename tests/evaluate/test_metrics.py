@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # repo root, for `common`
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # repo root, for `common`
 
-from common import metrics  # noqa: E402
+from common.evaluate import metrics  # noqa: E402
 
 
 def test_z_to_x():
@@ -121,7 +121,7 @@ def test_line_sums_reproduce_the_mde_and_the_bootstrap_of_a_known_line():
 
 
 def test_command_oscillation_on_synthetic_commands():
-    from common import rollout
+    from common.evaluate import rollout
     t = np.arange(0, 10, 0.04)
     smooth = np.zeros((t.size, 24))
     smooth[:, 0] = 0.3 * np.sin(2 * np.pi * t / 4.0)  # a 4 s wiping stroke

@@ -1,6 +1,6 @@
 """The paper's claims, each as conditions on the results tables, judged with their intervals.
 
-A claim reads quantities through a `Lookup`: ours (common/results.py frames; pooled over the
+A claim reads quantities through a `Lookup`: ours (common/evaluate/results.py frames; pooled over the
 matched sets, with bootstrap replicates; chunking TSRs with Wilson intervals) or the paper's
 numbers (common/paper.py), so one function judges both. Each claim returns the quantities it read
 and a list of conditions `Cond(lhs, op, rhs)`; paper.CHOICES "verdicts" states the rule:
@@ -25,11 +25,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from common import metrics, paper
+from common import paper
+from common.evaluate import metrics
 from common.paper import (BASELINE_OF, DIRECTIVE_ABBREV as ABBREV, LATENT_AXES as AXES,
                           PROPOSED_MODELS as PROPOSED, TABLE_ROW_ORDER as ROW_ORDER,
                           table_directives as column_directives)
-from common.tables import markdown_rows
+from common.evaluate.tables import markdown_rows
 
 PAPER_RESULTS = paper.PAPER_RESULTS
 # Readings of the paper's words as numbers (Results, Limitation):
@@ -320,7 +321,7 @@ def _evaluate(fn, L: Lookup) -> tuple[dict, str, bool | None]:
 def check_claims(results: dict, chunking: pd.DataFrame | None) -> list[dict]:
     """Every claim: the paper's numbers and whether they satisfy our reading; ours raw and
     oriented (pooled over the matched sets, with intervals) and their verdicts; the set-0 point
-    verdict. results: task -> (results frame, bootstrap reps) from common/results.py."""
+    verdict. results: task -> (results frame, bootstrap reps) from common/evaluate/results.py."""
     out = []
     for i, (task, text, fn) in enumerate(CLAIMS, start=1):
         pap, _, in_paper = _evaluate(fn, Lookup(None, None))

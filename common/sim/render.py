@@ -9,7 +9,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from common import robot
+from common.sim import robot
 from common.io import pyplot, save_figure
 from common.paper import LEARNING_PERIOD_S
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.paper import CONTROL_PERIOD_S
-from common.robot import EFFORTS, FINGER_FRICTION, JOINT_FRICTION
+from common.sim.robot import EFFORTS, FINGER_FRICTION, JOINT_FRICTION
 
 
 @dataclass(frozen=True)
@@ -41,7 +41,7 @@ FRICTION = np.array([JOINT_FRICTION] * 7 + [FINGER_FRICTION])
 # else the pair is over-compensated: net negative damping, and the finger runs to its limits
 # against the operator's grip (paper.CHOICES["finger_friction"]). Arm joints: v = 0.02 rad/s.
 # Finger: identified like a real joint's, from a constant-torque creep test of the plant's finger
-# (tests/test_sim.py): it creeps at dq = tau / 2.39 N m s/rad below 0.8 N m, so the model's slope
+# (tests/sim/test_sim.py): it creeps at dq = tau / 2.39 N m s/rad below 0.8 N m, so the model's slope
 # at rest, F / v, is set just under that: v = 0.35 rad/s (2.29 N m s/rad, 96% of the plant's).
 ARM_FRICTION_VEL = 0.02  # rad/s
 FINGER_FRICTION_VEL = 0.35  # rad/s
@@ -74,7 +74,7 @@ class Controller:
     constructor evaluates it on the unit vectors once and `step` applies the resulting matrix:
     one matrix-vector product per 2 ms instead of some thirty small numpy calls (the collector's
     real-time factor depends on it). The only nonlinear parts, the RFOB's friction model and the
-    effort limits, stay outside the matrix. tests/test_sim.py checks `step` against `law`.
+    effort limits, stay outside the matrix. tests/sim/test_sim.py checks `step` against `law`.
     """
 
     def __init__(self, nominal_inertia: np.ndarray, gains: Gains, n_arms: int,

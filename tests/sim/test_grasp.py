@@ -1,4 +1,4 @@
-"""The grasp model (common/robot.py Grasp): what the closing jaws of the CRANE-X7 hand take.
+"""The grasp model (common/sim/robot.py Grasp): what the closing jaws of the CRANE-X7 hand take.
 
 The object is placed by hand relative to the hand's grasp site (no physics in between), and the
 finger angle is driven directly, so each test checks the geometric rule alone; the last test runs
@@ -11,8 +11,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from common import scripted_operator as op, paper, robot, rollout, tasks
-from common.sim import Simulator, run_demo
+from common import paper
+from common.sim import scripted_operator as op, robot, tasks
+from common.evaluate import rollout
+from common.sim.scripted_operator import run_demo
+from common.sim.simulator import Simulator
 
 SITE_H = robot.GRASP_SITE_Z - robot.FINGER_PIVOT[1]  # the grasp site's height above the pivots
 

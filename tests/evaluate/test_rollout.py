@@ -11,8 +11,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from common import scripted_operator as op, paper, robot, rollout, tasks
-from common.sim import Simulator, run_demo
+from common import paper
+from common.sim import scripted_operator as op, robot, tasks
+from common.evaluate import rollout
+from common.sim.scripted_operator import run_demo
+from common.sim.simulator import Simulator
 
 
 class DemoPolicy:
@@ -176,7 +179,7 @@ def test_command_jump_reads_the_largest_step_after_the_switch():
 
 
 def _rollout_stage():
-    path = Path(__file__).resolve().parent.parent / "04_rollout.py"
+    path = Path(__file__).resolve().parents[2] / "04_rollout.py"
     spec = importlib.util.spec_from_file_location("rollout_stage", path)
     mod = importlib.util.module_from_spec(spec)
     sys.modules["rollout_stage"] = mod  # dataclasses look their module up here
@@ -235,7 +238,7 @@ def test_a_chunking_trial_runs_until_its_three_cycles_are_done(monkeypatch):
 def test_a_rollout_video_shows_every_other_sample_with_z_cmd(wiping_demo, tmp_path):
     import imageio_ffmpeg
 
-    from common.render import VIDEO_EVERY, VIDEO_SIZE, write_video
+    from common.sim.render import VIDEO_EVERY, VIDEO_SIZE, write_video
     n = 11
     ep = {k: np.asarray(wiping_demo[k])[:n] for k in ("time_s", "state", "object_pos")}
     ep["z_cmd"] = np.tile([0.0, 1.0, 0.0], (n, 1))
@@ -291,7 +294,7 @@ def test_latched_rollout_of_a_demo_still_passes(monkeypatch):
 def test_pilot_rollouts_are_the_starts_only():
     """04_rollout.py --sets 0 --no-zero-offset --no-chunking (the demos study's pilots): the 50
     independent starts and nothing else, for a proposed wiping model too."""
-    spec = importlib.util.spec_from_file_location("rollout_stage", Path(__file__).resolve().parent.parent / "04_rollout.py")
+    spec = importlib.util.spec_from_file_location("rollout_stage", Path(__file__).resolve().parents[2] / "04_rollout.py")
     stage = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(stage)
     cfg = stage.Config(sets=0, no_zero_offset=True, no_chunking=True, run_dir=Path("x"))

@@ -1,4 +1,4 @@
-"""Figures 05_tables.py draws from the result frames (common/results.py)."""
+"""Figures 05_tables.py draws from the result frames (common/evaluate/results.py)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from common import metrics, paper
+from common import paper
+from common.evaluate import metrics
 from common.io import pyplot, save_figure
 
 

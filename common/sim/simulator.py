@@ -1,17 +1,21 @@
-"""Simulation loops: a bilateral demonstration (operator -> leader <-> follower) and the follower
-tracking commanded states (autonomous rollouts). Both record at the learning rate (every 20th
-2 ms step) the follower state s = [q, dq, tau_res] and what the success checks need."""
+"""Simulation loops: a bilateral demonstration (whatever pushes the leader -> leader <-> follower)
+and the follower tracking commanded states (autonomous rollouts). Both record at the learning rate
+(every 20th 2 ms step) the follower state s = [q, dq, tau_res] and what the success checks need.
+
+The simulator does not know who drives it: a demonstration takes a `Push`, the torque on the
+leader's joints at time t (common/sim/scripted_operator.py builds one from its plan and runs the
+demonstrations, run_demo)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import mujoco
 import numpy as np
 
-from common import robot
-from common import scripted_operator as op
-from common.bilateral import Controller, Gains
+from common.sim import robot
+from common.sim.bilateral import Controller, Gains
 from common.paper import CONTROL_PERIOD_S, DOWNSAMPLE
 
 HUMAN_UPDATE_STEPS = 5  # the operator's hand updates its push every 10 ms (human bandwidth)
@@ -20,6 +24,9 @@ UNSTABLE_QVEL = 60.0  # rad/s; beyond this (or NaN) the simulation has gone unst
 # counts a warning; any of these also marks the rollout unstable.
 BAD_STATE = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
              mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)
+# What drives the leader in a bilateral demonstration: the torque (8,) on the leader's joints at
+# time t (s), asked for every HUMAN_UPDATE_STEPS steps and applied until the next ask.
+Push = Callable[[float], np.ndarray]
 
 
 class Unstable(Exception):
@@ -84,7 +91,7 @@ class Simulator:
 
     def _nominal_inertia(self) -> np.ndarray:
         """J_n: the diagonal of the joint-space inertia at the home pose (with armature)."""
-        self.d.qpos[self.qadr] = np.tile(op.HOME_Q, self.scene.n_arms)
+        self.d.qpos[self.qadr] = np.tile(robot.HOME_Q, self.scene.n_arms)
         mujoco.mj_forward(self.m, self.d)
         full = np.zeros((self.m.nv, self.m.nv))
         mujoco.mj_fullM(self.m, self.d, full)
@@ -156,39 +163,21 @@ def hand_position(sim: Simulator, q: np.ndarray) -> np.ndarray:
     return sim.d.site_xpos[sim.scene.grasp_site].copy()
 
 
-def run_demo(sim: Simulator, levels: tuple[float, float], rng: np.random.Generator,
-             habits: op.Habits = op.Habits()) -> dict:
-    """Simulate one bilateral demonstration at the given directive levels, by an operator with
-    the given habits (op.Habits() = none: the clean scripted operator)."""
-    var = op.Variation.draw(rng)
-    draws = op.Draws.draw(habits, rng)
-    q0 = op.HOME_Q + var.start_dq
-    obj_xy = robot.nominal_object_xy(sim.task) + np.asarray(var.object_dxy)
-    start_p = hand_position(sim, q0)
-    if sim.task == "wiping":
-        plan = op.wiping_plan(levels[0], levels[1], var, start_p, obj_xy, draws)
-    else:
-        plan = op.pick_and_place_plan(levels[0], levels[1], var, start_p, obj_xy, draws)
-    sim.reset(q0, obj_xy)
-    hand = op.Operator(sim, plan, habits=habits, rng=rng)
-    rec, noise_log = Record.empty(), []
-    n_steps = int(round(plan.duration_s / CONTROL_PERIOD_S))
-    error = ""
+def run_bilateral(sim: Simulator, push: Push, duration_s: float,
+                  on_record: Callable[[], None] | None = None) -> tuple[Record, str]:
+    """Run the bilateral pair from its current state for duration_s with the leader pushed by
+    push(t); returns the record and why it stopped early ('' if it ran through: Unstable ends
+    it). on_record, when given, is called after each recorded sample (the driver logs its own)."""
+    rec, error = Record.empty(), ""
+    n_steps = int(round(duration_s / CONTROL_PERIOD_S))
     try:
         for k in range(n_steps):
             t = k * CONTROL_PERIOD_S
             if k % DOWNSAMPLE == 0:
                 sim.record(rec, t)
-                noise_log.append(hand.applied.copy())
-            sim.step_bilateral(hand.torque(t) if k % HUMAN_UPDATE_STEPS == 0 else None)
+                if on_record is not None:
+                    on_record()
+            sim.step_bilateral(push(t) if k % HUMAN_UPDATE_STEPS == 0 else None)
     except Unstable as err:
         error = str(err)
-    out = rec.arrays()
-    out["directive"] = np.tile(np.asarray(levels, np.float32), (len(out["time_s"]), 1))
-    out["unstable"] = error
-    out["variation"] = np.array([var.timing, var.amplitude, var.force, *var.object_dxy])
-    # The habits' draws: settle before closing / opening, hesitation before reach / carry (s).
-    out["habit_draws"] = np.array([draws.settle_close, draws.settle_open, *draws.hesitate])
-    # The hand's corrective-noise offset at each recorded step (m): zero near contact.
-    out["target_noise"] = np.asarray(noise_log, np.float32).reshape(-1, 3)
-    return out
+    return rec, error

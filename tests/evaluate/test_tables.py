@@ -17,10 +17,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))  # repo root, for `common`
 
-from common import claims, paper  # noqa: E402
+from common import paper  # noqa: E402
+from common.evaluate import claims  # noqa: E402
 from common.io import StageError  # noqa: E402
 
 _spec = importlib.util.spec_from_file_location("tables_stage", ROOT / "05_tables.py")

@@ -1,4 +1,4 @@
-"""Unit tests of common/models.py: shapes, loss terms against hand computations, disentanglement
+"""Unit tests of common/learn/models.py: shapes, loss terms against hand computations, disentanglement
 gradients, determinism, checkpoint validation and Policy.predict units."""
 
 from __future__ import annotations
@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # import common/ from the checkout
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # import common/ from the checkout
 
-from common import models, paper  # noqa: E402
+from common import paper  # noqa: E402
+from common.learn import models  # noqa: E402
 from common.io import StageError  # noqa: E402
 
 torch.set_num_threads(2)

@@ -1,0 +1,1 @@
+"""Evaluation: closed-loop rollouts, metrics, result frames, claims, tables and figures."""

@@ -1,0 +1,1 @@
+"""Learning: window datasets, models and checkpoints, training plumbing, latent analysis, chunking."""

@@ -1,0 +1,1 @@
+"""The simulator: robot and scenes, bilateral controller, the scripted operator, tasks' checks, rendering."""
