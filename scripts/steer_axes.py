@@ -22,11 +22,12 @@ import pandas as pd
 from scipy import stats
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from common import paper, tables  # noqa: E402
+from common import paper  # noqa: E402
+from common.evaluate import tables  # noqa: E402
 from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
-from common.results import ROW_ORDER, UNDETERMINED, latent_kl, read_orientation  # noqa: E402
+from common.evaluate.results import ROW_ORDER, UNDETERMINED, latent_kl, read_orientation  # noqa: E402
 
-# The directive features (common/tasks.py; the paper's appendix "Evaluation Metrics Details").
+# The directive features (common/sim/tasks.py; the paper's appendix "Evaluation Metrics Details").
 FEATURE_TEXT = {("wiping", "physical"): "tau4 min (N m)", ("wiping", "temporal"): "3 cycles (s)",
                 ("pick_and_place", "temporal"): "time to place (s)",
                 ("pick_and_place", "spatial"): "bearing (rad)"}
