@@ -179,7 +179,7 @@ def render(rows: list[dict]) -> str:
               "demos at the moderate temporal level; hand speed at that moment (median); grasp offset: "
               "median hand-object offset at the closing. Placed L/C/R: of the starts that let go of the "
               "block, how many did so within an area's bearing. Finger: as predicted (model) or the "
-              "latch (common/rollout.py FINGER_MODES). Cases (experiments/demos_ablation.toml) and the "
+              "latch (common/evaluate/rollout.py FINGER_MODES). Cases (experiments/demos_ablation.toml) and the "
               "habits their demos were collected with (data/<task>/meta.json):\n" + legend)
     return tables.markdown("The demonstrations study: operator habits, finger mode, training budget "
                            "(pilots, 50 starts each)", head, body, footer)
