@@ -145,9 +145,7 @@ class Axis:
 def model_axes(run_dir: Path, task: str, model: str) -> list[Axis]:
     """z1, z2 <-> the task's directives (paper.DIRECTIVES), z3 unconstrained; orientation and
     collapse from the committed latents.json (read_orientation, the tables' rule)."""
-    class _Warn:  # read_orientation reports a missing file through cfg.warnings
-        warnings: list = []
-    orient = read_orientation(_Warn(), run_dir, task, model)
+    orient = read_orientation(None, run_dir, task, model)
     kl = latent_kl(run_dir, task, model)
     out = []
     for k in paper.LATENT_AXES:

@@ -33,17 +33,13 @@ FEATURE_TEXT = {("wiping", "physical"): "tau4 min (N m)", ("wiping", "temporal")
                 ("pick_and_place", "spatial"): "bearing (rad)"}
 
 
-class _Warnings:  # read_orientation reports a missing latents.json through cfg.warnings
-    warnings: list = []
-
-
 def axis_rows(run_dir: Path, task: str, model: str) -> list[dict]:
     path = run_dir / "rollouts" / task / model / "rollouts.csv"
     if not path.exists():
         return []
     df = pd.read_csv(path)
     grid = df[(df["kind"] == "grid") & df["success"].astype(bool)]
-    orient, kl = read_orientation(_Warnings(), run_dir, task, model), latent_kl(run_dir, task, model)
+    orient, kl = read_orientation(None, run_dir, task, model), latent_kl(run_dir, task, model)
     out = []
     for k in range(1, paper.N_CONSTRAINED + 1):
         directive = paper.DIRECTIVES[task][k - 1]

@@ -39,9 +39,11 @@ VARIANTS = ("raw", "oriented")
 
 
 def warn(cfg, message: str) -> None:
-    """Record a warning once in cfg.warnings (05's manifest) and print it."""
-    if message not in cfg.warnings:
-        cfg.warnings.append(message)
+    """Record a warning once in cfg.warnings (05's manifest) and print it; cfg None: print only
+    (a tool with no manifest, e.g. scripts/steer.py)."""
+    if cfg is None or message not in cfg.warnings:
+        if cfg is not None:
+            cfg.warnings.append(message)
         print(f"warning: {message}", file=sys.stderr)
 
 
