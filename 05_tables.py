@@ -21,7 +21,9 @@ Outputs, under DIR/tables/:
   reference_lines_<task>.{md,csv,tex}, offset_cost.{md,csv}, latents.{md,csv} (KL per dim)
   response_<task>_<model>.png   feature against z per axis: every set's points, the fit, reference
   claims.{md,json}              each claim: paper, ours raw and oriented with intervals, verdicts
-  wiping_results_seeds.{md,csv}, chunking_seeds.csv, claims_seeds.csv   with --extra-run-dirs
+  seeds.{md,csv}, results_seeds.csv, results_pooled_seeds.csv, chunking_seeds.csv,
+  chunking_pooled_seeds.csv     with --extra-run-dirs (other training seeds): every claim per
+                                run and pooled over seeds x sets, the cells per run and pooled
   manifest.json                 config, inputs, rollout seeds, warnings
 Choices (common/paper.py CHOICES "mde_points", "mde_orientation", "intervals", "verdicts").
 
@@ -41,7 +43,8 @@ import pandas as pd
 
 from common import cli, paper
 from common.evaluate import metrics, results as R
-from common.evaluate.claims import check_claims, claims_markdown, claims_by_run, seeds_markdown
+from common.evaluate.claims import (add_tuned_verdicts, check_claims, claim_reads, claims_by_run,
+                                    claims_markdown, seeds_markdown)
 from common.paper import (DIRECTIVE_ABBREV as ABBREV, LATENT_AXES as AXES,
                           PROPOSED_MODELS as PROPOSED, TABLE_ROW_ORDER as ROW_ORDER,
                           table_directives as column_directives)
@@ -65,8 +68,10 @@ class Config:
     """profile the run dir was made with: smoke, cpu or paper"""
     task: str | None = None
     """wiping or pick_and_place; None = both"""
+    tuned_run_dir: Path | None = None
+    """the tuned rows' run dir (scripts/tuned.py); default DIR/tuned, read where it has any"""
     extra_run_dirs: tuple[Path, ...] = ()
-    """other run dirs of the same protocol (other training seeds) for wiping_results_seeds"""
+    """other run dirs of the same data and protocol (other training seeds): tables/seeds.*"""
     features_from_failed: bool = False
     """also fit MDE lines to features of failed rollouts (default: successful rollouts only)"""
     no_figures: bool = False
@@ -80,10 +85,30 @@ class Config:
             check_choice("task", self.task, paper.TASKS)
         self.run_dir = cli.as_path(self.run_dir, default_run_dir(self.profile))
         self.extra_run_dirs = tuple(Path(p) for p in self.extra_run_dirs)
+        self.tuned_run_dir = cli.as_path(self.tuned_run_dir, self.run_dir / R.TUNED_DIR)
 
     @property
     def tasks(self) -> tuple[str, ...]:
         return paper.TASKS if self.task is None else (self.task,)
+
+
+def row_groups(frame: pd.DataFrame, models) -> list[tuple[str, pd.DataFrame]]:
+    """(label, rows) per row group of a table: each model at the paper's weights, then its tuned
+    row where it has one (R.TUNED_COLUMN, scripts/tuned.py)."""
+    tuned = (frame[R.TUNED_COLUMN].fillna("") if R.TUNED_COLUMN in frame.columns
+             else pd.Series("", index=frame.index))
+    out = []
+    for m in models:
+        mine = frame["model"] == m
+        out.append((paper.MODEL_LABELS[m], frame[mine & (tuned == "")]))
+        out += [(lab, frame[mine & (tuned == lab)]) for lab in tuned[mine & (tuned != "")].unique()]
+    return out
+
+
+def label_of(r) -> str:
+    """A row's model label: its tuned label where it has one, else the model's."""
+    lab = r.get(R.TUNED_COLUMN, "")
+    return lab if isinstance(lab, str) and lab else paper.MODEL_LABELS[r["model"]]
 
 
 def results_tables(frame: pd.DataFrame, task: str, run_dir: Path) -> dict[str, str]:
@@ -114,8 +139,7 @@ def results_tables(frame: pd.DataFrame, task: str, run_dir: Path) -> dict[str, s
     out = {}
     for fmt in ("md", "tex"):
         rows = []
-        for model in ROW_ORDER:
-            f = frame[frame["model"] == model]
+        for label, f in row_groups(frame, ROW_ORDER):
             t = f[f["metric"] == "tsr"].iloc[0]
             ran = t["status"] != "not run"
             r0 = [style(tsr_text(int(t["k_set0"]), int(t["n_set0"])) if ran else "not run", False, fmt)]
@@ -151,7 +175,7 @@ def results_tables(frame: pd.DataFrame, task: str, run_dir: Path) -> dict[str, s
                     pap.append(style(ptext, pbold, fmt))
                     dif.append(diff_text(c["diff"], pp=False) if ok else "")
             delta = "Δ" if fmt == "md" else "$\\Delta$"
-            rows += [[paper.MODEL_LABELS[model], "set 0"] + r0, ["", f"{k_sets} sets"] + rk,
+            rows += [[label, "set 0"] + r0, ["", f"{k_sets} sets"] + rk,
                      ["", "oriented"] + ro, ["", "paper"] + pap, ["", delta] + dif]
         if fmt == "md":
             head = ["Model", "", "TSR"] + [f"{axis_name[a]} {ABBREV[d]}" for a in AXES for d in ds]
@@ -184,8 +208,8 @@ def chunking_tables(frame: pd.DataFrame, run_dir: Path) -> dict[str, str]:
     out = {}
     for fmt in ("md", "tex"):
         rows = []
-        for model in PROPOSED:
-            f = frame[frame["model"] == model].set_index("weighting")
+        for label, f in row_groups(frame, PROPOSED):
+            f = f.set_index("weighting")
             ours, reached, pap, dif = [], [], [], []
             for w in paper.WEIGHTINGS:
                 c = f.loc[w]
@@ -203,7 +227,7 @@ def chunking_tables(frame: pd.DataFrame, run_dir: Path) -> dict[str, str]:
                                  c["paper_k"] == c["paper_n"], fmt))
                 dif.append(diff_text(c["diff"], pp=True))
             delta = "Δ" if fmt == "md" else "$\\Delta$"
-            rows += [[paper.MODEL_LABELS[model], "ours"] + ours, ["", "reached switch"] + reached,
+            rows += [[label, "ours"] + ours, ["", "reached switch"] + reached,
                      ["", "paper"] + pap, ["", delta] + dif]
         if fmt == "md":
             head = ["Model", ""] + [paper.WEIGHTING_LABELS[w] for w in paper.WEIGHTINGS]
@@ -264,9 +288,9 @@ def paired_text(r, d: str) -> str:
 
 
 def starts_markdown(frame: pd.DataFrame, run_dir: Path) -> str:
-    rows = [[r.task, paper.MODEL_LABELS[r.model], r.kind, f"{r.successes}/{r.n}",
-             f"{r.tsr:.1f}%", f"[{r.ci_lo:.1f}, {r.ci_hi:.1f}]", r.failures or "-"]
-            for r in frame.itertuples()]
+    rows = [[r["task"], label_of(r), r["kind"], f"{r['successes']}/{r['n']}", f"{r['tsr']:.1f}%",
+             f"[{r['ci_lo']:.1f}, {r['ci_hi']:.1f}]", r["failures"] if isinstance(r["failures"], str)
+             and r["failures"] else "-"] for _, r in frame.iterrows()]
     footer = (f"Generated by {STAGE}.py from {run_dir}/rollouts. starts: independent starts at "
               "neutral z (0, 0, 0), one rollout each (common/evaluate/rollout.py N_STARTS); grid_neutral: "
               "the all-zero grid setting of each matched set. Wilson 95% interval in %.")
@@ -277,7 +301,7 @@ def starts_markdown(frame: pd.DataFrame, run_dir: Path) -> str:
 
 def latents_markdown(frame: pd.DataFrame, run_dir: Path) -> str:
     dims = [c for c in frame.columns if c.startswith("kl_z")]
-    rows = [[r["task"], paper.MODEL_LABELS[r["model"]]] + [f"{r[c]:.3g}" for c in dims + ["kl_total"]]
+    rows = [[r["task"], label_of(r)] + [f"{r[c]:.3g}" for c in dims + ["kl_total"]]
             for _, r in frame.iterrows()]
     footer = (f"Generated by {STAGE}.py from {run_dir}/checkpoints/*/*/latents.json: the KL of each "
               "latent dim to the prior (nats, mean over the validation windows). Near 0: the posterior "
@@ -341,42 +365,82 @@ def main(cfg: Config) -> list[Path]:
         if frame is not None:
             written.append(write_csv(out_dir / f"{name}.csv", frame))
 
-    results = {}
+    # The tuned rows (scripts/tuned.py): each beside its model's paper-weights row, and the frames
+    # the tuned claims read, with each tuned row in place of its model's.
+    tdir = cfg.tuned_run_dir
+    tuned = {t: R.read_tuned(tdir, t) for t in cfg.tasks}
+
+    def add_tuned(main: pd.DataFrame, of_tuned: pd.DataFrame) -> pd.DataFrame:
+        parts = [R.only_tuned(of_tuned[of_tuned["task"] == t], recs) for t, recs in tuned.items()
+                 if recs and len(of_tuned)]
+        return R.with_tuned(main, pd.concat(parts, ignore_index=True) if parts else main.iloc[:0])
+
+    results, results_tuned = {}, {}
     for task in cfg.tasks:
         results[task] = R.results_frame(cfg, run_dir, task)
-        emit(f"{task}_results", results_tables(results[task][0], task, run_dir), results[task][0])
+        frame, reps = results[task]
+        results_tuned[task] = results[task]
+        if tuned[task]:
+            tframe, treps = R.results_frame(cfg, tdir, task, warn_missing=False)
+            trows = R.only_tuned(tframe, tuned[task])
+            results_tuned[task] = (R.substitute_tuned(frame, trows),
+                                   {**{k: v for k, v in reps.items() if k[0] not in tuned[task]},
+                                    **{k: v for k, v in treps.items() if k[0] in tuned[task]}})
+            frame = R.with_tuned(frame, trows)
+        emit(f"{task}_results", results_tables(frame, task, run_dir), frame)
         ref = R.reference_frame(cfg, run_dir, task)
         emit(f"reference_lines_{task}", reference_tables(ref, task, run_dir), ref)
         refs = R.read_reference_lines(cfg, run_dir, task)
         for model in () if cfg.no_figures else ROW_ORDER:
             fig = response_figure(R.response_points(cfg, run_dir, task, model), task, model, refs, out_dir / f"response_{task}_{model}.png")
             written += [fig] if fig else []
-    chunking = None
+    chunking = chunking_tuned = None
     if "wiping" in cfg.tasks:
-        chunking = R.chunking_frame(cfg, run_dir)
-        emit("chunking", chunking_tables(chunking, run_dir), chunking)
+        chunking = chunking_tuned = R.chunking_frame(cfg, run_dir)
+        shown = chunking
+        if any(m in PROPOSED for m in tuned["wiping"]):
+            trows = R.only_tuned(R.chunking_frame(cfg, tdir), tuned["wiping"])
+            chunking_tuned, shown = R.substitute_tuned(chunking, trows), R.with_tuned(chunking, trows)
+        emit("chunking", chunking_tables(shown, run_dir), shown)
         switch = R.switch_frame(cfg, run_dir)
         emit("chunking_switch", {"md": switch_markdown(switch, run_dir)}, switch)
-    for name, frame, render in (("starts", R.starts_frame(run_dir, cfg.tasks), starts_markdown),
+    for name, frame, render in (("starts", add_tuned(R.starts_frame(run_dir, cfg.tasks),
+                                                     R.starts_frame(tdir, cfg.tasks)), starts_markdown),
                                 ("offset_cost", R.offset_cost_frame(run_dir, cfg.tasks), offset_cost_markdown),
-                                ("latents", R.latents_frame(run_dir, cfg.tasks), latents_markdown)):
+                                ("latents", add_tuned(R.latents_frame(run_dir, cfg.tasks),
+                                                      R.latents_frame(tdir, cfg.tasks)), latents_markdown)):
         if len(frame):
             emit(name, {"md": render(frame, run_dir)}, frame)
 
     n_sets = int(max(f["n_sets"].max() for f, _ in results.values()))
     claims = check_claims(results, chunking)
+    if any(tuned.values()):
+        add_tuned_verdicts(claims, check_claims(results_tuned, chunking_tuned),
+                           claim_reads(results, chunking), {(t, m) for t in tuned for m in tuned[t]})
     written.append(write_text(out_dir / "claims.md", claims_markdown(claims, run_dir, n_sets)))
     written.append(write_json(out_dir / "claims.json", claims))
 
-    if cfg.extra_run_dirs and "wiping" in cfg.tasks:
+    if cfg.extra_run_dirs:  # other training seeds: each run's claims, and all runs pooled
         dirs = [run_dir, *cfg.extra_run_dirs]
-        res = [results["wiping"]] + [R.results_frame(cfg, d, "wiping") for d in cfg.extra_run_dirs]
-        chunks = [chunking] + [R.chunking_frame(cfg, d) for d in cfg.extra_run_dirs]
-        seeds, chunk_seeds = R.seeds_frame([f for f, _ in res]), R.chunking_seeds_frame(chunks)
-        by_run = claims_by_run([check_claims({"wiping": r}, c) for r, c in zip(res, chunks)])
-        emit("wiping_results_seeds", {"md": seeds_markdown(seeds, chunk_seeds, by_run, dirs)}, seeds)
-        written.append(write_csv(out_dir / "chunking_seeds.csv", chunk_seeds))
-        written.append(write_csv(out_dir / "claims_seeds.csv", by_run))
+        per_run = {t: [results[t]] + [R.results_frame(cfg, d, t) for d in cfg.extra_run_dirs]
+                   for t in cfg.tasks}
+        chunks = [chunking] + [R.chunking_frame(cfg, d) if chunking is not None else None
+                               for d in cfg.extra_run_dirs]
+        pooled = {t: R.results_frame(cfg, dirs, t, warn_missing=False) for t in cfg.tasks}
+        pooled_chunk = R.chunking_frame(cfg, dirs) if chunking is not None else None
+        by_run = claims_by_run([check_claims({t: per_run[t][j] for t in cfg.tasks}, chunks[j])
+                                for j in range(len(dirs))], check_claims(pooled, pooled_chunk))
+        spread = R.seeds_frame([pd.concat([per_run[t][j][0] for t in cfg.tasks], ignore_index=True)
+                                for j in range(len(dirs))])
+        chunk_spread = R.chunking_seeds_frame(chunks) if chunking is not None else None
+        emit("seeds", {"md": seeds_markdown(by_run, pooled, spread, pooled_chunk, chunk_spread, dirs)},
+             by_run)
+        written.append(write_csv(out_dir / "results_seeds.csv", spread))
+        written.append(write_csv(out_dir / "results_pooled_seeds.csv",
+                                 pd.concat([f for f, _ in pooled.values()], ignore_index=True)))
+        if chunking is not None:
+            written.append(write_csv(out_dir / "chunking_seeds.csv", chunk_spread))
+            written.append(write_csv(out_dir / "chunking_pooled_seeds.csv", pooled_chunk))
 
     manifest = {"stage": STAGE, "config": {"run_dir": str(run_dir), "profile": cfg.profile,
                                            "tasks": list(cfg.tasks),
@@ -384,6 +448,9 @@ def main(cfg: Config) -> list[Path]:
                                            "features_from_failed": cfg.features_from_failed},
                 "bootstrap": {"reps": metrics.BOOTSTRAP_REPS, "seed": metrics.BOOTSTRAP_SEED,
                               "matched_sets": n_sets},
+                **({"tuned": {"run_dir": str(tdir), **{t: {m: r["label"] for m, r in recs.items()}
+                                                        for t, recs in tuned.items() if recs}}}
+                   if any(tuned.values()) else {}),
                 "rollout_seeds": R.rollout_seeds(run_dir, cfg.tasks), "warnings": cfg.warnings,
                 "files": sorted(p.name for p in written)}
     written.append(write_json(out_dir / "manifest.json", manifest))

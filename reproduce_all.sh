@@ -5,10 +5,12 @@
 # Sets up .venv on first use, prints each command before it runs it, stops at the first failing
 # stage (and names it), and skips stages whose outputs are already complete, so a rerun after an
 # interruption continues where it stopped.
-# --seeds N (N > 1) also trains and rolls out the wiping task's four models with training seeds
+# --seeds N (N > 1) also trains and rolls out all four models of both tasks with training seeds
 # 1..N-1 on the same data (DIR/seeds/seed<k>; experiments/seeds.toml through scripts/sweep.py, one
-# job per core at a time, one thread each) and adds a mean +- spread table; a long run (about
-# 45 min per pair of seeds on 2 cores) that continues across invocations.
+# job per (seed, task), one per core at a time, one thread each) and adds tables/seeds.*: every
+# claim's verdict per seed and pooled over seeds x matched sets; a long run (wiping alone took
+# about 45 min per pair of seeds on 2 cores, so about 90 for both tasks) that continues across
+# invocations.
 # --from-checkpoints trains nothing: it uses the committed weights (checkpoints/*/*/weights.pt),
 # checks every latents.json against them (03_train.py --check-latents) and rolls out and tabulates
 # from them (about 15 min on 2 cores instead of about 55).
@@ -16,12 +18,18 @@
 # proposed wiping models at about half the cpu budget, through scripts/sweep.py: which reading of the
 # losses the latents depend on, and the training protocol; about 50 min on 2 cores) and its table
 # (scripts/ablation_latent.py).
+# --tune also runs the paper's weight tuning on our data: experiments/weights_grid.toml (48 short
+# trainings, about 100 min on 2 cores), the selection rule on the validation windows
+# (scripts/weights_grid.py -> tables/weights_grid.*), and the tuned rows (experiments/tuned.toml:
+# each selected setting trained at the full budget and rolled out in DIR/tuned). Without --tune, a
+# run dir that has tuned rows (DIR/tuned/checkpoints/*/*/tuned.json) rolls them out again as well.
 set -euo pipefail
 cd "$(dirname "$0")"
 profile=cpu
 run_dir=""
 seeds=1
 ablation=0
+tune=0
 from_checkpoints=0
 while [ $# -gt 0 ]; do
     case "$1" in
@@ -29,8 +37,9 @@ while [ $# -gt 0 ]; do
         --run-dir) run_dir="$2"; shift 2 ;;
         --seeds) seeds="$2"; shift 2 ;;
         --ablation) ablation=1; shift ;;
+        --tune) tune=1; shift ;;
         --from-checkpoints) from_checkpoints=1; shift ;;
-        -h|--help) sed -n 2,17p "$0"; exit 0 ;;
+        -h|--help) sed -n 2,25p "$0"; exit 0 ;;
         *) echo "reproduce_all: unknown argument $1" >&2; exit 2 ;;
     esac
 done
@@ -86,6 +95,14 @@ else
 fi
 stage "03_train" $PY 03_train.py --profile "$profile" --run-dir "$run_dir" "${train_or_check[@]}"
 stage "04_rollout" $PY 04_rollout.py --profile "$profile" --run-dir "$run_dir"
+if [ "$tune" -eq 1 ]; then  # the grid through submitit, then its table and the selection
+    stage "weights_grid" $PY scripts/sweep.py weights_grid --set run_dir="$run_dir"
+    stage "weights_grid table" $PY scripts/weights_grid.py --run-dir "$run_dir"
+fi
+if [ "$tune" -eq 1 ] || compgen -G "$run_dir/tuned/checkpoints/*/*/tuned.json" > /dev/null; then
+    stage "tuned" $PY scripts/sweep.py tuned --set profile="$profile" run_dir="$run_dir" \
+        train_mode="${train_or_check[0]}"
+fi
 # The ceiling (recorded demos replayed through the same loop), the closed-loop figures of the
 # finger and the grasp, and which latents steer (the README's steer table); they read what 01 and
 # 04 wrote and take about a minute.
@@ -97,8 +114,8 @@ fi
 extra=()
 if [ "$seeds" -gt 1 ]; then
     # The declared experiment experiments/seeds.toml through submitit (scripts/sweep.py): one job
-    # per seed (03_train + 04_rollout of the wiping models in DIR/seeds/seed<k>, the main run's
-    # data hard-linked), as many at once as there are cores; finished seeds are skipped.
+    # per (seed, task) (03_train + 04_rollout of the task's models in DIR/seeds/seed<k>, the main
+    # run's data hard-linked), as many at once as there are cores; finished jobs are skipped.
     stage "seeds" $PY scripts/sweep.py seeds --set profile="$profile" run_dir="$run_dir" \
         train_mode="${train_or_check[0]}" --grid seed="$(seq -s, 1 $((seeds - 1)))"
     for ((k = 1; k < seeds; k++)); do extra+=("$run_dir/seeds/seed$k"); done

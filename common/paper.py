@@ -293,7 +293,13 @@ CHOICES = {
                  "resample matrix per task shared by all models, so comparisons are paired); the "
                  "set, not the rollout, is resampled because a collapsed latent makes one set's "
                  "settings near-copies. TSRs of independent trials (starts, chunking) carry Wilson "
-                 "95% intervals (common/evaluate/metrics.py).",
+                 "95% intervals (common/evaluate/metrics.py). Over training seeds (tables/seeds.*), "
+                 "every run's matched sets are clusters of their own and the bootstrap resamples "
+                 "the seeds x sets clusters together (3 x 8 = 24), as the issue asks: this treats a "
+                 "seed's sets as exchangeable with another seed's, so it understates the variance "
+                 "between seeds when they differ; the per-seed verdicts beside it show that. The "
+                 "oriented MDE mirrors each run's sets by that run's own latents; chunking trials of "
+                 "every run pool into one Wilson interval.",
     "undefined_resamples": "a bootstrap resample in which a cell is undefined (an MDE with fewer "
                            "than MDE_MIN_POINTS points or one z) is counted at whichever end of "
                            "the 95% interval is worse: the lower end is the 2.5% quantile with "

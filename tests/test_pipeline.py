@@ -94,17 +94,20 @@ def test_smoke_pipeline_end_to_end(tmp_path):
     # (experiments/seeds.toml through submitit's local executor), and the spread table.
     third = _run(run_dir, "--seeds", "3")
     assert third.returncode == 0, third.stdout[-3000:] + third.stderr[-3000:]
-    assert "sweep seeds: 2 done, 0 skipped, 0 failed" in third.stdout
+    assert "sweep seeds: 4 done, 0 skipped, 0 failed" in third.stdout  # 2 seeds x 2 tasks
     for k in (1, 2):
         seed_dir = run_dir / "seeds" / f"seed{k}"
-        ckpt = torch.load(seed_dir / "checkpoints" / "wiping" / "act" / "model.pt", weights_only=True)
-        assert ckpt["seed"] == k
-        assert not (seed_dir / "checkpoints" / "pick_and_place").exists()
-        assert (seed_dir / "rollouts" / "wiping" / "act" / "rollouts.csv").exists()
-    seeds = pd.read_csv(run_dir / "tables" / "wiping_results_seeds.csv")
+        for task in paper.TASKS:
+            ckpt = torch.load(seed_dir / "checkpoints" / task / "act" / "model.pt", weights_only=True)
+            assert ckpt["seed"] == k
+            assert (seed_dir / "rollouts" / task / "act" / "rollouts.csv").exists()
+    seeds = pd.read_csv(run_dir / "tables" / "results_seeds.csv")
     assert set(seeds["model"]) == set(paper.MODELS) and (seeds["run_dirs"] == 3).all()
+    assert set(seeds["task"]) == set(paper.TASKS)
+    by_seed = pd.read_csv(run_dir / "tables" / "seeds.csv")
+    assert len(by_seed) == 11 and {"run0", "run1", "run2", "pooled_raw"} <= set(by_seed.columns)
     fourth = _run(run_dir, "--seeds", "3")  # a rerun skips the finished jobs
-    assert "sweep seeds: 0 done, 2 skipped, 0 failed" in fourth.stdout
+    assert "sweep seeds: 0 done, 4 skipped, 0 failed" in fourth.stdout
 
 
 def test_failing_stage_is_named(tmp_path):

@@ -45,7 +45,7 @@ def test_declared_experiment_expands_into_jobs(tmp_path):
         sweep.load_experiment("no_such_experiment")
     # the committed experiments expand
     _, seeds = sweep.load_experiment("seeds", grid={"seed": [1, 2]})
-    assert [j.job_dir for j in seeds] == [Path("results/cpu/seeds/seed1"), Path("results/cpu/seeds/seed2")]
+    assert [j.job_dir for j in seeds] == [Path(f"results/cpu/seeds/seed{k}") for k in (1, 1, 2, 2)]
     assert seeds[0].commands[0][0] == "03_train.py" and "--seed" in seeds[0].commands[0]
 
 
@@ -165,3 +165,49 @@ def test_demos_ablation_declares_every_setting_with_its_flags():
     assert rollouts[1][rollouts[1].index("--finger") + 1] == "latch"
     _, more = sweep.load_experiment("demos_ablation", grid={"model": ["act", "cvae_lstm"]})
     assert len(more) == 2 * len(cases)
+
+
+def test_objective_is_evaluated_at_each_weights_from_the_logged_terms(tmp_path):
+    """scripts/objective.py: L_rec + beta KL + gamma L_modi of each solution's last validation pass,
+    at the paper's weights and at the tuned ones; open = KL > 0.1 nats on both constrained dims."""
+    import importlib.util
+    import json
+    spec = importlib.util.spec_from_file_location("objective", ROOT / "scripts" / "objective.py")
+    ob = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ob)
+    run = tmp_path / "run"
+
+    def write(out, rec, kl, modi, extra=None):
+        out.mkdir(parents=True)
+        (out / "latents.json").write_text(json.dumps({"per_dim": {f"z{k}": {"kl": kl[k - 1]} for k in (1, 2, 3)}}))
+        rows = [{"step": 100, "split": "val", "rec": 9.0, "kl": 9.0, "modi": 9.0},  # not the last
+                {"step": 3200, "split": "train", "rec": 8.0, "kl": 8.0, "modi": 8.0},
+                {"step": 3200, "split": "val", "rec": rec, "kl": sum(kl), "modi": modi}]
+        (out / "log.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+        if extra:
+            (out / "tuned.json").write_text(json.dumps(extra))
+    write(run / "checkpoints" / "wiping" / "act_proposed", 0.25, (1e-5, 1e-5, 0.0), 1.43)  # collapsed
+    write(run / "tuned" / "checkpoints" / "wiping" / "act_proposed", 0.22, (1.5, 1.0, 0.0), 0.60,
+          {"beta": 0.3, "gamma": 2.5})
+    write(run / "weights_grid" / "wiping_b2_g5" / "checkpoints" / "wiping" / "act_proposed", 0.3,
+          (0.05, 2.0, 0.0), 0.5)
+    frame, tuned_w = ob.solutions(run, "wiping", "act_proposed")
+    assert tuned_w == (1.0, 0.3, 2.5) and list(frame.solution) == ["paper weights", "tuned", "grid"]
+    paper_w, tuned_r = frame.iloc[0], frame.iloc[1]
+    assert paper_w["objective_paper"] == pytest.approx(0.25 + 2e-5 + 0.5 * 1.43)
+    assert tuned_r["objective_paper"] == pytest.approx(0.22 + 2.5 + 0.5 * 0.60)  # opening costs
+    assert tuned_r["objective_tuned"] == pytest.approx(0.22 + 0.3 * 2.5 + 2.5 * 0.60)
+    assert list(frame.open) == [False, True, False]  # the grid row: z1 below 0.1 nats
+    assert (frame.iloc[2]["trained_beta"], frame.iloc[2]["trained_gamma"]) == (2.0, 5.0)
+    md = ob.markdown(frame, "wiping", "act_proposed", tuned_w, run)
+    assert "objective at the tuned β = 0.3, γ = 2.5" in md and "lower objective: paper weights" in md
+
+
+def test_seeds_and_tuned_experiments_cover_both_tasks_and_every_model():
+    _, jobs = sweep.load_experiment("seeds")
+    assert sorted(j.name for j in jobs) == sorted(f"seed{s}_{t}" for s in (1, 2) for t in
+                                                  ("wiping", "pick_and_place"))
+    assert all("--task" in j.commands[0] and "--seed" in j.commands[0] for j in jobs)
+    _, jobs = sweep.load_experiment("tuned")
+    assert len(jobs) == 8 and {j.job_dir.name for j in jobs} == {"tuned"}
+    assert all(j.commands[0][0] == "scripts/tuned.py" for j in jobs)

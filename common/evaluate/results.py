@@ -172,14 +172,16 @@ def axis_rows(cfg, grid: pd.DataFrame, axis: int) -> pd.DataFrame:
 
 
 def cell_sums(rows: pd.DataFrame, axis: int, directive: str, sets: list[int],
-              orientation: int) -> np.ndarray:
-    """(K, 5) line sums per matched set of (x, feature) on one axis; x mirrored if orientation -1."""
+              orientation: int | dict[int, int]) -> np.ndarray:
+    """(K, 5) line sums per matched set of (x, feature) on one axis; x mirrored if orientation -1
+    (one for all sets, or per set: pooled over run dirs, each set takes its own run's)."""
     out = np.zeros((len(sets), 5))
     col = f"feature_{directive}"
     for i, k in enumerate(sets):
         r = rows[rows["init_set"] == k]
         y = r[col].to_numpy(np.float64)
-        x = metrics.z_to_x(orientation * r[f"z{axis}"].to_numpy(np.float64))
+        o = orientation[k] if isinstance(orientation, dict) else orientation
+        x = metrics.z_to_x(o * r[f"z{axis}"].to_numpy(np.float64))
         keep = np.isfinite(y)
         out[i] = metrics.line_sums(x[keep], y[keep])
     return out
@@ -224,8 +226,45 @@ def mde_spread(sums: np.ndarray, ref, counts: np.ndarray) -> tuple[Spread, int, 
     return sp, int(sums[0, 0]), int(sums[:, 0].sum())
 
 
-def results_frame(cfg, run_dir: Path, task: str, warn_missing: bool = True):
+# Pooled over run dirs (training seeds), matched set s of run r is the cluster r * SET_STRIDE + s.
+SET_STRIDE = 1000
+
+
+def _runs_grid(cfg, dirs: list[Path], task: str, model: str, warn_missing: bool):
+    """(the model's grid rows of every run dir, set ids made unique per run, or None where no run
+    has rollouts; its orientation per (axis, directive) per set id; the rollouts of run 0)."""
+    grids, orient = [], {}
+    first = None
+    for r, d in enumerate(dirs):
+        df = read_rollouts(d, task, model)
+        if r == 0:
+            first = df
+        if df is None:
+            if warn_missing:
+                warn(cfg, f"{d}/rollouts/{task}/{model}/rollouts.csv missing: row shows 'not run'")
+            continue
+        g = grid_rows(df).copy()
+        g["init_set"] = g["init_set"].astype(int) + r * SET_STRIDE
+        o = read_orientation(cfg, d, task, model)
+        for s in g["init_set"].unique():
+            orient[int(s)] = o
+        grids.append(g)
+    return (pd.concat(grids, ignore_index=True) if grids else None), orient, first
+
+
+def _orientation(orient: dict[int, dict], key) -> int:
+    """The orientation of one (axis, directive) over the sets: the runs' common value, else
+    UNDETERMINED (the runs disagree); 1 where no set has rollouts."""
+    vals = {o[key] for o in orient.values()}
+    return vals.pop() if len(vals) == 1 else (1 if not vals else UNDETERMINED)
+
+
+def results_frame(cfg, run_dir: Path | list[Path], task: str, warn_missing: bool = True):
     """One task's results table as a tidy frame, and the bootstrap replicates of its cells.
+    run_dir: one run dir, or a list of run dirs of the same data and protocol (other training
+    seeds) pooled: each run's matched sets are clusters of their own (set 0 = run 0's set 0), the
+    bootstrap resamples over seeds x sets, and the oriented MDE mirrors each run's sets by that
+    run's own latents (`orientation` then reads 0 where the runs disagree).
 
     Rows: one per (model, metric, axis, directive). Columns: `set0` (matched set 0, the paper's
     protocol), `pooled` (all sets), `ci_lo`/`ci_hi` (bootstrap 95% of the pooled value over sets;
@@ -235,18 +274,18 @@ def results_frame(cfg, run_dir: Path, task: str, warn_missing: bool = True):
     MDE (`oriented_*`, with `orientation`), the paper's value, `diff` = pooled - paper, `status`.
     `ours` repeats `pooled` (raw), the value the seeds summary and the claims read.
     Returns (frame, reps) with reps[(model, metric, axis, directive, variant)] the replicates."""
-    refs = read_reference_lines(cfg, run_dir, task)
-    frames = {m: read_rollouts(run_dir, task, m) for m in ROW_ORDER}
-    grids = {m: None if f is None else grid_rows(f) for m, f in frames.items()}
+    dirs = [Path(run_dir)] if isinstance(run_dir, (str, Path)) else [Path(d) for d in run_dir]
+    refs = read_reference_lines(cfg, dirs[0], task)
+    runs = {m: _runs_grid(cfg, dirs, task, m, warn_missing) for m in ROW_ORDER}
+    grids = {m: g for m, (g, _, _) in runs.items()}
     all_sets = sorted({int(k) for g in grids.values() if g is not None for k in g["init_set"].unique()})
     sets = all_sets or [0]
     counts = metrics.set_resamples(len(sets))
     records, reps = [], {}
     for model in ROW_ORDER:
-        if frames[model] is None and warn_missing:
-            warn(cfg, f"{run_dir}/rollouts/{task}/{model}/rollouts.csv missing: row shows 'not run'")
-        grid = grids[model]
-        orient = read_orientation(cfg, run_dir, task, model) if grid is not None else {}
+        grid, set_orient = grids[model], runs[model][1]
+        orient = {key: _orientation(set_orient, key) for key in
+                  [(a, d) for a in AXES for d in paper.DIRECTIVES[task]]} if grid is not None else {}
         base = {"task": task, "model": model, "model_label": paper.MODEL_LABELS[model],
                 "n_sets": len(sets)}
         pk, pn = paper.PAPER_RESULTS[task][model]["tsr"]
@@ -277,7 +316,8 @@ def results_frame(cfg, run_dir: Path, task: str, warn_missing: bool = True):
                     continue
                 rows = axis_rows(cfg, grid, axis)
                 cols = {"orientation": orient[(axis, d)]}
-                o_ = orient[(axis, d)] if orient[(axis, d)] != UNDETERMINED else 1  # left raw
+                o_ = {s: o[(axis, d)] if o[(axis, d)] != UNDETERMINED else 1  # left raw
+                      for s, o in set_orient.items()}
                 for v, o, prefix in (("raw", 1, ""), ("oriented", o_, "oriented_")):
                     sp, n0, n = mde_spread(cell_sums(rows, axis, d, sets, o), refs[d][:2], counts)
                     cols.update(_spread_cols(sp, prefix))
@@ -354,13 +394,16 @@ def reached_switch(rows: pd.DataFrame) -> pd.Series:
     return rows["switch_t_s"].notna() & (rows["switch_t_s"] <= rows["duration_s"])
 
 
-def chunking_frame(cfg, run_dir: Path) -> pd.DataFrame:
+def chunking_frame(cfg, run_dir: Path | list[Path]) -> pd.DataFrame:
     """The paper's action-chunking table: TSR per (proposed model, weighting), Wilson 95%; and
     the TSR over the trials that reached the switch (`*_reached`; NaN where the records have no
-    switch times), which speaks to the weighting: a trial that fails before it failed to grasp."""
+    switch times), which speaks to the weighting: a trial that fails before it failed to grasp.
+    run_dir: one run dir, or a list (other training seeds): their trials pooled."""
+    dirs = [Path(run_dir)] if isinstance(run_dir, (str, Path)) else [Path(d) for d in run_dir]
     records = []
     for model in PROPOSED:
-        df = read_rollouts(run_dir, "wiping", model)
+        found = [f for f in (read_rollouts(d, "wiping", model) for d in dirs) if f is not None]
+        df = pd.concat(found, ignore_index=True) if found else None
         for w in paper.WEIGHTINGS:
             pk, pn = paper.PAPER_CHUNKING[model][w]
             rows = chunking_rows(df, w)
@@ -519,13 +562,55 @@ def spread_frame(frames: list[pd.DataFrame], keys: list[str]) -> pd.DataFrame:
 
 
 def seeds_frame(frames: list[pd.DataFrame]) -> pd.DataFrame:
-    """The wiping results' cells over run dirs (training seeds), each run's value pooled over its
+    """The results' cells over run dirs (training seeds), each run's value pooled over its
     matched sets (`ours`), so a seed whose set 0 has too few successes still counts."""
-    return spread_frame(frames, ["model", "model_label", "metric", "axis", "directive"])
+    return spread_frame(frames, ["task", "model", "model_label", "metric", "axis", "directive"])
 
 
 def chunking_seeds_frame(frames: list[pd.DataFrame]) -> pd.DataFrame:
     return spread_frame(frames, ["model", "model_label", "weighting"])
+
+
+# --------------------------------------------------------------------------------- tuned rows
+TUNED_DIR = "tuned"  # the tuned rows' run dir, under the main run dir (scripts/tuned.py)
+TUNED_RECORD = "tuned.json"  # checkpoints/<task>/<model>/tuned.json: the weights and the label
+TUNED_COLUMN = "row_label"  # a tuned row's label in a frame (absent where no row is tuned)
+
+
+def tuned_label(model: str, rec: dict) -> str:
+    """The row label of a tuned model: the model and the weights the grid selected."""
+    text = f"{paper.MODEL_LABELS[model]}, tuned β = {rec['beta']:g}"
+    return text + (f", γ = {rec['gamma']:g}" if rec.get("gamma") is not None else "")
+
+
+def read_tuned(tuned_dir: Path, task: str) -> dict[str, dict]:
+    """model -> its tuned.json, for the models of `task` trained and rolled out under tuned_dir."""
+    out = {}
+    for model in ROW_ORDER:
+        path = tuned_dir / "checkpoints" / task / model / TUNED_RECORD
+        if path.exists() and (tuned_dir / "rollouts" / task / model / "rollouts.csv").exists():
+            out[model] = read_json(path)
+    return out
+
+
+def only_tuned(frame: pd.DataFrame, tuned: dict[str, dict]) -> pd.DataFrame:
+    """The rows of the tuned models of a frame read from the tuned run dir, each labelled."""
+    f = frame[frame["model"].isin(list(tuned))].copy()
+    f[TUNED_COLUMN] = [tuned[m]["label"] for m in f["model"]]
+    return f
+
+
+def with_tuned(main: pd.DataFrame, tuned_rows: pd.DataFrame) -> pd.DataFrame:
+    """A frame at the paper's weights followed by its tuned rows (TUNED_COLUMN '' for the paper's)."""
+    if not len(tuned_rows):
+        return main
+    return pd.concat([main.assign(**{TUNED_COLUMN: ""}), tuned_rows], ignore_index=True)
+
+
+def substitute_tuned(main: pd.DataFrame, tuned_rows: pd.DataFrame) -> pd.DataFrame:
+    """The frame the tuned claims read: each tuned model's rows in place of its paper-weights rows."""
+    keep = main[~main["model"].isin(set(tuned_rows["model"]))]
+    return pd.concat([keep, tuned_rows.drop(columns=[TUNED_COLUMN])], ignore_index=True)
 
 
 # ------------------------------------------------------------------------------ object offset

@@ -294,38 +294,94 @@ def test_missing_model_and_determinism(run_dir):
     assert {p.name: p.read_bytes() for p in sorted(out.iterdir())} == first
 
 
-def test_seeds_aggregate(run_dir, tmp_path):
-    other = tmp_path / "run_seed1"
+def seed_run(run_dir, tmp_path, name="run_seed1"):
+    """Another training seed's run dir: the same data and rollouts (edited by the test)."""
+    other = tmp_path / name
     shutil.copytree(run_dir / "data", other / "data")
     shutil.copytree(run_dir / "rollouts", other / "rollouts")
+    return other
+
+
+def test_seeds_aggregate(run_dir, tmp_path):
+    other = seed_run(run_dir, tmp_path)
     path = other / "rollouts" / "wiping" / "act_proposed" / "rollouts.csv"
     df = pd.read_csv(path)
     df.loc[df.kind == "grid", "success"] = True  # 9/9 in the second seed; its z2=+2 feature is 999
     df.to_csv(path, index=False)
     out = run(run_dir, extra_run_dirs=(other,))
-    seeds = pd.read_csv(out / "wiping_results_seeds.csv")
-    tsr = seeds[(seeds.model == "act_proposed") & (seeds.metric == "tsr")].iloc[0]
+    seeds = pd.read_csv(out / "results_seeds.csv")
+    assert set(seeds["task"]) == set(paper.TASKS)  # both tasks, every model
+    tsr = seeds[(seeds.task == "wiping") & (seeds.model == "act_proposed") & (seeds.metric == "tsr")].iloc[0]
     assert tsr["mean"] == pytest.approx((800 / 9 + 100) / 2)  # each run pooled over its sets
     assert tsr["std"] == pytest.approx(np.std([800 / 9, 100], ddof=1))
     assert tsr["n"] == 2
     assert tsr["values"].split() == [f"{800 / 9:.6g}", "100"]
-    md = (out / "wiping_results_seeds.md").read_text()
-    assert f"{(800 / 9 + 100) / 2:.1f} ± {np.std([800 / 9, 100], ddof=1):.1f} (2)" in md
-    # The chunking rollouts are the same in both runs: every cell has two equal values.
+    # Pooled over seeds x sets: 2 runs x 3 sets = 6 clusters; 24/27 + 27/27 rollouts.
+    pooled = pd.read_csv(out / "results_pooled_seeds.csv")
+    assert (pooled["n_sets"] == 2 * N_SETS).all()
+    p_tsr = pooled[(pooled.task == "wiping") & (pooled.model == "act_proposed") & (pooled.metric == "tsr")].iloc[0]
+    assert (p_tsr["k"], p_tsr["n"]) == (51, 54) and p_tsr["pooled"] == pytest.approx(100 * 51 / 54)
+    assert p_tsr["ci_lo"] < 100 * 51 / 54 < p_tsr["ci_hi"] <= 100  # the sets differ: a real interval
+    assert p_tsr["set0"] == pytest.approx(800 / 9)  # run 0's set 0
+    # The same points in both runs: the pooled line equals one run's.
+    z2 = pooled[(pooled.task == "wiping") & (pooled.model == "cvae_lstm_proposed") & (pooled.axis == 2)
+                & (pooled.directive == "temporal")].iloc[0]
+    assert z2["pooled"] == pytest.approx(MDE_Z2_POOLED) and z2["n_points"] == 2 * 5 * N_SETS
+    md = (out / "seeds.md").read_text()
+    assert f"{100 * 51 / 54:.1f} [{p_tsr['ci_lo']:.1f}, {p_tsr['ci_hi']:.1f}]" in md
+    assert f"{800 / 9:.1f} / 100.0" in md
+    # The chunking rollouts are the same in both runs: every cell has two equal values, and the
+    # pooled trials are both runs' (twice as many, the same rate).
     chunk = pd.read_csv(out / "chunking_seeds.csv")
     assert len(chunk) == 2 * 4 and (chunk["n"] == 2).all() and (chunk["std"] == 0).all()
     main = pd.read_csv(out / "chunking.csv")
+    pooled_chunk = pd.read_csv(out / "chunking_pooled_seeds.csv")
     for _, r in chunk.iterrows():
-        assert r["mean"] == pytest.approx(main[(main.model == r.model) & (main.weighting == r.weighting)]
-                                          ["ours"].iloc[0])
-    # Per-run claims: wiping claims only; run0 has the main claims check's raw verdicts.
-    claims_ = pd.read_csv(out / "claims_seeds.csv")
+        m = main[(main.model == r.model) & (main.weighting == r.weighting)].iloc[0]
+        pc = pooled_chunk[(pooled_chunk.model == r.model) & (pooled_chunk.weighting == r.weighting)].iloc[0]
+        assert r["mean"] == pytest.approx(m["ours"]) and pc["ours"] == pytest.approx(m["ours"])
+        assert pc["n"] == 2 * m["n"]
+    # Per-run claims: every claim of both tasks; run0 has the main claims check's raw verdicts.
+    claims_ = pd.read_csv(out / "seeds.csv")
     main_claims = {c["id"]: c for c in json.loads((out / "claims.json").read_text())}
-    assert set(claims_["id"]) == {i for i, c in main_claims.items() if c["task"] == "wiping"}
+    assert list(claims_["id"]) == list(main_claims)
     for _, c in claims_.iterrows():
         assert c["run0"] == main_claims[c["id"]]["verdict_raw"]
         assert c["reproduced_in"] == (c["run0"] == "reproduced") + (c["run1"] == "reproduced")
-    assert "Wiping claims in each run" in md
+    # Claim 4 (ACT (Proposed) above ACT, which fails everywhere) is read from the pooled cells.
+    c4 = claims_[claims_.id == 4].iloc[0]
+    assert c4["pooled_raw"] == "reproduced" and f"{100 * 51 / 54:.1f}%" in c4["pooled_values"]
+    assert "Every claim over 2 training seeds" in md
+
+
+def test_pooled_oriented_mde_mirrors_each_run_by_its_own_latents(run_dir, tmp_path):
+    """Seed 1 learnt z1 the other way round (its rollouts from a mirrored z1, its Spearman
+    negative); seed 0 the paper's way. Raw, pooled: the two runs' lines disagree. Oriented:
+    each run's sets are mirrored by its own latents, and the pooled line is the reference."""
+    other = seed_run(run_dir, tmp_path)
+    for d, rho in ((run_dir, 0.9), (other, -0.9)):
+        lat = d / "checkpoints" / "wiping" / "cvae_lstm_proposed" / "latents.json"
+        lat.parent.mkdir(parents=True)
+        lat.write_text(latents({1: {"physical": rho, "temporal": 0.5}}))
+    for d, sign in ((run_dir, -1.0), (other, 1.0)):  # physical along z1: exactly the reference
+        path = d / "rollouts" / "wiping" / "cvae_lstm_proposed" / "rollouts.csv"
+        df = pd.read_csv(path)
+        df["z1"] = sign * df["z1"]  # seed 1's features come from the mirrored command
+        on = (df.kind == "grid") & (df.z2 == 0)
+        x = (-df.loc[on, "z1"] * sign + 2) / 4
+        df.loc[on, "feature_physical"] = -1.0 * x - 1.0
+        df.to_csv(path, index=False)
+    out = run(run_dir, extra_run_dirs=(other,))
+    pooled = pd.read_csv(out / "results_pooled_seeds.csv")
+    c = pooled[(pooled.task == "wiping") & (pooled.model == "cvae_lstm_proposed") & (pooled.metric == "mde")
+               & (pooled.axis == 1) & (pooled.directive == "physical")].iloc[0]
+    assert c["orientation"] == 0  # the runs disagree: no single orientation
+    assert c["oriented_pooled"] == pytest.approx(0.0, abs=1e-9)
+    assert c["pooled"] > 0.5  # raw: half the points rise, half fall
+    one = pd.read_csv(out / "wiping_results.csv")  # run 0 alone, already the paper's way
+    c0 = one[(one.model == "cvae_lstm_proposed") & (one.metric == "mde") & (one.axis == 1)
+             & (one.directive == "physical")].iloc[0]
+    assert c0["orientation"] == 1 and c0["pooled"] == pytest.approx(0.0, abs=1e-9)
 
 
 def test_missing_run_dir(tmp_path):
@@ -529,3 +585,86 @@ def test_chunking_table_adds_the_tsr_of_the_trials_that_reached_the_switch(run_d
     i = next(i for i, ln in enumerate(lines) if ln.startswith("| ACT (Proposed) | ours |"))
     assert lines[i + 1].split("|")[2:7] == [" reached switch ", " -- ", " 0.0% [0/1] [0, 79] ",
                                             " 100.0% [5/5] [57, 100] ", " 100.0% [5/5] [57, 100] "]
+
+
+def write_tuned(run_dir: Path, model="act_proposed", beta=0.3, gamma=2.5) -> Path:
+    """A tuned run dir (scripts/tuned.py's layout) holding one tuned wiping model: every grid
+    rollout succeeds, and its temporal feature no longer follows z1 (the reference at x = 0.5)."""
+    from common.evaluate import results as R
+    tdir = run_dir / R.TUNED_DIR
+    shutil.copytree(run_dir / "data", tdir / "data")
+    src = pd.read_csv(run_dir / "rollouts" / "wiping" / model / "rollouts.csv")
+    grid = src.kind == "grid"
+    src.loc[grid, "success"] = True
+    a, b = REF[("wiping", "temporal")]
+    src.loc[grid, "feature_temporal"] = a * 0.5 + b
+    src.loc[grid, "feature_physical"] = src.loc[grid, "feature_physical"].fillna(-1.5).clip(upper=0)
+    out = tdir / "rollouts" / "wiping" / model / "rollouts.csv"
+    out.parent.mkdir(parents=True)
+    src.to_csv(out, index=False)
+    rec = {"beta": beta, "gamma": gamma, "task": "wiping", "model": model}
+    rec["label"] = R.tuned_label(model, rec)
+    ck = tdir / "checkpoints" / "wiping" / model / R.TUNED_RECORD
+    ck.parent.mkdir(parents=True)
+    ck.write_text(json.dumps(rec))
+    return tdir
+
+
+def test_a_tuned_row_is_labelled_beside_the_paper_weights_row_and_judged_apart(run_dir):
+    headline = {n: (run_dir / "tables" / n) for n in ("wiping_results.md", "claims.json")}
+    run(run_dir)
+    before = {n: p.read_text() for n, p in headline.items()}
+    write_tuned(run_dir)
+    out = run(run_dir)
+    label = "ACT (Proposed), tuned β = 0.3, γ = 2.5"
+    md = (out / "wiping_results.md").read_text()
+    lines = md.splitlines()
+    i_paper = next(i for i, ln in enumerate(lines) if ln.startswith("| ACT (Proposed) | set 0 |"))
+    assert lines[i_paper + 5].startswith(f"| {label} | set 0 |")  # right after the model's 5 rows
+    assert md_row(md, label, "sets")[2] == f"100.0% [{9 * N_SETS}/{9 * N_SETS}] [100, 100]"
+    # The paper-weights rows are untouched.
+    for label0 in ("CVAE-LSTM", "ACT (Proposed)"):
+        for kind in RESULT_ROWS:
+            assert md_row(md, label0, kind) == md_row(before["wiping_results.md"], label0, kind)
+    csv = pd.read_csv(out / "wiping_results.csv", keep_default_na=False)
+    assert set(csv["row_label"]) == {"", label}
+    assert (csv[csv.row_label == label]["model"] == "act_proposed").all()
+    # Claims: the paper-weights verdicts are the same; the tuned column judges claim 11 (ACT
+    # (Proposed) z1 temporal, which the tuned model no longer follows) apart, and says that claim 8
+    # (pick-and-place) reads no tuned row.
+    now = json.loads((out / "claims.json").read_text())
+    for c, c0 in zip(now, json.loads(before["claims.json"])):
+        assert c["verdict_raw"] == c0["verdict_raw"] and c["ours_raw"] == c0["ours_raw"]
+    assert (now[10]["verdict_raw"], now[10]["verdict_tuned"]) == ("reproduced", "not reproduced")
+    assert now[7]["verdict_tuned"] == "no tuned row" and now[7]["ours_tuned"] is None
+    assert now[3]["verdict_tuned"] == "reproduced" and "100.0%" in now[3]["ours_tuned"]["TSR ACT (Proposed)"]
+    cmd = (out / "claims.md").read_text()
+    assert "verdict (tuned)" in cmd and "Tuned weights, where a claim reads a tuned row (raw): " in cmd
+    # The other tables with a row per model carry it too.
+    assert f"| wiping | {label} | starts |" in (out / "starts.md").read_text()
+    assert f"| {label} | ours |" in (out / "chunking.md").read_text()
+    assert json.loads((out / "manifest.json").read_text())["tuned"]["wiping"] == {"act_proposed": label}
+
+
+def test_tuned_reads_the_grid_selection(tmp_path):
+    import subprocess
+    (tmp_path / "tables").mkdir()
+    rows = [{"task": "wiping", "model": "act_proposed", "beta": 0.3, "gamma": 2.5, "steps": 800,
+             "val_rec": 0.3, "selected": True},
+            {"task": "wiping", "model": "act_proposed", "beta": 1.0, "gamma": 0.5, "steps": 800,
+             "val_rec": 0.2, "selected": False},
+            {"task": "wiping", "model": "act", "beta": 4.0, "gamma": float("nan"), "steps": 800,
+             "val_rec": 0.2, "selected": True}]
+    pd.DataFrame(rows).to_csv(tmp_path / "tables" / "weights_grid.csv", index=False)
+    spec = importlib.util.spec_from_file_location("tuned_script", ROOT / "scripts" / "tuned.py")
+    tuned = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tuned)
+    assert tuned.selected(tmp_path, "wiping", "act_proposed")["beta"] == 0.3
+    assert tuned.selected(tmp_path, "wiping", "act")["gamma"] is None  # a baseline: no gamma
+    assert tuned.selected(tmp_path, "pick_and_place", "act") is None
+    from common.evaluate.results import tuned_label
+    assert tuned_label("act", {"beta": 4.0, "gamma": None}) == "ACT, tuned β = 4"
+    res = subprocess.run([sys.executable, str(ROOT / "scripts" / "tuned.py"), "--run-dir", str(tmp_path),
+                          "--task", "pick_and_place", "--model", "act"], capture_output=True, text=True)
+    assert res.returncode == 0 and "selected no setting" in res.stdout
+    assert not (tmp_path / "tuned").exists()  # nothing trained
