@@ -90,8 +90,8 @@ def test_smoke_pipeline_end_to_end(tmp_path):
         assert (run_dir / "checkpoints" / task / "act" / "model.pt").exists()
     assert {p.name: p.read_bytes() for p in (run_dir / "tables").iterdir()} == tables
 
-    # --seeds 3: two more training seeds of the wiping models on the same data, a two-job sweep
-    # (experiments/seeds.toml through submitit's local executor), and the spread table.
+    # --seeds 3: two more training seeds of all the models on the same data, a four-job sweep
+    # (experiments/seeds.toml through submitit's local executor), and tables/seeds.*.
     third = _run(run_dir, "--seeds", "3")
     assert third.returncode == 0, third.stdout[-3000:] + third.stderr[-3000:]
     assert "sweep seeds: 4 done, 0 skipped, 0 failed" in third.stdout  # 2 seeds x 2 tasks
