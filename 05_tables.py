@@ -25,6 +25,10 @@ Outputs, under DIR/tables/:
   chunking_pooled_seeds.csv     with --extra-run-dirs (other training seeds): every claim per
                                 run and pooled over seeds x sets, the cells per run and pooled
   manifest.json                 config, inputs, rollout seeds, warnings
+Tuned rows (scripts/tuned.py, where DIR/tuned has any): each tuned model's row, labelled with its
+weights, right after its paper-weights row in the results, starts, chunking and latents tables
+(`row_label` in their csv), and a tuned verdict per claim beside the paper-weights verdicts, which
+stay the headline. The response figures, chunking_switch and offset_cost stay paper-weights only.
 Choices (common/paper.py CHOICES "mde_points", "mde_orientation", "intervals", "verdicts").
 
 Usage:
@@ -373,7 +377,11 @@ def main(cfg: Config) -> list[Path]:
     def add_tuned(main: pd.DataFrame, of_tuned: pd.DataFrame) -> pd.DataFrame:
         parts = [R.only_tuned(of_tuned[of_tuned["task"] == t], recs) for t, recs in tuned.items()
                  if recs and len(of_tuned)]
-        return R.with_tuned(main, pd.concat(parts, ignore_index=True) if parts else main.iloc[:0])
+        out = R.with_tuned(main, pd.concat(parts, ignore_index=True) if parts else main.iloc[:0])
+        if len(out) == len(main):
+            return out
+        order = (out["task"].map(paper.TASKS.index) * len(ROW_ORDER) + out["model"].map(ROW_ORDER.index))
+        return out.iloc[np.argsort(order.to_numpy(), kind="stable")].reset_index(drop=True)
 
     results, results_tuned = {}, {}
     for task in cfg.tasks:

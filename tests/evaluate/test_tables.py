@@ -641,7 +641,9 @@ def test_a_tuned_row_is_labelled_beside_the_paper_weights_row_and_judged_apart(r
     cmd = (out / "claims.md").read_text()
     assert "verdict (tuned)" in cmd and "Tuned weights, where a claim reads a tuned row (raw): " in cmd
     # The other tables with a row per model carry it too.
-    assert f"| wiping | {label} | starts |" in (out / "starts.md").read_text()
+    starts = (out / "starts.md").read_text()
+    assert starts.index("| wiping | ACT (Proposed) | grid_neutral |") < starts.index(
+        f"| wiping | {label} | starts |") < starts.index("| pick_and_place | CVAE-LSTM | starts |")
     assert f"| {label} | ours |" in (out / "chunking.md").read_text()
     assert json.loads((out / "manifest.json").read_text())["tuned"]["wiping"] == {"act_proposed": label}
 
