@@ -232,13 +232,10 @@ SET_STRIDE = 1000
 
 def _runs_grid(cfg, dirs: list[Path], task: str, model: str, warn_missing: bool):
     """(the model's grid rows of every run dir, set ids made unique per run, or None where no run
-    has rollouts; its orientation per (axis, directive) per set id; the rollouts of run 0)."""
+    has rollouts; its orientation per (axis, directive) per set id)."""
     grids, orient = [], {}
-    first = None
     for r, d in enumerate(dirs):
         df = read_rollouts(d, task, model)
-        if r == 0:
-            first = df
         if df is None:
             if warn_missing:
                 warn(cfg, f"{d}/rollouts/{task}/{model}/rollouts.csv missing: row shows 'not run'")
@@ -249,7 +246,7 @@ def _runs_grid(cfg, dirs: list[Path], task: str, model: str, warn_missing: bool)
         for s in g["init_set"].unique():
             orient[int(s)] = o
         grids.append(g)
-    return (pd.concat(grids, ignore_index=True) if grids else None), orient, first
+    return (pd.concat(grids, ignore_index=True) if grids else None), orient
 
 
 def _orientation(orient: dict[int, dict], key) -> int:
@@ -277,7 +274,7 @@ def results_frame(cfg, run_dir: Path | list[Path], task: str, warn_missing: bool
     dirs = [Path(run_dir)] if isinstance(run_dir, (str, Path)) else [Path(d) for d in run_dir]
     refs = read_reference_lines(cfg, dirs[0], task)
     runs = {m: _runs_grid(cfg, dirs, task, m, warn_missing) for m in ROW_ORDER}
-    grids = {m: g for m, (g, _, _) in runs.items()}
+    grids = {m: g for m, (g, _) in runs.items()}
     all_sets = sorted({int(k) for g in grids.values() if g is not None for k in g["init_set"].unique()})
     sets = all_sets or [0]
     counts = metrics.set_resamples(len(sets))
