@@ -47,7 +47,8 @@ SPATIAL_OFFSET_RAD = np.pi
 
 
 def half_cycle_crossings(t: np.ndarray, x: np.ndarray, hysteresis: float) -> np.ndarray:
-    """Times at which x crosses its mean, counting a crossing only after a swing past +-hysteresis."""
+    """Times at which x crosses the middle of its range ((max + min) / 2, robust to a lopsided
+    stroke count where the mean is not), counting a crossing only after a swing past +-hysteresis."""
     if len(x) < 3:
         return np.zeros(0)
     c = 0.5 * (x.max() + x.min())
