@@ -126,6 +126,9 @@ def test_weights_grid_selection_rule_reads_validation_windows_only(tmp_path):
     assert not frame[frame.model == "act"].selected.any()  # none open: the paper's beta stays
     md = wg.markdown(frame, str(run))
     assert md.index("SELECTION RULE") < md.index("| task |") and "**selected**" in md
+    assert "- wiping/ACT (Proposed): **selected beta = 0.3, gamma = 2.5**" in md
+    assert "3 of 4 settings qualify" not in md and "2 of 4 settings qualify" in md
+    assert "- wiping/ACT: none qualifies, so the paper's weights stay. Of 1 settings: every setting's total KL" in md
 
 
 def test_only_runs_the_named_jobs(tmp_path):
