@@ -389,7 +389,7 @@ def main(cfg: Config) -> list[Path]:
         frame, reps = results[task]
         results_tuned[task] = results[task]
         if tuned[task]:
-            tframe, treps = R.results_frame(cfg, tdir, task, warn_missing=False)
+            tframe, treps = R.results_frame(cfg, tdir, task, warn_missing=False, ref_dir=run_dir)
             trows = R.only_tuned(tframe, tuned[task])
             results_tuned[task] = (R.substitute_tuned(frame, trows),
                                    {**{k: v for k, v in reps.items() if k[0] not in tuned[task]},

@@ -256,12 +256,15 @@ def _orientation(orient: dict[int, dict], key) -> int:
     return vals.pop() if len(vals) == 1 else (1 if not vals else UNDETERMINED)
 
 
-def results_frame(cfg, run_dir: Path | list[Path], task: str, warn_missing: bool = True):
+def results_frame(cfg, run_dir: Path | list[Path], task: str, warn_missing: bool = True,
+                  ref_dir: Path | None = None):
     """One task's results table as a tidy frame, and the bootstrap replicates of its cells.
     run_dir: one run dir, or a list of run dirs of the same data and protocol (other training
     seeds) pooled: each run's matched sets are clusters of their own (set 0 = run 0's set 0), the
     bootstrap resamples over seeds x sets, and the oriented MDE mirrors each run's sets by that
-    run's own latents (`orientation` then reads 0 where the runs disagree).
+    run's own latents (`orientation` then reads 0 where the runs disagree). ref_dir: the run dir
+    whose reference lines the MDEs are measured against (default the first run dir; the tuned
+    rows' run dir shares the main run's data, whose references it reads).
 
     Rows: one per (model, metric, axis, directive). Columns: `set0` (matched set 0, the paper's
     protocol), `pooled` (all sets), `ci_lo`/`ci_hi` (bootstrap 95% of the pooled value over sets;
@@ -272,7 +275,7 @@ def results_frame(cfg, run_dir: Path | list[Path], task: str, warn_missing: bool
     `ours` repeats `pooled` (raw), the value the seeds summary and the claims read.
     Returns (frame, reps) with reps[(model, metric, axis, directive, variant)] the replicates."""
     dirs = [Path(run_dir)] if isinstance(run_dir, (str, Path)) else [Path(d) for d in run_dir]
-    refs = read_reference_lines(cfg, dirs[0], task)
+    refs = read_reference_lines(cfg, Path(ref_dir) if ref_dir else dirs[0], task)
     runs = {m: _runs_grid(cfg, dirs, task, m, warn_missing) for m in ROW_ORDER}
     grids = {m: g for m, (g, _) in runs.items()}
     all_sets = sorted({int(k) for g in grids.values() if g is not None for k in g["init_set"].unique()})

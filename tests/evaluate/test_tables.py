@@ -591,8 +591,7 @@ def write_tuned(run_dir: Path, model="act_proposed", beta=0.3, gamma=2.5) -> Pat
     """A tuned run dir (scripts/tuned.py's layout) holding one tuned wiping model: every grid
     rollout succeeds, and its temporal feature no longer follows z1 (the reference at x = 0.5)."""
     from common.evaluate import results as R
-    tdir = run_dir / R.TUNED_DIR
-    shutil.copytree(run_dir / "data", tdir / "data")
+    tdir = run_dir / R.TUNED_DIR  # no data/: its references are the main run's
     src = pd.read_csv(run_dir / "rollouts" / "wiping" / model / "rollouts.csv")
     grid = src.kind == "grid"
     src.loc[grid, "success"] = True
