@@ -179,7 +179,7 @@ def results_tables(frame: pd.DataFrame, task: str, run_dir: Path) -> dict[str, s
                     pap.append(style(ptext, pbold, fmt))
                     dif.append(diff_text(c["diff"], pp=False) if ok else "")
             delta = "Δ" if fmt == "md" else "$\\Delta$"
-            rows += [[label, "set 0"] + r0, ["", f"{k_sets} sets"] + rk,
+            rows += [[style(label, False, fmt), "set 0"] + r0, ["", f"{k_sets} sets"] + rk,
                      ["", "oriented"] + ro, ["", "paper"] + pap, ["", delta] + dif]
         if fmt == "md":
             head = ["Model", "", "TSR"] + [f"{axis_name[a]} {ABBREV[d]}" for a in AXES for d in ds]
@@ -231,7 +231,7 @@ def chunking_tables(frame: pd.DataFrame, run_dir: Path) -> dict[str, str]:
                                  c["paper_k"] == c["paper_n"], fmt))
                 dif.append(diff_text(c["diff"], pp=True))
             delta = "Δ" if fmt == "md" else "$\\Delta$"
-            rows += [[label, "ours"] + ours, ["", "reached switch"] + reached,
+            rows += [[style(label, False, fmt), "ours"] + ours, ["", "reached switch"] + reached,
                      ["", "paper"] + pap, ["", delta] + dif]
         if fmt == "md":
             head = ["Model", ""] + [paper.WEIGHTING_LABELS[w] for w in paper.WEIGHTINGS]

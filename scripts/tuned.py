@@ -9,7 +9,8 @@ z_cmd grid over the matched sets, the independent starts, the zero-offset repeat
 proposed models on wiping, the chunking trials). It writes
 DIR/tuned/checkpoints/<task>/<model>/tuned.json, which 05_tables.py reads to label the row (for
 example "ACT (Proposed), tuned β = 0.3, γ = 2.5"). Where the grid selected nothing ("none
-qualifies"), it says so and trains nothing: the paper's weights stay the only row.
+qualifies") or the paper's own weights, it says so and trains nothing: the paper-weights row
+stays the only row.
 
 Inputs:  DIR/tables/weights_grid.csv, DIR/data, DIR/datasets (via DIR/tuned)
 Outputs: DIR/tuned/{checkpoints,rollouts}/<task>/<model>/..., .../tuned.json
@@ -60,6 +61,12 @@ def main(args) -> None:
     if rec is None:
         print(f"tuned: {args.task}/{args.model}: the grid selected no setting (none qualifies, "
               f"{run_dir}/tables/weights_grid.md says why); the paper's weights stay, nothing to train")
+        return
+    _, beta, gamma = paper.LOSS_WEIGHTS[args.task][args.model]
+    if (rec["beta"], rec["gamma"]) == (beta, gamma):
+        print(f"tuned: {args.task}/{args.model}: the grid selected the paper's own weights (beta = "
+              f"{beta:g}{'' if gamma is None else f', gamma = {gamma:g}'}): its row is the "
+              f"paper-weights row, nothing to train")
         return
     tuned = run_dir / TUNED_DIR
     py = [sys.executable]

@@ -597,6 +597,7 @@ def only_tuned(frame: pd.DataFrame, tuned: dict[str, dict]) -> pd.DataFrame:
     """The rows of the tuned models of a frame read from the tuned run dir, each labelled."""
     f = frame[frame["model"].isin(list(tuned))].copy()
     f[TUNED_COLUMN] = [tuned[m]["label"] for m in f["model"]]
+    f["tuned"] = True
     return f
 
 
@@ -604,13 +605,13 @@ def with_tuned(main: pd.DataFrame, tuned_rows: pd.DataFrame) -> pd.DataFrame:
     """A frame at the paper's weights followed by its tuned rows (TUNED_COLUMN '' for the paper's)."""
     if not len(tuned_rows):
         return main
-    return pd.concat([main.assign(**{TUNED_COLUMN: ""}), tuned_rows], ignore_index=True)
+    return pd.concat([main.assign(**{TUNED_COLUMN: "", "tuned": False}), tuned_rows], ignore_index=True)
 
 
 def substitute_tuned(main: pd.DataFrame, tuned_rows: pd.DataFrame) -> pd.DataFrame:
     """The frame the tuned claims read: each tuned model's rows in place of its paper-weights rows."""
     keep = main[~main["model"].isin(set(tuned_rows["model"]))]
-    return pd.concat([keep, tuned_rows.drop(columns=[TUNED_COLUMN])], ignore_index=True)
+    return pd.concat([keep, tuned_rows.drop(columns=[TUNED_COLUMN, "tuned"])], ignore_index=True)
 
 
 # ------------------------------------------------------------------------------ object offset

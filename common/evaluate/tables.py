@@ -26,7 +26,7 @@ def mde_cell(v: float, status: str) -> tuple[str, bool]:
 
 def style(text: str, bold: bool, fmt: str) -> str:
     if fmt == "tex":
-        text = text.replace("%", "\\%")
+        text = text.replace("%", "\\%").replace("β", "$\\beta$").replace("γ", "$\\gamma$")
         return f"\\textbf{{{text}}}" if bold else text
     return f"**{text}**" if bold else text
 

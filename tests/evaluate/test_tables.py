@@ -668,4 +668,10 @@ def test_tuned_reads_the_grid_selection(tmp_path):
     res = subprocess.run([sys.executable, str(ROOT / "scripts" / "tuned.py"), "--run-dir", str(tmp_path),
                           "--task", "pick_and_place", "--model", "act"], capture_output=True, text=True)
     assert res.returncode == 0 and "selected no setting" in res.stdout
+    rows.append({"task": "wiping", "model": "cvae_lstm_proposed", "beta": 0.3, "gamma": 2.5,
+                 "steps": 800, "val_rec": 0.2, "selected": True})  # the paper's own weights
+    pd.DataFrame(rows).to_csv(tmp_path / "tables" / "weights_grid.csv", index=False)
+    res = subprocess.run([sys.executable, str(ROOT / "scripts" / "tuned.py"), "--run-dir", str(tmp_path),
+                          "--task", "wiping", "--model", "cvae_lstm_proposed"], capture_output=True, text=True)
+    assert res.returncode == 0 and "the paper's own weights" in res.stdout
     assert not (tmp_path / "tuned").exists()  # nothing trained
