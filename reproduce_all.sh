@@ -19,7 +19,7 @@
 # losses the latents depend on, and the training protocol; about 50 min on 2 cores) and its table
 # (scripts/ablation_latent.py).
 # --tune also runs the paper's weight tuning on our data: experiments/weights_grid.toml (48 short
-# trainings, about 100 min on 2 cores), the selection rule on the validation windows
+# trainings, 10644 s of training in all here: about 90 min on 2 cores), the selection rule on the validation windows
 # (scripts/weights_grid.py -> tables/weights_grid.*), and the tuned rows (experiments/tuned.toml:
 # each selected setting trained at the full budget and rolled out in DIR/tuned). Without --tune, a
 # run dir that has tuned rows (DIR/tuned/checkpoints/*/*/tuned.json) rolls them out again as well.
