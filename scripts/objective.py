@@ -35,7 +35,7 @@ import pandas as pd
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from common import paper  # noqa: E402
+from common import paper, sweep  # noqa: E402
 from common.evaluate import tables  # noqa: E402
 from common.evaluate.results import TUNED_DIR, TUNED_RECORD  # noqa: E402
 from common.io import StageError, read_json, run_stage, write_csv, write_text  # noqa: E402
@@ -86,10 +86,13 @@ def solutions(run_dir: Path, task: str, model: str) -> tuple[pd.DataFrame, tuple
         tuned_w = (pw[0], rec["beta"], rec["gamma"])
         row = solution(tdir, "tuned", tuned_w, model)
         rows += [row] if row else []
-    for d in sorted((run_dir / "weights_grid").glob(f"{task}_b*_g*")):
-        b, g = d.name[len(task) + 2:].split("_g")
-        w = (pw[0], float(b), None if float(g) < 0 else float(g))
-        row = solution(d / "checkpoints" / task / model, "grid", w, model)
+    _, jobs = sweep.load_experiment("weights_grid", {"run_dir": str(run_dir)})
+    for j in jobs:  # the grid's settings of (task, model), in the experiment's order
+        p = j.params
+        if (p["task"], p["model"]) != (task, model):
+            continue
+        w = (pw[0], float(p["beta"]), None if float(p["gamma"]) < 0 else float(p["gamma"]))
+        row = solution(Path(j.job_dir) / "checkpoints" / task / model, "grid", w, model)
         rows += [row] if row else []
     frame = pd.DataFrame(rows)
     frame["objective_paper"] = [objective(r, pw) for r in rows]

@@ -30,7 +30,7 @@ from common.evaluate import metrics
 from common.paper import (BASELINE_OF, DIRECTIVE_ABBREV as ABBREV, LATENT_AXES as AXES,
                           PROPOSED_MODELS as PROPOSED, TABLE_ROW_ORDER as ROW_ORDER,
                           table_directives as column_directives)
-from common.evaluate.tables import markdown_rows
+from common.evaluate.tables import interval_text, markdown_rows
 
 PAPER_RESULTS = paper.PAPER_RESULTS
 # Readings of the paper's words as numbers (Results, Limitation):
@@ -436,8 +436,7 @@ def _pooled_cell(c, digits: int) -> str:
     """A pooled cell: its value, [95% bootstrap over seeds x sets], or why it has none."""
     if c["status"] != "ok" or not np.isfinite(c["pooled"]):
         return c["status"] if c["status"] in ("not run", "no ref") else "--"
-    lo, hi = c["ci_lo"], c["ci_hi"]
-    return f"{c['pooled']:.{digits}f}" + ("" if np.isnan(lo) else f" [{lo:.{digits}f}, {hi:.{digits}f}]")
+    return f"{c['pooled']:.{digits}f}" + interval_text(c["ci_lo"], c["ci_hi"], digits)
 
 
 def seeds_markdown(claims: pd.DataFrame, pooled: dict, spread: pd.DataFrame,
@@ -481,7 +480,7 @@ def seeds_markdown(claims: pd.DataFrame, pooled: dict, spread: pd.DataFrame,
             for w in ws:
                 c, r = f[f["weighting"] == w].iloc[0], g[g["weighting"] == w].iloc[0]
                 cells.append("not run" if c["status"] != "ok" else
-                             f"{c['ours']:.0f} [{c['ci_lo']:.0f}, {c['ci_hi']:.0f}] ({int(c['k'])}/"
+                             f"{c['ours']:.0f}{interval_text(c['ci_lo'], c['ci_hi'], 0)} ({int(c['k'])}/"
                              f"{int(c['n'])}; runs {_per_run(r['values'], 0)})")
             rows.append([paper.MODEL_LABELS[model]] + cells)
         lines += ["", "**Action chunking (wiping): TSR (%) over every run's trials [Wilson 95%], "

@@ -230,6 +230,11 @@ def mde_spread(sums: np.ndarray, ref, counts: np.ndarray) -> tuple[Spread, int, 
 SET_STRIDE = 1000
 
 
+def _as_dirs(run_dir: Path | list[Path]) -> list[Path]:
+    """One run dir, or a list of them (other training seeds, pooled), as a list."""
+    return [Path(run_dir)] if isinstance(run_dir, (str, Path)) else [Path(d) for d in run_dir]
+
+
 def _runs_grid(cfg, dirs: list[Path], task: str, model: str, warn_missing: bool):
     """(the model's grid rows of every run dir, set ids made unique per run, or None where no run
     has rollouts; its orientation per (axis, directive) per set id)."""
@@ -274,7 +279,7 @@ def results_frame(cfg, run_dir: Path | list[Path], task: str, warn_missing: bool
     MDE (`oriented_*`, with `orientation`), the paper's value, `diff` = pooled - paper, `status`.
     `ours` repeats `pooled` (raw), the value the seeds summary and the claims read.
     Returns (frame, reps) with reps[(model, metric, axis, directive, variant)] the replicates."""
-    dirs = [Path(run_dir)] if isinstance(run_dir, (str, Path)) else [Path(d) for d in run_dir]
+    dirs = _as_dirs(run_dir)
     refs = read_reference_lines(cfg, Path(ref_dir) if ref_dir else dirs[0], task)
     runs = {m: _runs_grid(cfg, dirs, task, m, warn_missing) for m in ROW_ORDER}
     grids = {m: g for m, (g, _) in runs.items()}
@@ -399,7 +404,7 @@ def chunking_frame(cfg, run_dir: Path | list[Path]) -> pd.DataFrame:
     the TSR over the trials that reached the switch (`*_reached`; NaN where the records have no
     switch times), which speaks to the weighting: a trial that fails before it failed to grasp.
     run_dir: one run dir, or a list (other training seeds): their trials pooled."""
-    dirs = [Path(run_dir)] if isinstance(run_dir, (str, Path)) else [Path(d) for d in run_dir]
+    dirs = _as_dirs(run_dir)
     records = []
     for model in PROPOSED:
         found = [f for f in (read_rollouts(d, "wiping", model) for d in dirs) if f is not None]
