@@ -169,3 +169,20 @@ def read_json(path: Path) -> Any:
         return json.loads(path.read_text())
     except json.JSONDecodeError as err:
         raise StageError(f"{path} is not valid JSON: {err}") from None
+
+
+def read_jsonl(path: Path) -> list[dict]:
+    """The rows of a JSON-lines record (03_train.py's log.jsonl), blank lines skipped."""
+    path = Path(path)
+    if not path.exists():
+        raise StageError(f"missing file {path} (run the earlier stage first)")
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def last_validation(log_path: Path) -> dict:
+    """The last validation row of a training log (03_train.py's log.jsonl): the loss terms on the
+    validation windows at the end of training, which the grid, the ablation and the objective read."""
+    val = [r for r in read_jsonl(log_path) if r["split"] == "val"]
+    if not val:
+        raise StageError(f"{log_path} has no validation pass")
+    return val[-1]

@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT))
 from common import paper, sweep  # noqa: E402
 from common.learn import models  # noqa: E402
 from common.evaluate import tables  # noqa: E402
-from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
+from common.io import StageError, last_validation, run_stage, write_csv, write_text  # noqa: E402
 
 TASK = "wiping"
 EXPERIMENT = "ablation_latent"  # experiments/ablation_latent.toml: the 13 trainings, as data
@@ -71,8 +71,7 @@ def summarise(vs: list[dict]) -> pd.DataFrame:
             print(f"warning: {lat_path} missing, row skipped", file=sys.stderr)
             continue
         lat = json.loads(lat_path.read_text())
-        log = [json.loads(line) for line in log_path.read_text().splitlines()]
-        val = [r for r in log if r["split"] == "val"][-1]
+        val = last_validation(log_path)
         # from the committed files only (no checkpoint needed): sizes from the case's flags
         flags = v["flags"]
 

@@ -26,7 +26,6 @@ Usage:   .venv/bin/python scripts/objective.py --run-dir results/cpu --task wipi
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -38,23 +37,15 @@ sys.path.insert(0, str(ROOT))
 from common import paper, sweep  # noqa: E402
 from common.evaluate import tables  # noqa: E402
 from common.evaluate.results import TUNED_DIR, TUNED_RECORD  # noqa: E402
-from common.io import StageError, read_json, run_stage, write_csv, write_text  # noqa: E402
+from common.io import StageError, last_validation, read_json, run_stage, write_csv, write_text  # noqa: E402
 
 KL_OPEN = 0.1  # nats per constrained dim: scripts/weights_grid.py's test of an open latent
-
-
-def last_val(ckpt_dir: Path) -> dict:
-    rows = [json.loads(ln) for ln in (ckpt_dir / "log.jsonl").read_text().splitlines() if ln.strip()]
-    val = [r for r in rows if r["split"] == "val"]
-    if not val:
-        raise StageError(f"{ckpt_dir}/log.jsonl has no validation pass")
-    return val[-1]
 
 
 def solution(ckpt_dir: Path, kind: str, weights: tuple, model: str) -> dict | None:
     if not (ckpt_dir / "log.jsonl").exists() or not (ckpt_dir / "latents.json").exists():
         return None
-    v = last_val(ckpt_dir)
+    v = last_validation(ckpt_dir / "log.jsonl")
     per_dim = read_json(ckpt_dir / "latents.json")["per_dim"]
     n_constrained = 2 if model in paper.PROPOSED_MODELS else 0
     kl = {f"kl_z{k}": float(per_dim[f"z{k}"]["kl"]) for k in (1, 2, 3)}

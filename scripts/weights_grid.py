@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper, sweep  # noqa: E402
 from common.evaluate import tables  # noqa: E402
-from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
+from common.io import StageError, last_validation, run_stage, write_csv, write_text  # noqa: E402
 
 EXPERIMENT = "weights_grid"
 KL_OPEN = 0.1  # nats: a latent dim that carries something
@@ -47,8 +47,7 @@ def summarise(run_dir: str) -> pd.DataFrame:
         if not (out / "latents.json").exists():
             continue
         lat = json.loads((out / "latents.json").read_text())
-        val = [r for r in map(json.loads, (out / "log.jsonl").read_text().splitlines())
-               if r["split"] == "val"][-1]
+        val = last_validation(out / "log.jsonl")
         ds = paper.DIRECTIVES[p["task"]]
         row = {"task": p["task"], "model": p["model"], "beta": float(p["beta"]),
                "gamma": float(p["gamma"]) if float(p["gamma"]) >= 0 else np.nan,

@@ -204,6 +204,14 @@ def test_objective_is_evaluated_at_each_weights_from_the_logged_terms(tmp_path):
     assert (frame.iloc[2]["trained_beta"], frame.iloc[2]["trained_gamma"]) == (2.0, 5.0)
     md = ob.markdown(frame, "wiping", "act_proposed", tuned_w, run)
     assert "objective at the tuned β = 0.3, γ = 2.5" in md and "lower objective: paper weights" in md
+    spec = importlib.util.spec_from_file_location("weights_grid", ROOT / "scripts" / "weights_grid.py")
+    wg = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(wg)
+    assert ob.KL_OPEN == wg.KL_OPEN  # "open" means the same in the objective and the selection rule
+    (run / "empty").mkdir()
+    (run / "empty" / "log.jsonl").write_text(json.dumps({"step": 64, "split": "train", "rec": 1.0}) + "\n")
+    with pytest.raises(ob.StageError, match="no validation pass"):
+        ob.last_validation(run / "empty" / "log.jsonl")
 
 
 def test_seeds_and_tuned_experiments_cover_both_tasks_and_every_model():
