@@ -92,7 +92,8 @@ class TrainConfig:
     seed: int = 0
     """seed of weights, reparameterisation noise, dropout and batch sampling"""
     resume: bool = False
-    """continue from the last saved checkpoint (bit-identical to an uninterrupted run)"""
+    """continue from the last saved checkpoint (bit-identical to an uninterrupted run); a
+    checkpoint of other settings or other data (its normalisation statistics) is retrained"""
     force: bool = False
     """retrain even when a finished checkpoint exists"""
     steps: int = 0
@@ -286,9 +287,15 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
                 and ckpt["model_args"] == model_args(cfg, model_name)
                 and ckpt.get("batch_size") == batch
                 and list(ckpt.get("loss_weights") or []) == list(weights))
+        # the normalisation statistics fingerprint the training data: new demos or labels move them
+        same_data = all(torch.equal(ckpt[k], torch.from_numpy(getattr(ds, k).copy()))
+                        for k in ("mean", "std"))
         if not same:
             print(f"{task}/{model_name}: checkpoint was trained with other settings (readings, "
                   f"sizes, batch or loss weights), retraining")
+        elif not same_data:
+            print(f"{task}/{model_name}: checkpoint was trained on other data (its normalisation "
+                  f"statistics differ from {dataset_path(cfg.run_dir, task)}'s), retraining")
         elif ckpt["step"] >= ckpt["budget"] and ckpt["budget"] == budget:
             print(f"{task}/{model_name}: finished checkpoint (step {ckpt['step']}) exists, "
                   f"skipping (--force to retrain)")

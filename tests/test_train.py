@@ -136,6 +136,25 @@ def test_finished_checkpoint_is_skipped_and_unfinished_needs_resume(tmp_path, ds
         train_stage.main(config(tmp_path, model="act", steps=4))
 
 
+def test_a_checkpoint_of_other_data_is_retrained_not_resumed(tmp_path, ds, capsys):
+    """New demos (here: one state value moved) change the dataset a resumed or finished
+    checkpoint was trained on; 03_train retrains instead of continuing on the new data."""
+    save_dataset(dataset_path(tmp_path, "wiping"), ds)
+    train_stage.main(config(tmp_path, model="act", steps=4, stop_at=2))
+    states = ds.states.copy()
+    states[0, 0] += 1.0
+    changed = dataclasses.replace(ds, states=states, mean=states.mean(0), std=states.std(0))
+    save_dataset(dataset_path(tmp_path, "wiping"), changed)
+    capsys.readouterr()
+    train_stage.main(config(tmp_path, model="act", steps=4, resume=True))
+    out = capsys.readouterr().out
+    assert "trained on other data" in out and "resuming" not in out
+    ckpt = torch.load(tmp_path / "checkpoints/wiping/act/model.pt", weights_only=True)
+    assert ckpt["step"] == 4 and torch.equal(ckpt["mean"], torch.from_numpy(changed.mean))
+    train_stage.main(config(tmp_path, model="act", steps=4))  # same data now: skipped
+    assert "skipping" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("model", ["act_proposed", "cvae_lstm"])
 def test_resume_is_bit_identical_to_uninterrupted(tmp_path, ds, model):
     kw = dict(model=model, steps=5, save_every=2)
