@@ -73,7 +73,9 @@ def ensure_writable_dir(path: Path) -> Path:
     return path
 
 
-def _atomic(path: Path, write: Callable[[Path], None]) -> Path:
+def write_atomic(path: Path, write: Callable[[Path], None]) -> Path:
+    """write(tmp) to a temporary file beside path, then rename it onto path: a reader never sees a
+    half-written file, and a crash leaves the old one (or none)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name, suffix=".tmp")
@@ -89,7 +91,7 @@ def _atomic(path: Path, write: Callable[[Path], None]) -> Path:
 
 
 def write_text(path: Path, text: str) -> Path:
-    return _atomic(path, lambda p: p.write_text(text))
+    return write_atomic(path, lambda p: p.write_text(text))
 
 
 def write_json(path: Path, obj: Any) -> Path:
@@ -113,12 +115,12 @@ def write_npz(path: Path, **arrays: Any) -> Path:
     def _write(p: Path) -> None:
         with open(p, "wb") as f:
             np.savez_compressed(f, **arrays)
-    return _atomic(path, _write)
+    return write_atomic(path, _write)
 
 
 def write_csv(path: Path, frame: "Any") -> Path:
     """Write a pandas DataFrame atomically."""
-    return _atomic(path, lambda p: frame.to_csv(p, index=False))
+    return write_atomic(path, lambda p: frame.to_csv(p, index=False))
 
 
 @contextmanager
@@ -156,7 +158,7 @@ def save_figure(path: Path, fig: "Any") -> Path:
     def _write(p: Path) -> None:
         fig.savefig(p, format="png", dpi=110, bbox_inches="tight")
     try:
-        return _atomic(path, _write)
+        return write_atomic(path, _write)
     finally:
         plt.close(fig)
 

@@ -29,7 +29,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from common import paper
-from common.io import StageError, _atomic
+from common.io import StageError, write_atomic
 
 CHECKPOINT_FORMAT = "corl25-disentangled-policy/1"
 MODEL_ARCH = {"act": "act", "act_proposed": "act", "cvae_lstm": "cvae_lstm",
@@ -268,7 +268,7 @@ REQUIRED_KEYS = ("format", "model_name", "task", "model_args", "state_dict", "co
 
 def save_checkpoint(path: Path, ckpt: dict) -> Path:
     """Write a checkpoint dict atomically (temporary name in the same folder, then rename)."""
-    return _atomic(path, lambda p: torch.save(ckpt, p))
+    return write_atomic(path, lambda p: torch.save(ckpt, p))
 
 
 def load_checkpoint(path: Path, model_name: str | None = None, task: str | None = None,
