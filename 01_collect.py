@@ -28,6 +28,10 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+# Headless frames and snapshots: mujoco picks its GL backend once, when first imported (through
+# common.sim below), so a default set later would not count.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 import numpy as np
 import pandas as pd
 from tqdm import tqdm
@@ -161,7 +165,6 @@ def plot_levels(task: str, eps: list, path: Path) -> None:
 
 def snapshot(task: str, ep: dict, path: Path) -> bool:
     """Render the scene at the episode's middle pose (EGL); returns False where GL is unavailable."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         from common.sim.render import render_states
         render_states(task, ep, [len(ep["time_s"]) // 2], path)

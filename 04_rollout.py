@@ -38,6 +38,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+# Headless frames and snapshots: mujoco picks its GL backend once, when first imported (through
+# common.sim below), so a default set later would not count.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 import numpy as np
 import pandas as pd
 import torch
@@ -202,7 +206,6 @@ def plot_online_switch(task: str, results: list, path: Path) -> None:
 
 def render_frames(task: str, results: list, out: Path) -> None:
     """A few rendered frames of one successful and one failed rollout (EGL)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         from common.sim.render import render_states
     except Exception as err:

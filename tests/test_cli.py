@@ -107,3 +107,26 @@ def test_a_config_parses_back_from_its_flags(tmp_path):
     tables = load("05_tables")
     cfg = tables.Config(run_dir=tmp_path, extra_run_dirs=(tmp_path / "a", tmp_path / "b"))
     assert tables.parse_args(cli.to_argv(cfg)).extra_run_dirs == cfg.extra_run_dirs
+
+
+@pytest.mark.parametrize("stage", ["01_collect", "04_rollout"])
+def test_the_rendering_stages_pick_headless_gl_when_none_is_set(stage):
+    """Without MUJOCO_GL, mujoco would choose GLFW, which needs a display and aborts the process on
+    a server; the stages that draw frames set egl before mujoco is first imported."""
+    import os
+    import subprocess
+    code = (f"import importlib.util, sys; spec = importlib.util.spec_from_file_location('s', "
+            f"{str(ROOT / (stage + '.py'))!r}); m = importlib.util.module_from_spec(spec); "
+            f"sys.modules['s'] = m; spec.loader.exec_module(m); import os, mujoco; "
+            f"print(os.environ['MUJOCO_GL'], getattr(mujoco, 'GLContext', None))")
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    env["PYTHONPATH"] = str(ROOT)
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split()[:2] == ["egl", "<class"] and "mujoco.egl" in proc.stdout
+    env["MUJOCO_GL"] = "disable"  # a choice the user made is kept
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["disable", "None"]

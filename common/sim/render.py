@@ -26,7 +26,6 @@ class EpisodeRenderer:
     """Draws an episode's recorded follower joints and object position, one sample at a time."""
 
     def __init__(self, task: str, height: int, width: int, fast: bool = False):
-        os.environ.setdefault("MUJOCO_GL", "egl")
         self.scene = robot.build_scene(task, with_leader=False)
         self.cam = mujoco.MjvCamera()
         self.cam.lookat[:] = CAMERA["lookat"]
