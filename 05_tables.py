@@ -24,6 +24,7 @@ Outputs, under DIR/tables/:
   seeds.{md,csv}, results_seeds.csv, results_pooled_seeds.csv, chunking_seeds.csv,
   chunking_pooled_seeds.csv     with --extra-run-dirs (other training seeds): every claim per
                                 run and pooled over seeds x sets, the cells per run and pooled
+                                (a run without --extra-run-dirs removes an earlier run's)
   manifest.json                 config, inputs, rollout seeds, warnings
 Tuned rows (scripts/tuned.py, where DIR/tuned has any): each tuned model's row, labelled with its
 weights, right after its paper-weights row in the results, starts, chunking and latents tables
@@ -449,6 +450,12 @@ def main(cfg: Config) -> list[Path]:
         if chunking is not None:
             written.append(write_csv(out_dir / "chunking_seeds.csv", chunk_spread))
             written.append(write_csv(out_dir / "chunking_pooled_seeds.csv", pooled_chunk))
+    else:  # a run without seeds: the seeds tables of an earlier run would not be this run's
+        for name in SEEDS_FILES:
+            if (out_dir / name).exists():
+                (out_dir / name).unlink()
+                print(f"{STAGE}: removed {out_dir / name} (an earlier run's seeds; add "
+                      f"--extra-run-dirs to remake it)")
 
     manifest = {"stage": STAGE, "config": {"run_dir": str(run_dir), "profile": cfg.profile,
                                            "tasks": list(cfg.tasks),
@@ -467,6 +474,10 @@ def main(cfg: Config) -> list[Path]:
           f"MDE: " + ", ".join(f"{verdicts.count(v)} {v}" for v in
                                ("reproduced", "not reproduced", "inconclusive", "not evaluable")) + ")")
     return written
+
+
+SEEDS_FILES = ("seeds.md", "seeds.csv", "results_seeds.csv", "results_pooled_seeds.csv",
+               "chunking_seeds.csv", "chunking_pooled_seeds.csv")
 
 
 def parse_args(argv=None) -> Config:

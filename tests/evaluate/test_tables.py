@@ -352,6 +352,10 @@ def test_seeds_aggregate(run_dir, tmp_path):
     c4 = claims_[claims_.id == 4].iloc[0]
     assert c4["pooled_raw"] == "reproduced" and f"{100 * 51 / 54:.1f}%" in c4["pooled_values"]
     assert "Every claim over 2 training seeds" in md
+    # A later run without the seeds removes their tables: none is left looking like its own.
+    out = run(run_dir)
+    assert not [n for n in tables.SEEDS_FILES if (out / n).exists()]
+    assert json.loads((out / "manifest.json").read_text())["config"]["extra_run_dirs"] == []
 
 
 def test_pooled_oriented_mde_mirrors_each_run_by_its_own_latents(run_dir, tmp_path):
