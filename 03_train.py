@@ -37,7 +37,7 @@ import torch
 from tqdm import tqdm
 
 from common import cli, paper
-from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
+from common.io import (PROFILES, StageError, check_choice, read_jsonl, default_run_dir, ensure_writable_dir,
                        git_revision, run_stage, write_text)
 from common.learn import models
 from common.learn.dataset import VAL_WINDOWS, WindowDataset, dataset_path, load_dataset
@@ -330,8 +330,7 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
         sampler.load(ckpt["rng"]["data"])
         step = int(ckpt["step"])
         if (out_dir / "log.jsonl").exists():
-            rows = [r for r in map(json.loads, (out_dir / "log.jsonl").read_text().splitlines())
-                    if r["step"] <= step]
+            rows = [r for r in read_jsonl(out_dir / "log.jsonl") if r["step"] <= step]
         dead_at_init = list(ckpt.get("dead_heads_at_init", []))
         print(f"{task}/{model_name}: resuming at step {step}/{budget}")
     elif net.n_constrained:  # the freshly initialised heads, on the inputs they would read now

@@ -353,8 +353,10 @@ def test_seeds_aggregate(run_dir, tmp_path):
     assert c4["pooled_raw"] == "reproduced" and f"{100 * 51 / 54:.1f}%" in c4["pooled_values"]
     assert "Every claim over 2 training seeds" in md
     # A later run without the seeds removes their tables: none is left looking like its own.
+    with_seeds = set(json.loads((out / "manifest.json").read_text())["files"])
     out = run(run_dir)
     assert not [n for n in tables.SEEDS_FILES if (out / n).exists()]
+    assert set(tables.SEEDS_FILES) == with_seeds - set(json.loads((out / "manifest.json").read_text())["files"])
     assert json.loads((out / "manifest.json").read_text())["config"]["extra_run_dirs"] == []
 
 
