@@ -8,12 +8,12 @@
 # --seeds N (N > 1) also trains and rolls out all four models of both tasks with training seeds
 # 1..N-1 on the same data (DIR/seeds/seed<k>; experiments/seeds.toml through scripts/sweep.py, one
 # job per (seed, task), one per core at a time, one thread each) and adds tables/seeds.*: every
-# claim's verdict per seed and pooled over seeds x matched sets; a long run (wiping alone took
-# about 45 min per pair of seeds on 2 cores, so about 90 for both tasks) that continues across
-# invocations.
+# claim's verdict per seed and pooled over seeds x matched sets; a long run (a (seed, task) job
+# trains for about 50 min and rolls out for 5-12 min on one core, so about 2 h for --seeds 3 on 2
+# cores) that continues across invocations.
 # --from-checkpoints trains nothing: it uses the committed weights (checkpoints/*/*/weights.pt),
 # checks every latents.json against them (03_train.py --check-latents) and rolls out and tabulates
-# from them (about 15 min on 2 cores instead of about 55).
+# from them (about 30 min on 2 cores instead of about 75; with --seeds 3 about 1 h).
 # --ablation also runs the declared experiment experiments/ablation_latent.toml (13 trainings of the
 # proposed wiping models at about half the cpu budget, through scripts/sweep.py: which reading of the
 # losses the latents depend on, and the training protocol; about 50 min on 2 cores) and its table
