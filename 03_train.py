@@ -37,8 +37,8 @@ import torch
 from tqdm import tqdm
 
 from common import cli, paper
-from common.io import (PROFILES, StageError, check_choice, read_jsonl, default_run_dir, ensure_writable_dir,
-                       git_revision, run_stage, write_text)
+from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
+                       git_revision, read_jsonl, run_stage, write_text)
 from common.learn import models
 from common.learn.dataset import VAL_WINDOWS, WindowDataset, dataset_path, load_dataset
 from common.learn.latents import compare_latents, dead_heads, latent_summary, write_latents

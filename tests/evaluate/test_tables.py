@@ -355,9 +355,10 @@ def test_seeds_aggregate(run_dir, tmp_path):
     # A later run without the seeds removes their tables: none is left looking like its own.
     with_seeds = set(json.loads((out / "manifest.json").read_text())["files"])
     out = run(run_dir)
+    manifest = json.loads((out / "manifest.json").read_text())
     assert not [n for n in tables.SEEDS_FILES if (out / n).exists()]
-    assert set(tables.SEEDS_FILES) == with_seeds - set(json.loads((out / "manifest.json").read_text())["files"])
-    assert json.loads((out / "manifest.json").read_text())["config"]["extra_run_dirs"] == []
+    assert set(tables.SEEDS_FILES) == with_seeds - set(manifest["files"])
+    assert manifest["config"]["extra_run_dirs"] == []
 
 
 def test_pooled_oriented_mde_mirrors_each_run_by_its_own_latents(run_dir, tmp_path):
