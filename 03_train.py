@@ -24,6 +24,7 @@ Usage:   .venv/bin/python 03_train.py --profile cpu [--task wiping] [--model act
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import os
@@ -38,8 +39,8 @@ from tqdm import tqdm
 
 from common import cli, paper
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
-                       git_revision, read_jsonl, run_stage, write_text)
-from common.learn import models
+                       git_revision, read_jsonl, run_stage, write_atomic, write_text)
+from common.learn import averaging, models
 from common.learn.dataset import VAL_WINDOWS, WindowDataset, dataset_path, load_dataset
 from common.learn.latents import compare_latents, dead_heads, latent_summary, write_latents
 from common.learn.training import (BatchSampler, Windows, make_optimizer, training_forward, validate,
@@ -69,6 +70,7 @@ SMOKE_VAL_WINDOWS = 64
 
 
 DEVICES = ("auto", "cpu", "cuda")
+EVALUATED_WEIGHTS = ("last", "ema", "mean")
 # (what, field, allowed values) of TrainConfig's choice fields ("" = all, for task and model).
 CHOICES_OF = (("task", "task", paper.TASKS), ("model", "model", paper.MODELS),
               ("label input", "label_input", paper.LABEL_INPUTS),
@@ -141,6 +143,15 @@ class TrainConfig:
     the weight-tuning experiment (experiments/weights_grid.toml), never by the headline run"""
     gamma: float = -1.0
     """weak-label weight (proposed models); -1 = the paper's"""
+    snapshots: int = 0
+    """save the weights at every 1/N of the budget into snapshots/step_<n>.pt, with the EMA's
+    (0 = none; the evaluated-weights study uses 10, averaging.SNAPSHOTS). With snapshots, or with
+    --weights ema, an EMA of the weights (time constant budget/10) is tracked and checkpointed"""
+    lr_schedule: str = "constant"
+    """constant (the paper) or linear_tail (the lr falls linearly to zero over the last 20%)"""
+    weights: str = "last"
+    """what weights.pt holds, the weights every table evaluates: last (the last iterate), ema, or
+    mean (of the last four snapshots; needs --snapshots 10). paper.CHOICES["evaluated_weights"]"""
     check_latents: bool = False
     """train nothing: recompute each latents.json from weights.pt on the validation windows and
     fail if it differs from the file (how anyone checks the committed latents against the model)"""
@@ -151,6 +162,11 @@ class TrainConfig:
             if getattr(self, value):
                 check_choice(kind, getattr(self, value), allowed)
         check_choice("device", self.device, DEVICES)
+        check_choice("lr schedule", self.lr_schedule, averaging.LR_SCHEDULES)
+        check_choice("weights", self.weights, EVALUATED_WEIGHTS)
+        if self.weights == "mean" and self.snapshots != averaging.SNAPSHOTS:
+            raise StageError(f"--weights mean averages the last {averaging.MEAN_LAST} of "
+                             f"{averaging.SNAPSHOTS} snapshots: pass --snapshots {averaging.SNAPSHOTS}")
         self.run_dir = cli.as_path(self.run_dir, default_run_dir(self.profile))
 
     @property
@@ -228,13 +244,59 @@ def split_indices(cfg: TrainConfig, ds: WindowDataset) -> tuple[np.ndarray, np.n
     return train_idx, val_idx
 
 
-WEIGHTS_ONLY_DROP = ("optimizer", "rng")  # what weights.pt leaves out of model.pt
+WEIGHTS_ONLY_DROP = ("optimizer", "rng", "ema")  # what weights.pt leaves out of model.pt
 
 
-def write_weights(out_dir: Path, ckpt: dict) -> Path:
-    """weights.pt: the checkpoint without its optimizer and RNG states (what a rollout needs)."""
-    return models.save_checkpoint(out_dir / "weights.pt",
-                                  {k: v for k, v in ckpt.items() if k not in WEIGHTS_ONLY_DROP})
+def tracks_ema(cfg: TrainConfig) -> bool:
+    return cfg.snapshots > 0 or cfg.weights == "ema"
+
+
+def snapshot_steps(cfg: TrainConfig, budget: int) -> list[int]:
+    """The steps at which --snapshots N saves the weights: every 1/N of the budget."""
+    n = cfg.snapshots
+    return sorted({int(round(budget * k / n)) for k in range(1, n + 1)}) if n > 0 else []
+
+
+def snapshot_path(out_dir: Path, step: int) -> Path:
+    return out_dir / "snapshots" / f"step_{step:05d}.pt"
+
+
+def write_snapshot(out_dir: Path, step: int, state: dict, ema: dict | None) -> None:
+    """snapshots/step_<n>.pt: the last iterate's weights at that step, and the EMA's."""
+    path = snapshot_path(out_dir, step)
+    path.parent.mkdir(exist_ok=True)
+    write_atomic(path, lambda p: torch.save(dict(step=step, state_dict=state, ema_state_dict=ema), p))
+
+
+def evaluated_state(cfg: TrainConfig, out_dir: Path, ckpt: dict) -> dict:
+    """The weights --weights asks for, from a finished checkpoint dict (and its snapshots)."""
+    if cfg.weights == "last":
+        return ckpt["state_dict"]
+    if cfg.weights == "ema":
+        if ckpt.get("ema") is None:
+            raise StageError(f"{out_dir}: the checkpoint has no EMA (train with --weights ema)")
+        return ckpt["ema"]
+    steps = snapshot_steps(cfg, int(ckpt["budget"]))[-averaging.MEAN_LAST:]
+    missing = [str(snapshot_path(out_dir, s)) for s in steps if not snapshot_path(out_dir, s).exists()]
+    if missing:
+        raise StageError(f"--weights mean needs the snapshots {', '.join(missing)} (train with "
+                         f"--snapshots {averaging.SNAPSHOTS})")
+    return averaging.mean_state([torch.load(snapshot_path(out_dir, s), weights_only=True)["state_dict"]
+                                 for s in steps])
+
+
+def write_weights(out_dir: Path, ckpt: dict, cfg: TrainConfig | None = None) -> Path:
+    """weights.pt: the checkpoint without its optimizer, RNG and EMA states (what a rollout
+    needs), holding the weights cfg.weights names (the last iterate without a cfg)."""
+    out = {k: v for k, v in ckpt.items() if k not in WEIGHTS_ONLY_DROP}
+    if cfg is not None and cfg.weights != "last":
+        out.update(state_dict=evaluated_state(cfg, out_dir, ckpt), evaluated_weights=cfg.weights)
+    return models.save_checkpoint(out_dir / "weights.pt", out)
+
+
+def weights_kind(path: Path) -> str:
+    """What a weights.pt holds (last, ema or mean)."""
+    return torch.load(path, weights_only=True).get("evaluated_weights", "last")
 
 
 def validate_finished(cfg: TrainConfig, ds: WindowDataset, model_name: str, out_dir: Path,
@@ -242,11 +304,13 @@ def validate_finished(cfg: TrainConfig, ds: WindowDataset, model_name: str, out_
     """(net, validation pass, windows, dead heads at init) of a finished checkpoint, on the same
     validation windows training used: what its latents.json is computed from, for checkpoints
     trained before the end of training wrote latents for every model, and for --check-latents.
-    Writes weights.pt when it is missing."""
-    path = out_dir / "model.pt" if (out_dir / "model.pt").exists() else out_dir / "weights.pt"
-    ckpt, net = models.load_checkpoint(path, model_name, ds.task, device=str(device))
-    if not (out_dir / "weights.pt").exists():
-        write_weights(out_dir, ckpt)
+    Writes weights.pt (the weights cfg.weights names) when it is missing or holds others."""
+    weights_path = out_dir / "weights.pt"
+    if (out_dir / "model.pt").exists() and (not weights_path.exists()
+                                            or weights_kind(weights_path) != cfg.weights):
+        ckpt, _ = models.load_checkpoint(out_dir / "model.pt", model_name, ds.task)
+        write_weights(out_dir, ckpt, cfg)
+    ckpt, net = models.load_checkpoint(weights_path, model_name, ds.task, device=str(device))
     _, val_idx = split_indices(cfg, ds)
     val = Windows(ds, val_idx, device)
     weights = tuple(ckpt.get("loss_weights") or paper.LOSS_WEIGHTS[ds.task][model_name])
@@ -286,24 +350,29 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
         same = (all(ckpt["config"].get(k) == getattr(cfg, k) for k in ("label_input", "rec_reduction"))
                 and ckpt["model_args"] == model_args(cfg, model_name)
                 and ckpt.get("batch_size") == batch
-                and list(ckpt.get("loss_weights") or []) == list(weights))
+                and list(ckpt.get("loss_weights") or []) == list(weights)
+                and ckpt["config"].get("snapshots", 0) == cfg.snapshots
+                and (ckpt.get("ema") is not None) == tracks_ema(cfg)
+                and averaging.schedules_agree(ckpt["config"].get("lr_schedule", "constant"),
+                                              cfg.lr_schedule, int(ckpt["step"]), budget))
         # the normalisation statistics fingerprint the training data: new demos or labels move them
         same_data = all(torch.equal(ckpt[k], torch.from_numpy(getattr(ds, k).copy()))
                         for k in ("mean", "std"))
         if not same:
             print(f"{task}/{model_name}: checkpoint was trained with other settings (readings, "
-                  f"sizes, batch or loss weights), retraining")
+                  f"sizes, batch, loss weights, snapshots, EMA or lr schedule), retraining")
         elif not same_data:
             print(f"{task}/{model_name}: checkpoint was trained on other data (its normalisation "
                   f"statistics differ from {dataset_path(cfg.run_dir, task)}'s), retraining")
         elif ckpt["step"] >= ckpt["budget"] and ckpt["budget"] == budget:
             print(f"{task}/{model_name}: finished checkpoint (step {ckpt['step']}) exists, "
                   f"skipping (--force to retrain)")
-            if not (out_dir / "weights.pt").exists() or not (out_dir / "latents.json").exists():
+            if (not (out_dir / "weights.pt").exists() or not (out_dir / "latents.json").exists()
+                    or weights_kind(out_dir / "weights.pt") != cfg.weights):
                 net, last_val, val, dead = validate_finished(cfg, ds, model_name, out_dir,
                                                              torch.device("cpu"))
                 write_latents(out_dir, net, last_val, val.labels.cpu().numpy(), ds.label_names, dead)
-                print(f"{task}/{model_name}: wrote weights.pt and latents.json from it")
+                print(f"{task}/{model_name}: wrote weights.pt ({cfg.weights}) and latents.json from it")
             return dict(task=task, model=model_name, skipped=True)
         elif ckpt["budget"] != budget:
             print(f"{task}/{model_name}: checkpoint budget {ckpt['budget']} != {budget}, retraining")
@@ -321,6 +390,7 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
     train, val = Windows(ds, train_idx, device), Windows(ds, val_idx, device)
     sampler = BatchSampler(len(train), batch, cfg.seed + 1)
     step, rows, dead_at_init = 0, [], []
+    ema = averaging.EMA(net, averaging.ema_tau(budget)) if tracks_ema(cfg) else None
     if resume:
         ckpt, net = models.load_checkpoint(ckpt_path, model_name, task, device=str(device))
         net.train()
@@ -328,6 +398,8 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
         opt.load_state_dict(ckpt["optimizer"])
         torch.set_rng_state(ckpt["rng"]["torch"])
         sampler.load(ckpt["rng"]["data"])
+        if ema is not None:
+            ema.load_state_dict(ckpt["ema"])
         step = int(ckpt["step"])
         if (out_dir / "log.jsonl").exists():
             rows = [r for r in read_jsonl(out_dir / "log.jsonl") if r["step"] <= step]
@@ -348,9 +420,13 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
                     dataset_meta=json.dumps(ds.meta, sort_keys=True, default=str),
                     optimizer=opt.state_dict(),
                     rng=dict(torch=torch.get_rng_state(), data=sampler.state()))
+        if ema is not None:
+            ckpt["ema"] = ema.state_dict()
+        if step in snap_steps:
+            write_snapshot(out_dir, step, ckpt["state_dict"], ckpt.get("ema"))
         models.save_checkpoint(ckpt_path, ckpt)
         if step >= budget:
-            write_weights(out_dir, ckpt)
+            write_weights(out_dir, ckpt, cfg)
         write_text(out_dir / "log.jsonl", "".join(json.dumps(r) + "\n" for r in rows))
 
     bar = tqdm(total=budget, initial=step, desc=f"{task}/{model_name}", leave=False,
@@ -358,13 +434,19 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
     acc, n_acc, t_start, start_step, last_val = {}, 0, time.perf_counter(), step, {}
     stop = min(budget, cfg.stop_at) if cfg.stop_at > 0 else budget
     fwd = training_forward(cfg, net, device)
+    snap_steps = set(snapshot_steps(cfg, budget))
     while step < stop:
+        if cfg.lr_schedule != "constant":
+            for group in opt.param_groups:
+                group["lr"] = cfg.lr * averaging.lr_factor(cfg.lr_schedule, step, budget)
         A, y = train.get(sampler.batch(step))
         terms = models.compute_losses(fwd, A, y, weights, cfg.label_input, cfg.rec_reduction)
         opt.zero_grad(set_to_none=True)
         terms["total"].backward()
         torch.nn.utils.clip_grad_norm_(net.parameters(), cfg.grad_clip)
         opt.step()
+        if ema is not None:
+            ema.update(net)
         step += 1
         for k, v in terms.items():
             if k not in ("mu", "logvar"):
@@ -382,7 +464,7 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
             last_val = validate(net, val, weights, batch, cfg)
             rows.append(dict(step=step, split="val",
                              **{k: v for k, v in last_val.items() if not k.startswith("_")}))
-        if step % save_every == 0 or step == stop:
+        if step % save_every == 0 or step == stop or step in snap_steps:
             save()
     bar.close()
     elapsed = time.perf_counter() - t_start
@@ -390,6 +472,12 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
         last_val = validate(net, val, weights, batch, cfg)
     if rows:
         write_curves(out_dir, rows, f"{paper.MODEL_LABELS[model_name]} - {task}")
+    if step >= budget and cfg.weights != "last":
+        # latents.json and the summary describe the evaluated weights (weights.pt), not the last
+        # iterate that model.pt keeps for resuming
+        net = copy.deepcopy(net).eval()
+        net.load_state_dict(torch.load(out_dir / "weights.pt", weights_only=True)["state_dict"])
+        last_val = validate(net, val, weights, batch, cfg)
     summary = dict(task=task, model=model_name, steps=step, budget=budget,
                    samples_per_s=(step - start_step) * batch / max(elapsed, 1e-9),
                    train={k: v for k, v in rows[-2].items() if k not in ("step", "split")}

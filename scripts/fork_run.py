@@ -1,0 +1,68 @@
+"""Branch a training: copy one (task, model)'s unfinished checkpoint at a given step into another run
+dir, so that the copy resumes under other settings that agree on every update before that step
+(03_train.py checks it: a learning-rate schedule that decays only after the step).
+
+The evaluated-weights study (experiments/weights_arms.toml) trains each seed once at the paper's
+constant lr to 80% of the budget, forks here, and finishes both: the constant run (arms last,
+mean, ema) and the decayed one (arm decay), which is bit for bit the run that had decayed from the
+start (tests/learn/test_averaging.py), at 20% of its cost.
+
+Usage:   .venv/bin/python scripts/fork_run.py SRC_RUN DST_RUN --task T --model M --step N
+Copies:  SRC_RUN/checkpoints/T/M/{model.pt, log.jsonl, snapshots/step_<=N>.pt} -> DST_RUN/...,
+         and hard-links SRC_RUN/datasets/T.npz (the same windows). A fork that exists is kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from common.io import StageError, run_stage  # noqa: E402
+from common.learn import models  # noqa: E402
+
+
+def fork(src: Path, dst: Path, task: str, model: str, step: int) -> str:
+    s_dir, d_dir = src / "checkpoints" / task / model, dst / "checkpoints" / task / model
+    if (d_dir / "model.pt").exists():
+        return f"{d_dir}: fork exists (step {models.load_checkpoint(d_dir / 'model.pt')[0]['step']}), kept"
+    ckpt, _ = models.load_checkpoint(s_dir / "model.pt", model, task)
+    if int(ckpt["step"]) != step:
+        raise StageError(f"{s_dir / 'model.pt'} is at step {ckpt['step']}, not {step}: train it "
+                         f"with --stop-at {step} first")
+    tmp = d_dir.with_name(d_dir.name + ".fork.partial")
+    shutil.rmtree(tmp, ignore_errors=True)
+    (tmp / "snapshots").mkdir(parents=True)
+    shutil.copy2(s_dir / "model.pt", tmp / "model.pt")
+    if (s_dir / "log.jsonl").exists():
+        rows = [json.loads(r) for r in (s_dir / "log.jsonl").read_text().splitlines() if r.strip()]
+        (tmp / "log.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows if r["step"] <= step))
+    for snap in sorted((s_dir / "snapshots").glob("step_*.pt")):
+        if int(snap.stem.split("_")[1]) <= step:
+            shutil.copy2(snap, tmp / "snapshots" / snap.name)
+    (dst / "datasets").mkdir(parents=True, exist_ok=True)
+    ds_src, ds_dst = src / "datasets" / f"{task}.npz", dst / "datasets" / f"{task}.npz"
+    if not ds_dst.exists():
+        os.link(ds_src, ds_dst)
+    os.replace(tmp, d_dir)
+    return f"forked {s_dir} at step {step} -> {d_dir}"
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("src", type=Path)
+    ap.add_argument("dst", type=Path)
+    ap.add_argument("--task", required=True)
+    ap.add_argument("--model", required=True)
+    ap.add_argument("--step", type=int, required=True)
+    a = ap.parse_args(argv)
+    print(fork(a.src, a.dst, a.task, a.model, a.step))
+
+
+if __name__ == "__main__":
+    run_stage(main)
