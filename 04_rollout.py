@@ -52,13 +52,11 @@ from common.sim import tasks
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
                        folder_in_place, pyplot, run_stage, save_figure, write_csv, write_json, write_npz)
 from common.learn.models import load_policy
-from common.evaluate.rollout import (CHUNKING_TRIALS, FINGER_MODES, HORIZON_S, INIT_SETS, N_STARTS, chunking_specs,
-                            command_jump, command_oscillation, grid_specs, object_offset, run_batch,
-                            z_commanded_at,
-                            starts_specs, SWITCH_SCHEDULES)
+from common.evaluate.rollout import (CHUNKING_TRIALS, EVAL_SEED0, FINGER_MODES, HORIZON_S, INIT_SETS,
+                                     N_STARTS, SWITCH_SCHEDULES, chunking_specs, command_jump,
+                                     command_oscillation, grid_specs, object_offset, run_batch,
+                                     starts_specs, z_commanded_at)
 
-# Evaluation seeds are distinct from the collection seeds (01_collect uses [seed, kind, k]).
-EVAL_SEED0 = 10_000
 SMOKE_HORIZON_S = 3.0  # smoke rollouts only check that the loop runs end to end
 
 

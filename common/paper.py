@@ -484,6 +484,14 @@ CHOICES = {
                          "points) of it is chosen instead. The chosen arm is applied to all eight models. "
                          "The step budget is not changed by this study: the TSR-against-step curve is "
                          "reported, not used to choose.",
+    "start_splits": "two sets of 50 independent starts at neutral z (common/evaluate/rollout.py "
+                    "START_SPLITS): the evaluation starts, seeds 11000-11049 (04_rollout's EVAL_SEED0 "
+                    "10000 + 1000 + i), which every committed table reads and on which nothing is "
+                    "chosen; and the development starts, seeds 71000-71049 (DEV_SEED0 70000 + 1000 + "
+                    "i), on which every pilot and every choice is judged (scripts/weights_arms.py) "
+                    "and which no table of the pipeline reads. Both draw the start pose and object "
+                    "offset from the same distribution (rollout.initial_conditions); the grid's "
+                    "matched sets (10000-10007) and the chunking trials (10100-10109) are neither.",
     "claims": "'proposed higher TSR than baselines' = each proposed >= its baseline and one strictly "
               "higher; 'mostly > 1.00' = more than half of the 20 cells the paper evaluates, judged only "
               "when all 20 are evaluable (the 'verdicts' rule, no minimum share below all: a cell "

@@ -39,7 +39,7 @@ from common.sim.bilateral import leader_as_command  # noqa: E402
 from common.learn.dataset import dataset_path, load_dataset  # noqa: E402
 from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
 
-EVAL_SEED0 = 10_000  # = 04_rollout.py EVAL_SEED0: the models' matched sets of initial conditions
+EVAL_SEED0 = rollout.EVAL_SEED0  # the models' matched sets of initial conditions
 # A replay whose chunks are the demo's *leader* states (with the leader's torque negated): the
 # command the 4-channel law gave the follower during the demo, the target of Bi-ACT and of the
 # authors' earlier work; our models (docs/DESIGN.md) predict the follower's own states instead.

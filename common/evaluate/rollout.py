@@ -40,6 +40,13 @@ INIT_SETS = 8
 # evaluation episodes; they cost about 0.4 s each here. Their seeds follow STARTS_SEED_OFFSET.
 N_STARTS = 50
 STARTS_SEED_OFFSET = 1000
+# Two sets of independent starts (paper.CHOICES "start_splits"). The evaluation starts (first seed
+# EVAL_SEED0 + STARTS_SEED_OFFSET) are the ones every committed table reads; no choice is made on
+# them. The development starts (DEV_SEED0 + STARTS_SEED_OFFSET on) are where every pilot and every
+# choice is judged (scripts/weights_arms.py); no committed table of the pipeline reads them.
+EVAL_SEED0 = 10_000  # 04_rollout.py's first evaluation seed: grid sets, chunking trials, starts
+DEV_SEED0 = 70_000
+START_SPLITS = {"eval": EVAL_SEED0, "dev": DEV_SEED0}
 # Online-switch trials per weighting. The paper ran 5 (paper.CHUNKING_TRIALS); choice: 10, so that
 # a TSR cell and the counts of trials reaching the switch rest on more than a handful, each with a
 # no-switch control (the same trial with z_cmd held at its first value) to judge "followed" against.
@@ -180,7 +187,8 @@ def chunking_specs(seed0: int, n_trials: int = CHUNKING_TRIALS, controls: bool =
 
 
 def starts_specs(seed0: int, n: int = N_STARTS) -> list:
-    """n independent starts at neutral z (each its own initial conditions), weighting invlog."""
+    """n independent starts at neutral z (each its own initial conditions), weighting invlog.
+    seed0: START_SPLITS["eval"] (04_rollout's) or START_SPLITS["dev"] (the pilots')."""
     return [RolloutSpec(f"start_{i}", "starts", 0, (0.0, 0.0, 0.0), paper.DEFAULT_WEIGHTING,
                         seed0 + STARTS_SEED_OFFSET + i, trial=i) for i in range(n)]
 

@@ -317,6 +317,15 @@ def load_checkpoint(path: Path, model_name: str | None = None, task: str | None 
     return ckpt, net.to(device)
 
 
+# A rollout's outcome must not depend on the other rollouts in its batch. On this CPU a row of a
+# batched decoder call is bit for bit the same in every batch of 5 rows or more, whatever the other
+# rows hold, at 1 or 2 threads, for both decoders (ACT from 5, CVAE-LSTM from 2); batches of 1 to 4
+# take other kernels and differ in the last bits, which a marginal grasp can amplify. So a call
+# with fewer rows is padded to MIN_BATCH (tests/learn/test_models.py: batch invariance of the
+# committed weights, and a closed-loop rollout alone against the same inside a batch).
+MIN_BATCH = 8
+
+
 class Policy:
     """Inference wrapper used by the rollout stage: raw states + z_cmd -> raw action sequence.
 
@@ -360,11 +369,15 @@ class Policy:
             raise ValueError(f"states must be (B, {self.mean.shape[0]}), got {states.shape}")
         if z.shape != (states.shape[0], self.latent_dim):
             raise ValueError(f"z must be ({states.shape[0]}, {self.latent_dim}), got {z.shape}")
+        n = states.shape[0]
+        if n < MIN_BATCH:  # pad with copies of the first row: see MIN_BATCH
+            states = np.concatenate([states, np.repeat(states[:1], MIN_BATCH - n, axis=0)])
+            z = np.concatenate([z, np.repeat(z[:1], MIN_BATCH - n, axis=0)])
         decoder = self._decoder(states.shape[0])
         with torch.inference_mode():
             s = (torch.from_numpy(states).to(self.device) - self.mean) / self.std
             A_hat = decoder(torch.from_numpy(z).to(self.device), s)
-            return (A_hat * self.std + self.mean).cpu().numpy()
+            return (A_hat * self.std + self.mean).cpu().numpy()[:n]
 
 
 class _Decode(nn.Module):

@@ -1,8 +1,11 @@
 """The closed loop's timing and wiring, with policies whose chunks say who made them: the policy
 gets the measured state, A_t[1] is what the follower tracks for the next 20 control steps, a
-rollout does not depend on the rest of its batch, and z_cmd reaches the decoder in order."""
+rollout does not depend on the rest of its batch (also with the committed models), and z_cmd
+reaches the decoder in order."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -122,3 +125,31 @@ def test_policy_passes_z_cmd_columns_in_order(tmp_path):
              rollout.RolloutSpec("y", "grid", 1, (1.0, 0.0, 0.0), "invlog", seed=1)]
     rollout.run_batch("wiping", spy, specs, horizon_s=0.2)
     assert (spy.zs[0] == np.array([[0.0, 0.0, -2.0], [1.0, 0.0, 0.0]])).all()
+
+
+ROOT = Path(__file__).resolve().parent.parent.parent
+COMMITTED = {m: ROOT / "results" / "cpu" / "checkpoints" / "pick_and_place" / m / "weights.pt"
+             for m in ("act", "cvae_lstm_proposed")}
+
+
+@pytest.mark.parametrize("name", sorted(COMMITTED))
+def test_the_real_policies_are_batch_invariant(name):
+    """A committed model's rows are the same bits in every batch (models.MIN_BATCH), and a
+    closed-loop rollout's commands are the same alone and inside a batch of other rollouts."""
+    if not COMMITTED[name].exists():
+        pytest.skip(f"{COMMITTED[name]} is not committed here")
+    torch.set_num_threads(1)
+    policy = models.load_policy(COMMITTED[name])
+    rng = np.random.default_rng(3)
+    S = (policy.mean.numpy() + policy.std.numpy() * rng.standard_normal((173, D))).astype(np.float32)
+    Z = rng.standard_normal((173, 3)).astype(np.float32)
+    ref = policy.predict(S, Z)
+    for n in (1, 2, 3, 4, 5, 8, 50):
+        for start in (0, 7):
+            np.testing.assert_array_equal(policy.predict(S[start:start + n], Z[start:start + n]),
+                                          ref[start:start + n], err_msg=f"batch of {n}")
+    specs = rollout.starts_specs(rollout.START_SPLITS["dev"], n=4)
+    alone = rollout.run_batch("pick_and_place", policy, specs[:1], horizon_s=0.8)[0]["episode"]
+    batched = rollout.run_batch("pick_and_place", policy, specs[::-1], horizon_s=0.8)[-1]["episode"]
+    for key in ("command", "state"):
+        np.testing.assert_array_equal(np.asarray(alone[key]), np.asarray(batched[key]))

@@ -302,3 +302,22 @@ def test_pilot_rollouts_are_the_starts_only():
     assert len(specs) == rollout.N_STARTS and {s.kind for s in specs} == {"starts"}
     full = stage.specs_for(stage.Config(run_dir=Path("x")), "wiping", "cvae_lstm_proposed")
     assert {s.kind for s in full} == {"grid", "starts", "chunking", "chunking_control"}
+
+
+def test_development_and_evaluation_starts_are_disjoint_from_each_other_and_the_rest():
+    """Pilots choose on the development starts; the committed tables read the evaluation starts
+    (paper.CHOICES "start_splits"): no seed, and so no start, is shared."""
+    dev = {s.seed for s in rollout.starts_specs(rollout.START_SPLITS["dev"])}
+    ev = {s.seed for s in rollout.starts_specs(rollout.START_SPLITS["eval"])}
+    assert len(dev) == len(ev) == rollout.N_STARTS and not dev & ev
+    others = {s.seed for s in rollout.grid_specs("act_proposed", rollout.EVAL_SEED0)}
+    others |= {s.seed for s in rollout.chunking_specs(rollout.EVAL_SEED0)}
+    assert not (dev | ev) & others
+    # the seeds draw different starts (not only different numbers for the same draws)
+    starts = {rollout.initial_conditions("pick_and_place", s)[1].tobytes() for s in dev | ev}
+    assert len(starts) == 2 * rollout.N_STARTS
+    # what 04_rollout evaluates on, and what the pilots evaluate on
+    root = Path(__file__).resolve().parents[2]
+    assert _rollout_stage().Config().seed == rollout.START_SPLITS["eval"]
+    assert 'START_SPLITS["dev"]' in (root / "scripts" / "weights_arms.py").read_text()
+    assert "EVAL" not in (root / "scripts" / "weights_arms.py").read_text()

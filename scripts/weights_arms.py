@@ -1,0 +1,271 @@
+"""The evaluated-weights study (paper.CHOICES "evaluated_weights"; experiments/weights_arms.toml):
+roll each arm of each training out on the 50 development starts, then tabulate the arms, apply the
+selection rule, and draw the checkpoint spread.
+
+The arms (common/learn/averaging.py ARMS): `last` (the last iterate), `mean` (of the last four
+10% snapshots), `ema` (time constant budget/10) and `decay` (the lr linearly to zero over the last
+20%, its last iterate). With --spread, every snapshot of the training is rolled out too: the last
+iterate, the EMA and the mean of the four snapshots up to it, at 10, 20, ..., 100% of the budget,
+and the decayed run's snapshots (90, 100%). Nothing here reads the evaluation starts that the
+committed tables use (rollout.START_SPLITS).
+
+Inputs:  JOB/checkpoints/<task>/<model>/{model.pt, snapshots/step_*.pt}, JOB/decay/... (the sweep's)
+Outputs: JOB/dev_starts/<arm>_<step>.csv   one row per development start (eval; kept, and reused
+                                           while the weights' digest is unchanged)
+         DIR/tables/weights_arms.{md,csv}  every arm of every training, pooled over seeds, the rule
+         DIR/tables/checkpoint_spread.{md,csv,png}  TSR against step (the --spread trainings)
+Usage:   .venv/bin/python scripts/sweep.py weights_arms
+         .venv/bin/python scripts/weights_arms.py eval --job-dir JOB --task T --model M [--spread]
+             [--spread-seeds 0]
+         .venv/bin/python scripts/weights_arms.py table [--run-dir results/cpu]
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from common import paper  # noqa: E402
+from common.evaluate import tables  # noqa: E402
+from common.evaluate.rollout import START_SPLITS, run_batch, starts_specs  # noqa: E402
+from common.io import StageError, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
+from common.learn import averaging, models  # noqa: E402
+
+PILOTS = "pilots/weights"  # under the run dir: one folder per (task, model, seed) job
+# The rule (paper.CHOICES "evaluated_weights"): these models, this task, these seeds.
+RULE_TASK, RULE_MODELS, RULE_SEEDS = "pick_and_place", ("act", "cvae_lstm"), (0, 1, 2)
+RULE_MARGIN = 9  # successes out of 300: a simpler arm this close to the best is chosen instead
+T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571}  # Student t, 97.5%, by df
+
+
+def digest(state: dict) -> str:
+    h = hashlib.sha256()
+    for k in sorted(state):
+        h.update(k.encode())
+        h.update(state[k].detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()[:16]
+
+
+def _load(path: Path) -> dict:
+    return torch.load(path, weights_only=True)
+
+
+def _snap(run: Path, task: str, model: str, step: int) -> dict:
+    path = run / "checkpoints" / task / model / "snapshots" / f"step_{step:05d}.pt"
+    if not path.exists():
+        raise StageError(f"{path} missing (train with 03_train.py --snapshots {averaging.SNAPSHOTS})")
+    return _load(path)
+
+
+def arm_weights(job: Path, task: str, model: str, spread: bool) -> list[tuple[str, int, dict]]:
+    """(arm, step, state dict) to roll out: the four arms at the budget, and with spread every
+    snapshot's last iterate, EMA and four-snapshot mean, and the decayed run's snapshots."""
+    ckpt = _load(job / "checkpoints" / task / model / "model.pt")
+    decayed = _load(job / "decay" / "checkpoints" / task / model / "model.pt")
+    budget = int(ckpt["budget"])
+    for c, where in ((ckpt, job), (decayed, job / "decay")):
+        if int(c["step"]) != budget:
+            raise StageError(f"{where}: training at step {c['step']} of {budget}: finish it first")
+    steps = [int(round(budget * k / averaging.SNAPSHOTS)) for k in range(1, averaging.SNAPSHOTS + 1)]
+    snaps = {s: _snap(job, task, model, s) for s in steps}
+    out = []
+    for i, s in enumerate(steps):
+        if not spread and s != budget:
+            continue
+        out += [("last", s, snaps[s]["state_dict"]), ("ema", s, snaps[s]["ema_state_dict"])]
+        if i + 1 >= averaging.MEAN_LAST:
+            out.append(("mean", s, averaging.mean_state(
+                [snaps[t]["state_dict"] for t in steps[i + 1 - averaging.MEAN_LAST:i + 1]])))
+    for s in steps:
+        if s == budget or (spread and s > averaging.decay_start(budget)):
+            out.append(("decay", s, _snap(job / "decay", task, model, s)["state_dict"]))
+    return out
+
+
+def evaluate(args) -> None:
+    torch.set_num_threads(1)
+    job, task, model = Path(args.job_dir), args.task, args.model
+    seed = int(_load(job / "checkpoints" / task / model / "model.pt")["seed"])
+    _, net = models.load_checkpoint(job / "checkpoints" / task / model / "model.pt", model, task)
+    ckpt = _load(job / "checkpoints" / task / model / "model.pt")
+    specs = starts_specs(START_SPLITS["dev"])
+    out_dir = job / "dev_starts"
+    spread = args.spread or seed in args.spread_seeds
+    for arm, step, state in arm_weights(job, task, model, spread):
+        path, dig = out_dir / f"{arm}_{step:05d}.csv", digest(state)
+        if path.exists() and (pd.read_csv(path)["weights_digest"] == dig).all():
+            continue
+        net.load_state_dict(state)
+        policy = models.Policy(ckpt, net)
+        t0 = time.perf_counter()
+        results = run_batch(task, policy, specs)
+        rows = [dict(task=task, model=model, seed=seed, arm=arm, step=step, start=s.trial,
+                     start_seed=s.seed, success=not r["failure_reason"],
+                     failure_reason=r["failure_reason"], duration_s=round(r["duration_s"], 3),
+                     weights_digest=dig) for s, r in zip(specs, results)]
+        write_csv(path, pd.DataFrame(rows))
+        ok = sum(r["success"] for r in rows)
+        print(f"{job.name} {arm}@{step}: {ok}/{len(rows)} development starts "
+              f"({time.perf_counter() - t0:.0f} s)")
+
+
+def seed_interval(tsrs: list[float]) -> tuple[float, float]:
+    """95% interval of the mean TSR with the training seed as the cluster: Student t over the
+    per-seed TSRs (the between-seed spread is what a new seed would meet), clipped to [0, 100]."""
+    n = len(tsrs)
+    if n < 2:
+        return float("nan"), float("nan")
+    m, half = float(np.mean(tsrs)), T975[n - 1] * float(np.std(tsrs, ddof=1)) / np.sqrt(n)
+    return max(0.0, m - half), min(100.0, m + half)
+
+
+def collect(run_dir: Path) -> pd.DataFrame:
+    files = sorted((run_dir / PILOTS).glob("*/dev_starts/*.csv"))
+    if not files:
+        raise StageError(f"no development-start rollouts under {run_dir / PILOTS} (run "
+                         f"scripts/sweep.py weights_arms first)")
+    return pd.concat([pd.read_csv(f, keep_default_na=False) for f in files], ignore_index=True)
+
+
+def per_training(frame: pd.DataFrame) -> pd.DataFrame:
+    g = frame.groupby(["task", "model", "seed", "arm", "step"])
+    out = g.agg(n=("success", "size"), successes=("success", "sum")).reset_index()
+    out["tsr"] = 100.0 * out["successes"] / out["n"]
+    reasons = frame[~frame["success"].astype(bool)].groupby(["task", "model", "seed", "arm", "step"])[
+        "failure_reason"].agg(lambda s: "; ".join(f"{k} {v}" for k, v in s.value_counts().items()))
+    out = out.merge(reasons.rename("failures").reset_index(), how="left")
+    out["failures"] = out["failures"].fillna("")
+    order = {a: i for i, a in enumerate(averaging.ARMS)}
+    return out.sort_values(["task", "model", "arm", "step", "seed"],
+                           key=lambda c: c.map(order) if c.name == "arm" else c).reset_index(drop=True)
+
+
+def rule_choice(final: pd.DataFrame) -> tuple[str | None, str]:
+    """The arm the rule chooses and the line that says why (None while pilots are missing)."""
+    sel = final[(final["task"] == RULE_TASK) & final["model"].isin(RULE_MODELS)
+                & final["seed"].isin(RULE_SEEDS)]
+    need = len(RULE_MODELS) * len(RULE_SEEDS)
+    have = {a: len(sel[sel["arm"] == a]) for a in averaging.ARMS}
+    if any(v < need for v in have.values()):
+        return None, ("**Rule: not applied yet** (trainings rolled out per arm: "
+                      + ", ".join(f"{a} {have[a]}/{need}" for a in averaging.ARMS) + ").")
+    pooled = {a: int(sel[sel["arm"] == a]["successes"].sum()) for a in averaging.ARMS}
+    n = int(sel[sel["arm"] == "last"]["n"].sum())
+    best = max(averaging.ARMS, key=lambda a: (pooled[a], -averaging.ARMS.index(a)))
+    chosen = next(a for a in averaging.ARMS if pooled[a] >= pooled[best] - RULE_MARGIN)
+    counts = ", ".join(f"{a} {pooled[a]}/{n}" for a in averaging.ARMS)
+    why = (f"the most successes" if chosen == best else
+           f"within {RULE_MARGIN} successes of {best}'s {pooled[best]}, and simpler")
+    return chosen, (f"**Rule (paper.CHOICES \"evaluated_weights\"): chosen `{chosen}` "
+                    f"({averaging.ARM_LABELS[chosen]}), {why}.** Development-start successes of "
+                    f"{', '.join(paper.MODEL_LABELS[m] for m in RULE_MODELS)} on {RULE_TASK}, seeds "
+                    f"{', '.join(map(str, RULE_SEEDS))} pooled: {counts}.")
+
+
+def arms_markdown(final: pd.DataFrame) -> str:
+    _, rule = rule_choice(final)
+    seeds = sorted(final["seed"].unique())
+    head = (["task", "model", "arm"] + [f"seed {s}" for s in seeds]
+            + ["pooled TSR (%) [95% t over seeds]", "failures (all seeds)"])
+    rows = []
+    for (task, model), g in final.groupby(["task", "model"], sort=False):
+        for arm in averaging.ARMS:
+            a = g[g["arm"] == arm]
+            if a.empty:
+                continue
+            by_seed = {int(r.seed): r for r in a.itertuples()}
+            cells = [f"{by_seed[s].successes}/{by_seed[s].n}" if s in by_seed else "--" for s in seeds]
+            lo, hi = seed_interval(list(a["tsr"]))
+            pooled = 100.0 * a["successes"].sum() / a["n"].sum()
+            fails = "; ".join(f for f in a["failures"] if f)
+            rows.append([task, paper.MODEL_LABELS[model], f"{arm} ({averaging.ARM_LABELS[arm]})"] + cells
+                        + [f"{pooled:.1f}{tables.interval_text(lo, hi, 1)}", fails])
+    return "\n".join([rule, "", tables.markdown(
+        "The evaluated-weights arms: successes on the 50 development starts per training seed",
+        head, rows, "Generated by scripts/weights_arms.py from the rollouts of experiments/"
+        "weights_arms.toml (development starts, rollout.DEV_SEED0; never the evaluation starts).")])
+
+
+def spread_markdown(spread: pd.DataFrame) -> str:
+    steps = sorted(spread["step"].unique())
+    rows = []
+    for (task, model, seed), g in spread.groupby(["task", "model", "seed"], sort=False):
+        for arm in averaging.ARMS:
+            a = g[g["arm"] == arm].set_index("step")
+            if not a.empty:
+                rows.append([task, paper.MODEL_LABELS[model], str(seed), arm]
+                            + [f"{a.loc[s, 'tsr']:.0f}" if s in a.index else "" for s in steps])
+    budget = max(steps)
+    head = ["task", "model", "seed", "weights"] + [f"{100 * s / budget:.0f}%" for s in steps]
+    return tables.markdown(
+        "TSR (%) on the 50 development starts against the training step (% of the budget)", head,
+        rows, "Generated by scripts/weights_arms.py: the last iterate, the EMA and the mean of the "
+        "four snapshots up to each step; decay = the decayed run's snapshots.")
+
+
+def spread_figure(spread: pd.DataFrame, path: Path) -> None:
+    plt = pyplot()
+    keys = list(spread.groupby(["task", "model", "seed"], sort=False).groups)
+    fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.4), squeeze=False)
+    for ax, (task, model, seed) in zip(axes[0], keys):
+        g = spread[(spread["task"] == task) & (spread["model"] == model) & (spread["seed"] == seed)]
+        for arm, style in (("last", "o-"), ("ema", "s--"), ("mean", "^-."), ("decay", "D:")):
+            a = g[g["arm"] == arm].sort_values("step")
+            if not a.empty:
+                ax.plot(a["step"], a["tsr"], style, label=averaging.ARM_LABELS[arm], ms=4)
+        ax.set_title(f"{paper.MODEL_LABELS[model]}, {task}, seed {seed}", fontsize=9)
+        ax.set_xlabel("training step")
+        ax.set_ylim(-3, 103)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("TSR (%), 50 development starts")
+    axes[0][0].legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    save_figure(path, fig)
+
+
+def table(args) -> None:
+    run_dir = Path(args.run_dir)
+    frame = per_training(collect(run_dir))
+    budget = frame.groupby(["task", "model", "seed"])["step"].transform("max")
+    final = frame[frame["step"] == budget]
+    out = run_dir / "tables"
+    write_csv(out / "weights_arms.csv", final)
+    write_text(out / "weights_arms.md", arms_markdown(final))
+    counts = frame.groupby(["task", "model", "seed"])["step"].nunique()
+    spread_keys = counts[counts > 1].index
+    spread = frame.set_index(["task", "model", "seed"]).loc[spread_keys].reset_index() if len(
+        spread_keys) else frame.iloc[:0]
+    if not spread.empty:
+        write_csv(out / "checkpoint_spread.csv", spread)
+        write_text(out / "checkpoint_spread.md", spread_markdown(spread))
+        spread_figure(spread, out / "checkpoint_spread.png")
+    print((out / "weights_arms.md").read_text())
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    ev = sub.add_parser("eval", help="roll a job's arms out on the development starts")
+    ev.add_argument("--job-dir", required=True)
+    ev.add_argument("--task", required=True, choices=paper.TASKS)
+    ev.add_argument("--model", required=True, choices=paper.MODELS)
+    ev.add_argument("--spread", action="store_true", help="every snapshot too (checkpoint_spread)")
+    ev.add_argument("--spread-seeds", type=int, nargs="*", default=[],
+                    help="--spread for a training of one of these seeds (the sweep's way)")
+    tb = sub.add_parser("table", help="tabulate every job's arms and apply the rule")
+    tb.add_argument("--run-dir", default="results/cpu")
+    args = ap.parse_args(argv)
+    (evaluate if args.cmd == "eval" else table)(args)
+
+
+if __name__ == "__main__":
+    run_stage(main)
