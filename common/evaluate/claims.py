@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from common import paper
-from common.evaluate import metrics
+from common.evaluate import metrics, results as R
 from common.paper import (BASELINE_OF, DIRECTIVE_ABBREV as ABBREV, LATENT_AXES as AXES,
                           PROPOSED_MODELS as PROPOSED, TABLE_ROW_ORDER as ROW_ORDER,
                           table_directives as column_directives)
@@ -426,6 +426,30 @@ def claims_by_run(claims: list[list[dict]], pooled: list[dict]) -> pd.DataFrame:
                      "reproduced_in": sum(v == "reproduced" for v in verdicts),
                      "evaluable_in": sum(v != "not evaluable" for v in verdicts)})
     return pd.DataFrame.from_records(rows)
+
+
+def over_seeds(cfg, run_dirs: list[Path], results: dict, chunking: pd.DataFrame | None
+               ) -> tuple[pd.DataFrame, str, dict[str, pd.DataFrame]]:
+    """Every claim in each run dir and pooled over seeds x matched sets (05's tables/seeds.*).
+    run_dirs[0] is the main run, whose results frames (task -> (frame, reps)) and chunking frame
+    are given; the others are read with the same cfg. Returns claims_by_run's frame, the Markdown
+    of seeds.md and the other csvs by file name (each run's cells, the pooled cells)."""
+    tasks, extra = list(results), run_dirs[1:]
+    per_run = {t: [results[t]] + [R.results_frame(cfg, d, t) for d in extra] for t in tasks}
+    chunks = [chunking] + [R.chunking_frame(cfg, d) if chunking is not None else None for d in extra]
+    pooled = {t: R.results_frame(cfg, run_dirs, t, warn_missing=False) for t in tasks}
+    pooled_chunk = R.chunking_frame(cfg, run_dirs) if chunking is not None else None
+    by_run = claims_by_run([check_claims({t: per_run[t][j] for t in tasks}, chunks[j])
+                            for j in range(len(run_dirs))], check_claims(pooled, pooled_chunk))
+    spread = R.seeds_frame([pd.concat([per_run[t][j][0] for t in tasks], ignore_index=True)
+                            for j in range(len(run_dirs))])
+    chunk_spread = R.chunking_seeds_frame(chunks) if chunking is not None else None
+    text = seeds_markdown(by_run, pooled, spread, pooled_chunk, chunk_spread, run_dirs)
+    csvs = {"results_seeds.csv": spread,
+            "results_pooled_seeds.csv": pd.concat([f for f, _ in pooled.values()], ignore_index=True)}
+    if chunking is not None:
+        csvs.update({"chunking_seeds.csv": chunk_spread, "chunking_pooled_seeds.csv": pooled_chunk})
+    return by_run, text, csvs
 
 
 def _per_run(values: str, digits: int) -> str:

@@ -619,6 +619,39 @@ def substitute_tuned(main: pd.DataFrame, tuned_rows: pd.DataFrame) -> pd.DataFra
     return pd.concat([keep, tuned_rows.drop(columns=[TUNED_COLUMN, "tuned"])], ignore_index=True)
 
 
+def add_tuned_rows(main: pd.DataFrame, of_tuned: pd.DataFrame, tuned: dict[str, dict[str, dict]]
+                   ) -> pd.DataFrame:
+    """A per-(task, model) frame of the main run with the tuned models' rows of `of_tuned` (the
+    same frame read from the tuned run dir; tuned: task -> read_tuned) each placed right after its
+    model's paper-weights row, in the tables' task and row order."""
+    parts = [only_tuned(of_tuned[of_tuned["task"] == t], recs) for t, recs in tuned.items()
+             if recs and len(of_tuned)]
+    out = with_tuned(main, pd.concat(parts, ignore_index=True) if parts else main.iloc[:0])
+    if len(out) == len(main):
+        return out
+    order = (out["task"].map(paper.TASKS.index) * len(ROW_ORDER) + out["model"].map(ROW_ORDER.index))
+    return out.iloc[np.argsort(order.to_numpy(), kind="stable")].reset_index(drop=True)
+
+
+def row_groups(frame: pd.DataFrame, models) -> list[tuple[str, pd.DataFrame]]:
+    """(label, rows) per row group of a table: each model at the paper's weights, then its tuned
+    row where it has one (TUNED_COLUMN, scripts/tuned.py)."""
+    tuned = (frame[TUNED_COLUMN].fillna("") if TUNED_COLUMN in frame.columns
+             else pd.Series("", index=frame.index))
+    out = []
+    for m in models:
+        mine = frame["model"] == m
+        out.append((paper.MODEL_LABELS[m], frame[mine & (tuned == "")]))
+        out += [(lab, frame[mine & (tuned == lab)]) for lab in tuned[mine & (tuned != "")].unique()]
+    return out
+
+
+def label_of(r) -> str:
+    """A row's model label: its tuned label where it has one, else the model's."""
+    lab = r.get(TUNED_COLUMN, "")
+    return lab if isinstance(lab, str) and lab else paper.MODEL_LABELS[r["model"]]
+
+
 # ------------------------------------------------------------------------------ object offset
 def offset_cost_frame(run_dir: Path, tasks) -> pd.DataFrame:
     """TSR of matched set 0 with its object offset and again at zero offset (same start pose)."""

@@ -41,6 +41,11 @@ def num(v, fmt: str = "{:.2f}") -> str:
     return fmt.format(v) if isinstance(v, (int, float, np.floating)) and np.isfinite(v) else "--"
 
 
+def defined_text(pct: float) -> str:
+    """'d% defined' for a cell undefined in some bootstrap resamples, '' otherwise."""
+    return f"{pct:.1f}% defined" if np.isfinite(pct) and pct < 100 else ""
+
+
 def diff_text(d: float, pp: bool) -> str:
     """ours - paper: percentage points for TSRs, two decimals otherwise; '' when unknown."""
     if not np.isfinite(d):
