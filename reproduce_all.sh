@@ -104,7 +104,7 @@ if [ "$tune" -eq 1 ] || compgen -G "$run_dir/tuned/checkpoints/*/*/tuned.json" >
         train_mode="${train_or_check[0]}"
 fi
 # The ceiling (recorded demos replayed through the same loop), the closed-loop figures of the
-# finger and the grasp, and which latents steer (the README's steer table); they read what 01 and
+# finger and the grasp, and which latents steer (docs/STEER.md's table); they read what 01 and
 # 04 wrote and take about a minute.
 if [ "$profile" != smoke ]; then
     stage "oracle" $PY scripts/oracle.py --run-dir "$run_dir"

@@ -1,4 +1,4 @@
-"""Which latents steer, measured on the grid rollouts: the table that README's "Steer it yourself"
+"""Which latents steer, measured on the grid rollouts: the table that docs/STEER.md
 embeds, so a reader knows which keys of scripts/steer.py move anything.
 
   DIR/tables/steer_axes.{md,csv}   per (task, model, latent z1/z2): the latent's directive, its KL

@@ -11,6 +11,13 @@ A number in the prose, followed by the cell it quotes (invisible when rendered):
 The first row of the CSV whose columns equal every key=value (compared as text, or as numbers
 where both parse) gives the column after '#'; the number is rewritten with as many decimals as it
 has (a trailing % is kept). Where no row matches, the sync and the test fail.
+A text cell (a verdict, a cell of values with intervals) is quoted between one or two asterisks,
+so it reads in italics or bold:
+    **inconclusive**<!-- = results/cpu/tables/seeds.csv?id=2#pooled_raw -->
+and is rewritten as the cell's text. Besides a CSV, claims.json can be quoted the same way; its
+dict fields are written as the claims table writes them, in the claim's order (the ours_* values
+joined by '; ', the paper's numbers by common/evaluate/claims.py paper_text).
+The docs are README.md and every docs/*.md.
 reproduce_all.sh runs this after 05_tables.py for the default cpu run directory.
 Usage: .venv/bin/python scripts/sync_doc_tables.py [--check]
 """
@@ -23,13 +30,34 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 BLOCK = re.compile(r"(<!-- table: (?P<path>[^ ]+) -->\n)(?P<body>.*?)(<!-- end table -->)", re.S)
-QUOTE = re.compile(r"(?P<num>[-+−]?\d+(?:\.\d+)?)(?P<pct>%?)<!-- = (?P<path>[^?#\s]+)\?(?P<query>[^#\s]*)#(?P<col>\w+) -->")
+CELL = r"<!-- = (?P<path>[^?#\s]+)\?(?P<query>[^#\s]*)#(?P<col>\w+) -->"
+QUOTE = re.compile(r"(?P<num>[-+−]?\d+(?:\.\d+)?)(?P<pct>%?)" + CELL)
+TEXT = re.compile(r"(?P<stars>\*\*?)(?P<text>[^*\n]+)(?P=stars)" + CELL)
 
 
-def quoted_value(path: str, query: str, col: str) -> float:
-    """The cell a prose number quotes (QUOTE); ValueError when no row matches."""
+def _records(path: str):
+    """A JSON list of claims (claims.json) as a frame of text cells, each dict field written as
+    the claims table writes it, in the claim's order."""
+    import json
+
     import pandas as pd
-    frame = pd.read_csv(ROOT / path, dtype=str, keep_default_na=False)
+    sys.path.insert(0, str(ROOT))
+    from common.evaluate.claims import claim_keys, paper_text
+
+    def text(v, rec: dict) -> str:
+        if not isinstance(v, dict):
+            return "" if v is None else str(v)
+        v = {k: v[k] for k in claim_keys(rec["id"])}
+        return "; ".join(v.values()) if all(isinstance(x, str) for x in v.values()) else paper_text(v)
+    return pd.DataFrame([{k: text(v, r) for k, v in r.items()}
+                         for r in json.loads((ROOT / path).read_text())])
+
+
+def quoted_cell(path: str, query: str, col: str) -> str:
+    """The text of the cell a doc quotes (QUOTE, TEXT); ValueError when no row matches."""
+    import pandas as pd
+    frame = (_records(path) if path.endswith(".json")
+             else pd.read_csv(ROOT / path, dtype=str, keep_default_na=False))
     for key, want in (kv.split("=", 1) for kv in query.split("&") if kv):
         if key not in frame.columns:
             raise ValueError(f"{path} has no column {key!r}")
@@ -40,7 +68,12 @@ def quoted_value(path: str, query: str, col: str) -> float:
             frame = frame[col_vals == want]
     if not len(frame) or col not in frame.columns:
         raise ValueError(f"no row of {path} matches {query!r} with a column {col!r}")
-    return float(frame.iloc[0][col])
+    return str(frame.iloc[0][col])
+
+
+def quoted_value(path: str, query: str, col: str) -> float:
+    """The number a prose number quotes (QUOTE); ValueError when no row matches."""
+    return float(quoted_cell(path, query, col))
 
 
 def format_like(quoted: str, value: float) -> str:
@@ -61,7 +94,11 @@ def synced(text: str) -> str:
     def quote(m: re.Match) -> str:
         value = quoted_value(m.group("path"), m.group("query"), m.group("col"))
         return format_like(m.group("num"), value) + m.group(0)[len(m.group("num")):]
-    return QUOTE.sub(quote, BLOCK.sub(fill, text))
+
+    def quote_text(m: re.Match) -> str:
+        cell, stars = quoted_cell(m.group("path"), m.group("query"), m.group("col")), m.group("stars")
+        return stars + cell + m.group(0)[len(stars + m.group("text")):]
+    return TEXT.sub(quote_text, QUOTE.sub(quote, BLOCK.sub(fill, text)))
 
 
 def main() -> int:

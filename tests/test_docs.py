@@ -1,6 +1,7 @@
 """The docs show the committed tables, they do not copy them by hand: every table block in
 README.md and docs/*.md equals the generated file it names (scripts/sync_doc_tables.py writes
-them), and every file the docs link to under results/ exists."""
+them), every number and text the prose quotes equals its cell, and every file the docs link to
+under results/ exists. The docs say what the reproduction shows, not how the project was built."""
 
 from __future__ import annotations
 
@@ -33,6 +34,65 @@ def test_numbers_quoted_in_the_prose_equal_their_cells():
                 f"{doc.name} quotes {m.group('num')} for {m.group('path')}?{m.group('query')}#{m.group('col')} = {value}"
             n += 1
     assert n >= 10, "the docs' prose quotes (almost) no checked number"
+
+
+def test_text_quoted_in_the_docs_equals_its_cells():
+    """Verdicts and cells of values quoted as text (README's claims table) equal their cells,
+    claims.json's dict fields written as the claims table writes them."""
+    n = 0
+    for doc in sync.doc_files():
+        for m in sync.TEXT.finditer(doc.read_text()):
+            cell = sync.quoted_cell(m.group("path"), m.group("query"), m.group("col"))
+            assert m.group("text") == cell, \
+                f"{doc.name} quotes {m.group('text')!r} for {m.group('path')}?{m.group('query')}#{m.group('col')} = {cell!r}"
+            n += 1
+    assert n >= 20, "README's claims table quotes (almost) no verdict"
+
+
+def test_a_stale_quoted_text_is_detected():
+    seeds, claims = "results/cpu/tables/seeds.csv", "results/cpu/tables/claims.json"
+    text = f"claim 2 is **reproduced twice**<!-- = {seeds}?id=2#pooled_raw --> here"
+    verdict = sync.quoted_cell(seeds, "id=2", "pooled_raw")
+    assert sync.synced(text) == text.replace("reproduced twice", verdict)
+    paper = sync.synced(f"| *old*<!-- = {claims}?id=1#paper --> |")
+    assert paper.startswith("| *MDE z2-temp proposed ") and "; MDE z1-phys baseline " in paper
+    claims_md = (ROOT / "results/cpu/tables/claims.md").read_text()
+    for i in range(1, 12):  # as the claims table writes them, in the claim's order
+        assert f"| {sync.quoted_cell(claims, f'id={i}', 'paper')}" in claims_md, i
+        assert f"| {sync.quoted_cell(claims, f'id={i}', 'ours_raw')} |" in claims_md, i
+
+
+# What the docs must not say: how the project was built (its issue numbers, its work periods)
+# rather than what it shows; a run is named by its commit or date. Code in backticks is exempt.
+BUILD_WORDS = re.compile(r"\bissues?\b|#\d+\b|\bsessions?\b|\bsprints?\b|\bwork period|\bpull request|"
+                         r"\bPR ?#?\d|\btickets?\b|\bmilestones?\b", re.I)
+
+
+def test_docs_name_no_issue_or_work_period():
+    found = []
+    for doc in sync.doc_files():
+        for i, line in enumerate(doc.read_text().splitlines(), 1):
+            prose = re.sub(r"`[^`]*`", "", line)
+            found += [f"{doc.name}:{i}: {m.group(0)!r}" for m in BUILD_WORDS.finditer(prose)]
+    assert not found, found
+
+
+def test_the_build_words_check_catches_them():
+    for text in ("(issue 23)", "see #24", "the previous session", "Issue 22's pass", "PR 12"):
+        assert BUILD_WORDS.search(text), text
+    for text in ("`Session.tick`", "claim 9", "[runs](RESULTS.md#measured-figures)"):
+        assert not BUILD_WORDS.search(re.sub(r"`[^`]*`", "", text)), text
+
+
+def test_readme_is_short_and_opens_with_the_commands_then_the_claims():
+    """A newcomer's five minutes: the commands on the first screen, the paper beside ours next."""
+    text = (ROOT / "README.md").read_text()
+    assert len(text.encode()) <= 12_000, f"README.md is {len(text.encode())} bytes"
+    lines = text.splitlines()
+    first = "\n".join(lines[:20])
+    assert "bash reproduce_all.sh" in first and "--from-checkpoints" in first and "run_tests.sh" in first
+    table = next(i for i, line in enumerate(lines) if line.startswith("| # |"))
+    assert table < 40 and "paper" in lines[table] and "verdict" in lines[table]
 
 
 def test_a_stale_quoted_number_is_detected(tmp_path):

@@ -312,6 +312,18 @@ def fmt_q(name: str, q: Q | None) -> str:
     return f"{name} {q.text(0)}"
 
 
+def paper_text(values: dict[str, float | None]) -> str:
+    """A claim's paper numbers (claims.json "paper") as the claims table writes them."""
+    return "; ".join(f"{k} n/a" if v is None else fmt_q(k, Q.exact(v)) for k, v in values.items())
+
+
+def claim_keys(claim_id: int) -> list[str]:
+    """The names of the quantities claim `claim_id` reads, in the claim's own order (the order of
+    the claims table and of seeds.csv's values; claims.json stores them sorted)."""
+    values, _ = CLAIMS[claim_id - 1][2](Lookup(None, None))
+    return list(values)
+
+
 def _evaluate(fn, L: Lookup) -> tuple[dict, str, bool | None]:
     values, conds = fn(L)
     judged = [judge(c) for c in conds]
@@ -368,7 +380,7 @@ def claims_markdown(claims: list[dict], run_dir: Path, n_sets: int, stage: str =
     has_tuned = any("verdict_tuned" in c for c in claims)
     rows = []
     for c in claims:
-        pap = "; ".join(f"{k} n/a" if v is None else fmt_q(k, Q.exact(v)) for k, v in c["paper"].items())
+        pap = paper_text(c["paper"])
         if not c["holds_in_paper"]:
             pap += " (the paper's own numbers do not satisfy this reading)"
         raw = "; ".join(c["ours_raw"].values())

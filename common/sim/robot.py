@@ -5,7 +5,7 @@ offsets, axes, ranges, efforts and link masses; links are capsules with their ma
 One model holds the follower (in the scene) and, for data collection, the leader (off to the side,
 colliding with nothing), so one `mj_step` advances both arms of the bilateral pair.
 
-Simplifications (all listed in the README, "Where the simulation differs"):
+Simplifications (all listed in docs/RESULTS.md, "Where our simulation differs"):
 - The gripper has one actuated finger and a fixed jaw (the real second finger mimics the first).
 - Fingers do not collide; what the closing jaws take follows the hand's published geometry
   (`Grasp`: the region the open jaws sweep, pushed to the jaws' centre), and a weld constraint
