@@ -116,6 +116,22 @@ def test_linked_result_files_exist():
             assert path.exists(), f"{doc.name} links to {target}, which does not exist"
 
 
+def _anchor(heading: str) -> str:
+    """GitHub's anchor of a Markdown heading."""
+    return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+
+
+def test_links_between_the_docs_reach_their_sections():
+    """Every link from README.md or docs/ to a section (FILE.md#anchor or #anchor) names a heading
+    that exists, so moving a section cannot leave a dead link."""
+    for doc in sync.doc_files():
+        for target, anchor in re.findall(r"\]\(([\w./-]*\.md|)#([\w-]+)\)", doc.read_text()):
+            path = (doc.parent / target).resolve() if target else doc
+            assert path.exists(), f"{doc.name} links to {target}, which does not exist"
+            headings = {_anchor(h) for h in re.findall(r"^#+ (.+)$", path.read_text(), re.M)}
+            assert anchor in headings, f"{doc.name} links to {target}#{anchor}, no such heading"
+
+
 def test_files_the_code_names_exist():
     """Every docs/*.md and tests/test_*.py that a module, stage or test names in its text exists
     (the robot model once pointed to a design card and a robot test file that were not there)."""
