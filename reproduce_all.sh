@@ -5,7 +5,7 @@
 # Sets up .venv on first use, prints each command before it runs it, stops at the first failing
 # stage (and names it), and skips stages whose outputs are already complete, so a rerun after an
 # interruption continues where it stopped.
-# --seeds N (N > 1) also trains and rolls out all four models of both tasks with training seeds
+# --seeds N (default 3 for the cpu and paper profiles, 1 for smoke; N > 1) also trains and rolls out all four models of both tasks with training seeds
 # 1..N-1 on the same data (DIR/seeds/seed<k>; experiments/seeds.toml through scripts/sweep.py, one
 # job per (seed, task), one per core at a time, one thread each) and adds tables/seeds.*: every
 # claim's verdict per seed and pooled over seeds x matched sets; a long run (a (seed, task) job
@@ -27,7 +27,7 @@ set -euo pipefail
 cd "$(dirname "$0")"
 profile=cpu
 run_dir=""
-seeds=1
+seeds=""
 ablation=0
 tune=0
 from_checkpoints=0
@@ -45,6 +45,9 @@ while [ $# -gt 0 ]; do
 done
 case "$profile" in smoke|cpu|paper) ;; *) echo "reproduce_all: unknown profile $profile" >&2; exit 2 ;; esac
 run_dir=${run_dir:-results/$profile}
+# The committed tables and the docs' headline are pooled over 3 training seeds: by default a run
+# makes what they are made of (--seeds 1 for one seed; the smoke profile checks plumbing only).
+seeds=${seeds:-$([ "$profile" = smoke ] && echo 1 || echo 3)}
 bash scripts/setup_venv.sh
 export MUJOCO_GL=${MUJOCO_GL:-egl} PYTHONPATH=.
 PY=.venv/bin/python
@@ -122,8 +125,11 @@ if [ "$seeds" -gt 1 ]; then
 fi
 stage "05_tables" $PY 05_tables.py --profile "$profile" --run-dir "$run_dir" \
     ${extra[@]+--extra-run-dirs "${extra[@]}"}
-# The docs embed the cpu run's tables: keep them equal to what this run generated.
-if [ "$run_dir" = results/cpu ]; then
+# The docs embed the cpu run's tables: keep them equal to what this run generated. They quote the
+# seeds tables too, which a run with --seeds 1 does not make: then the docs are left as they are.
+if [ "$run_dir" = results/cpu ] && [ -f "$run_dir/tables/seeds.csv" ]; then
     stage "sync_doc_tables" $PY scripts/sync_doc_tables.py
+elif [ "$run_dir" = results/cpu ]; then
+    echo "= sync_doc_tables: skipped (README and docs/ quote the 3-seed tables; this run made $seeds seed(s))"
 fi
 echo "reproduce_all: done; tables in $run_dir/tables, stage times in $timings"
