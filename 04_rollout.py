@@ -81,8 +81,7 @@ class Config:
     jobs: int = 0
     """tasks rolled out at once in separate 1-thread processes (0 = 2 for cpu/paper, else 1)"""
     starts: int = -1
-    """independent starts at neutral z (-1 = N_STARTS; the smoke profile runs 2). The seed runs
-    use 0: their tables read only the grid and the chunking trials"""
+    """independent starts at neutral z (-1 = N_STARTS; the smoke profile runs 2); 0 = none"""
     no_zero_offset: bool = False
     """leave out set 0's repeat at zero object offset (read only by the main run's offset_cost)"""
     sets: int = -1

@@ -35,7 +35,7 @@ import torch
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper  # noqa: E402
-from common.evaluate import tables  # noqa: E402
+from common.evaluate import metrics, tables  # noqa: E402
 from common.evaluate.rollout import START_SPLITS, run_batch, starts_specs  # noqa: E402
 from common.io import StageError, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
 from common.learn import averaging, models  # noqa: E402
@@ -44,7 +44,6 @@ PILOTS = "pilots/weights"  # under the run dir: one folder per (task, model, see
 # The rule (paper.CHOICES "evaluated_weights"): these models, this task, these seeds.
 RULE_TASK, RULE_MODELS, RULE_SEEDS = "pick_and_place", ("act", "cvae_lstm"), (0, 1, 2)
 RULE_MARGIN = 9  # successes out of 300: a simpler arm this close to the best is chosen instead
-T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571}  # Student t, 97.5%, by df
 
 
 def digest(state: dict) -> str:
@@ -118,16 +117,6 @@ def evaluate(args) -> None:
               f"({time.perf_counter() - t0:.0f} s)")
 
 
-def seed_interval(tsrs: list[float]) -> tuple[float, float]:
-    """95% interval of the mean TSR with the training seed as the cluster: Student t over the
-    per-seed TSRs (the between-seed spread is what a new seed would meet), clipped to [0, 100]."""
-    n = len(tsrs)
-    if n < 2:
-        return float("nan"), float("nan")
-    m, half = float(np.mean(tsrs)), T975[n - 1] * float(np.std(tsrs, ddof=1)) / np.sqrt(n)
-    return max(0.0, m - half), min(100.0, m + half)
-
-
 def collect(run_dir: Path) -> pd.DataFrame:
     files = sorted((run_dir / PILOTS).glob("*/dev_starts/*.csv"))
     if not files:
@@ -184,7 +173,7 @@ def arms_markdown(final: pd.DataFrame) -> str:
                 continue
             by_seed = {int(r.seed): r for r in a.itertuples()}
             cells = [f"{by_seed[s].successes}/{by_seed[s].n}" if s in by_seed else "--" for s in seeds]
-            lo, hi = seed_interval(list(a["tsr"]))
+            lo, hi = metrics.seed_interval(a["tsr"])
             pooled = 100.0 * a["successes"].sum() / a["n"].sum()
             fails = "; ".join(f for f in a["failures"] if f)
             rows.append([task, paper.MODEL_LABELS[model], f"{arm} ({averaging.ARM_LABELS[arm]})"] + cells

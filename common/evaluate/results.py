@@ -381,6 +381,34 @@ def starts_frame(run_dir: Path, tasks) -> pd.DataFrame:
                                        "ci_hi", "failures"])
 
 
+def starts_seeds_frame(run_dir: Path, extra_run_dirs, tasks) -> pd.DataFrame:
+    """starts_frame of the main run, and where the other training seeds' run dirs have rolled out
+    the independent starts: one row per seed (kind 'starts_seed<k>', its Wilson interval) and
+    the pool over the seeds that have them (kind 'starts_pooled': every start of every seed, the
+    interval a Student t over the per-seed TSRs, the seed as the cluster: metrics.seed_interval)."""
+    main = starts_frame(run_dir, tasks)
+    seeds = [(k, starts_frame(Path(d), tasks)) for k, d in enumerate(extra_run_dirs, 1)]
+    seeds = [(k, f[f["kind"] == "starts"]) for k, f in seeds]
+    if not any(len(f) for _, f in seeds):
+        return main
+    rows = []
+    for _, r in main.iterrows():
+        rows.append(r.to_dict())
+        if r["kind"] != "starts":
+            continue
+        per = [r.to_dict()] + [dict(f[(f["task"] == r["task"]) & (f["model"] == r["model"])].iloc[0],
+                                    kind=f"starts_seed{k}") for k, f in seeds
+                               if len(f[(f["task"] == r["task"]) & (f["model"] == r["model"])])]
+        rows += per[1:]
+        if len(per) > 1:
+            k, n = sum(p["successes"] for p in per), sum(p["n"] for p in per)
+            lo, hi = metrics.seed_interval([p["tsr"] for p in per])
+            rows.append({"task": r["task"], "model": r["model"], "kind": "starts_pooled", "n": n,
+                         "successes": k, "tsr": 100.0 * k / n, "ci_lo": lo, "ci_hi": hi,
+                         "failures": f"{len(per)} seeds: " + " / ".join(f"{p['tsr']:.0f}%" for p in per)})
+    return pd.DataFrame(rows, columns=main.columns)
+
+
 # ----------------------------------------------------------------------------- action chunking
 def chunking_rows(df: pd.DataFrame | None, w: str, m: float = paper.EXP_WEIGHT_M,
                   kind: str = "chunking"):

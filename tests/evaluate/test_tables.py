@@ -682,3 +682,33 @@ def test_tuned_reads_the_grid_selection(tmp_path):
                           "--task", "wiping", "--model", "cvae_lstm_proposed"], capture_output=True, text=True)
     assert res.returncode == 0 and "the paper's own weights" in res.stdout
     assert not (tmp_path / "tuned").exists()  # nothing trained
+
+
+def test_starts_per_seed_and_pooled_over_seeds(run_dir, tmp_path):
+    """Seed runs that rolled out the independent starts add a row per seed and the pool over the
+    seeds (every start of every seed; interval a t over the seeds' TSRs); without them starts.md
+    is the main run's alone."""
+    alone = (run(run_dir) / "starts.md").read_text()
+    assert "starts_pooled" not in alone and "starts_seed" not in alone
+    others = [seed_run(run_dir, tmp_path, f"run_seed{k}") for k in (1, 2)]
+    path = others[0] / "rollouts" / "pick_and_place" / "act" / "rollouts.csv"
+    df = pd.read_csv(path)
+    df.loc[df.kind == "starts", "success"] = False  # seed 1: 0 of 4 starts
+    df.to_csv(path, index=False)
+    frame = pd.read_csv(run(run_dir, extra_run_dirs=tuple(others)) / "starts.csv")
+    act = frame[(frame.task == "pick_and_place") & (frame.model == "act")]
+    assert list(act["kind"]) == ["starts", "starts_seed1", "starts_seed2", "starts_pooled", "grid_neutral"]
+    by = act.set_index("kind")
+    assert list(by.loc[["starts", "starts_seed1", "starts_seed2"], "successes"]) == [3, 0, 3]
+    assert (by.loc["starts_pooled", "successes"], by.loc["starts_pooled", "n"]) == (6, 12)
+    tsrs = [75.0, 0.0, 75.0]
+    half = 4.303 * np.std(tsrs, ddof=1) / np.sqrt(3)
+    assert by.loc["starts_pooled", "ci_lo"] == pytest.approx(max(0.0, 50 - half))
+    assert by.loc["starts_pooled", "ci_hi"] == pytest.approx(min(100.0, 50 + half))
+    # a seed run without starts (as the seeds' runs before) adds nothing for that seed
+    for o in others:
+        for p in (o / "rollouts").glob("*/*/rollouts.csv"):
+            d = pd.read_csv(p)
+            d[d.kind != "starts"].to_csv(p, index=False)
+    frame = pd.read_csv(run(run_dir, extra_run_dirs=tuple(others)) / "starts.csv")
+    assert set(frame["kind"]) == {"starts", "grid_neutral"}
