@@ -40,6 +40,7 @@ from common import cli, paper
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
                        folder_in_place, pyplot, run_stage, save_figure, write_csv, write_json, write_npz)
 from common.sim import scripted_operator as op, tasks
+from common.sim.demos import episode_file
 from common.sim.scripted_operator import run_demo
 from common.sim.simulator import Simulator
 
@@ -95,19 +96,6 @@ class Config:
         """The operator's habits these flags ask for (op.Habits() when none is given)."""
         return op.Habits(settle_s=tuple(self.settle_s) or (0.0, 0.0), noise_m=self.noise_m,
                          phase_jitter=self.phase_jitter, hesitation_p=self.hesitation_p)
-
-
-def episode_file(ep: dict, task: str, levels, seed_key) -> dict:
-    """The arrays stored for one episode (docs/DESIGN.md contract plus what the checks need)."""
-    reason = tasks.check(task, ep)
-    feats = tasks.features(task, ep)
-    out = {k: v for k, v in ep.items() if k not in ("unstable",)}
-    out.update(success=np.bool_(reason == ""), failure_reason=np.str_(reason),
-               levels=np.asarray(levels, np.float32), seed=np.asarray(seed_key, np.int64),
-               unstable=np.str_(ep["unstable"]))
-    for name in paper.DIRECTIVES[task]:
-        out[f"feature_{name}"] = np.float64(feats[name])
-    return out
 
 
 def plan_episodes(cfg: Config, task: str) -> list:

@@ -30,10 +30,7 @@ from __future__ import annotations
 
 import math
 import os
-import queue
 import sys
-import threading
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,6 +39,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from common import cli, paper  # noqa: E402
+from common.live import due as due_actions, parse_keys, run_viewer  # noqa: E402
 from common.sim import tasks  # noqa: E402
 from common.io import StageError, check_choice, run_stage, write_csv  # noqa: E402
 from common.evaluate.results import UNDETERMINED, latent_kl, read_orientation  # noqa: E402
@@ -152,20 +150,6 @@ def model_axes(run_dir: Path, task: str, model: str) -> list[Axis]:
         d = paper.DIRECTIVES[task][k - 1] if k <= paper.N_CONSTRAINED else None
         out.append(Axis(k, d, orient[(k, d)] if d else UNDETERMINED, kl.get(f"z{k}", math.nan)))
     return out
-
-
-def parse_keys(text: str) -> list[tuple[float, str]]:
-    """'2.0:z1=strong; 8.0:z2=fast' -> [(2.0, 'z1=strong'), (8.0, 'z2=fast')] (sorted by time)."""
-    out = []
-    for part in filter(None, (p.strip() for p in text.split(";"))):
-        t, sep, action = part.partition(":")
-        try:
-            out.append((float(t), action.strip()))
-        except ValueError:
-            sep = ""
-        if not sep or not action.strip():
-            raise StageError(f"bad key {part!r}: expected TIME:ACTION, e.g. 2.0:z1=strong")
-    return sorted(out, key=lambda e: e[0])
 
 
 class Session:
@@ -338,9 +322,7 @@ def run_headless(cfg: Config, session: Session | None = None) -> tuple[Session, 
     session = session or open_session(cfg)
     events = parse_keys(cfg.keys)
     duration = cfg.duration or ((events[-1][0] if events else 0.0) + 8.0)
-    due: dict[int, list[str]] = {}
-    for t, a in events:
-        due.setdefault(int(round(t / DT)), []).append(a)
+    due = due_actions(events, DT)
     rows, frames = [], []
     for k in range(int(round(duration / DT))):
         rows.append(session.tick(due.get(k, ())))
@@ -383,46 +365,17 @@ def _strip_feature(task: str, r: dict) -> str:
 
 def run_live(cfg: Config) -> Session:
     """The passive viewer in real time; keys from its thread go through the same Session.tick."""
-    import mujoco
-    import mujoco.viewer
-
     from common.sim import render
     session = open_session(cfg)
-    keys: queue.Queue = queue.Queue()
     rows = []
-    sim = session.sim
-    before = set(threading.enumerate())
-    with mujoco.viewer.launch_passive(sim.m, sim.d, key_callback=keys.put,
-                                      show_left_ui=False, show_right_ui=False) as viewer:
-        viewer.cam.lookat[:] = render.CAMERA["lookat"]
-        viewer.cam.distance, viewer.cam.azimuth = render.CAMERA["distance"], render.CAMERA["azimuth"]
-        viewer.cam.elevation = render.CAMERA["elevation"]
-        next_t = time.perf_counter()
-        while viewer.is_running() and not (cfg.duration and session.clock >= cfg.duration):
-            actions = []
-            while not keys.empty():
-                code = keys.get()
-                if code in KEYMAP:
-                    actions.append(KEYMAP[code])
-            with viewer.lock():
-                rows.append(session.tick(actions))
-            left, right = session.overlay()
-            viewer.set_texts((mujoco.mjtFontScale.mjFONTSCALE_150, mujoco.mjtGridPos.mjGRID_TOPLEFT,
-                              left, right))
-            viewer.sync()
-            next_t += DT
-            lag = next_t - time.perf_counter()
-            if lag > 0:
-                time.sleep(lag)
-            elif lag < -0.5:  # slower than real time: do not try to catch up
-                next_t = time.perf_counter()
-            if cfg.csv and len(rows) % 25 == 0:
-                _write_rows(cfg.csv, rows)
-    # Leaving the block only asks the viewer's (daemon) thread to exit. Wait for it: otherwise GLFW's
-    # atexit glfw.terminate() can run on this thread while that one still renders, which aborted or
-    # segfaulted the process in about one run in three under Xvfb (CI, 2026-12-16).
-    for t in set(threading.enumerate()) - before:
-        t.join(timeout=10.0)
+
+    def step(actions, viewer) -> bool:
+        rows.append(session.tick(actions))
+        if cfg.csv and len(rows) % 25 == 0:
+            _write_rows(cfg.csv, rows)
+        return not (cfg.duration and session.clock >= cfg.duration)
+
+    run_viewer(session.sim.m, session.sim.d, KEYMAP, step, session.overlay, DT, render.CAMERA)
     if cfg.csv:
         _write_rows(cfg.csv, rows)
     return session

@@ -1,8 +1,11 @@
 """Helpers shared by the tests that run a stage as a user would: by subprocess."""
 
+import contextlib
 import os
+import select
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -22,3 +25,68 @@ def one_line_error(proc: subprocess.CompletedProcess) -> str:
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
     return lines[0]
+
+
+X_TOOLS = ("Xvfb", "xdotool", "xwd")
+NO_X_TOOLS = ("needs Xvfb, xdotool and xwd (apt-get install -y xvfb xdotool x11-apps; "
+              ".ci/run installs them where apt-get can)")
+
+
+def have_x_tools() -> bool:
+    import shutil
+    return all(shutil.which(t) for t in X_TOOLS)
+
+
+@contextlib.contextmanager
+def xvfb(size: str = "800x600x24", timeout_s: float = 30.0):
+    """A virtual X display for a window test: yields the environment to run clients with
+    (DISPLAY set, MUJOCO_GL=glfw). Waits until the server accepts clients: Xvfb writes its
+    display number to -displayfd only once it is ready, so no fixed sleep can be too short."""
+    read_fd, write_fd = os.pipe()
+    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write_fd), "-screen", "0", size,
+                             "-nolisten", "tcp"], pass_fds=(write_fd,),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    os.close(write_fd)
+    try:
+        number = b""
+        deadline = time.monotonic() + timeout_s
+        while not number.endswith(b"\n"):
+            ready, _, _ = select.select([read_fd], [], [], max(deadline - time.monotonic(), 0))
+            chunk = os.read(read_fd, 64) if ready else b""
+            if not chunk:  # timed out, or Xvfb exited without a display
+                proc.kill()
+                raise RuntimeError(f"Xvfb did not start: {proc.communicate()[1].decode()[-500:]}")
+            number += chunk
+        yield dict(os.environ, DISPLAY=f":{int(number)}", MUJOCO_GL="glfw", PYTHONPATH=str(ROOT),
+                   OMP_NUM_THREADS="1")
+    finally:
+        os.close(read_fd)
+        if proc.poll() is None:
+            proc.terminate()
+        proc.wait()
+
+
+def find_window(env: dict, name: str, proc: subprocess.Popen, timeout_s: float = 60.0) -> str:
+    """The X window id of the first window whose title contains name, once the client has
+    opened it; AssertionError with the client's output if it exits or times out first."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and proc.poll() is None:
+        win = subprocess.run(["xdotool", "search", "--name", name], env=env,
+                             capture_output=True, text=True).stdout.split()
+        if win:
+            return win[0]
+        time.sleep(0.2)
+    out = proc.communicate(timeout=10)[0] if proc.poll() is not None else ""
+    raise AssertionError(f"no {name!r} window: {out[-2000:] if out else 'timed out'}")
+
+
+def xwd_image(data: bytes):
+    """An XWD screenshot (ZPixmap, 24 or 32 bits per pixel, masks ff0000/ff00/ff) as (H, W, 3)."""
+    import numpy as np
+    h = np.frombuffer(data[:100], ">u4")
+    header, width, height, order, bpp, bpl, ncolors = h[0], h[4], h[5], h[7], h[11], h[12], h[19]
+    assert bpp in (24, 32), f"{bpp} bits per pixel"
+    raw = np.frombuffer(data[header + 12 * ncolors:], np.uint8, count=height * bpl).reshape(height, bpl)
+    px = raw[:, :width * (bpp // 8)].reshape(height, width, bpp // 8)
+    rgb = px[..., [2, 1, 0]] if order == 0 else px[..., -3:]  # LSB first: b, g, r(, pad)
+    return np.ascontiguousarray(rgb)

@@ -3,8 +3,6 @@ steer, a scripted switch to "fast" shortens CVAE-LSTM (Proposed)'s wiping half-p
 outputs are written, and (under Xvfb) a key sent to the real viewer window changes z_cmd."""
 
 import importlib.util
-import os
-import shutil
 import subprocess
 import sys
 import time
@@ -16,6 +14,7 @@ import pytest
 
 from common.sim import tasks
 from common.io import StageError
+from helpers import NO_X_TOOLS, find_window, have_x_tools, xvfb, xwd_image
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_DIR = ROOT / "results" / "cpu"
@@ -93,58 +92,30 @@ def test_headless_video_strip_and_reset(tmp_path):
     assert rows[-1]["paused"] and rows[-1]["t_s"] == rows[-3]["t_s"]
 
 
-def _xwd_image(data: bytes) -> np.ndarray:
-    """An XWD screenshot (ZPixmap, 24 or 32 bits per pixel, masks ff0000/ff00/ff) as (H, W, 3)."""
-    h = np.frombuffer(data[:100], ">u4")
-    header, width, height, order, bpp, bpl, ncolors = h[0], h[4], h[5], h[7], h[11], h[12], h[19]
-    assert bpp in (24, 32), f"{bpp} bits per pixel"
-    raw = np.frombuffer(data[header + 12 * ncolors:], np.uint8, count=height * bpl).reshape(height, bpl)
-    px = raw[:, :width * (bpp // 8)].reshape(height, width, bpp // 8)
-    rgb = px[..., [2, 1, 0]] if order == 0 else px[..., -3:]  # LSB first: b, g, r(, pad)
-    return np.ascontiguousarray(rgb)
-
-
-_X_TOOLS = ("Xvfb", "xdotool", "xwd")
-
-
 @needs_weights
-@pytest.mark.skipif(not all(shutil.which(t) for t in _X_TOOLS),
-                    reason="needs Xvfb, xdotool and xwd: apt-get install -y xvfb xdotool x11-apps")
+@pytest.mark.skipif(not have_x_tools(), reason=NO_X_TOOLS)
 def test_live_window_under_xvfb(tmp_path):
-    display = f":{90 + os.getpid() % 100}"
-    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "800x600x24", "-nolisten", "tcp"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    env = dict(os.environ, DISPLAY=display, MUJOCO_GL="glfw", PYTHONPATH=str(ROOT),
-               OMP_NUM_THREADS="1")
     csv = tmp_path / "live.csv"
-    proc = None
-    try:
-        time.sleep(1.0)
+    with xvfb() as env:
         proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "steer.py"), "--task", "wiping",
                                  "--model", "cvae_lstm_proposed", f"--run-dir={RUN_DIR}",
                                  "--duration", "5", "--csv", str(csv)], env=env, cwd=ROOT,
-                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-        win = ""
-        for _ in range(60):  # the window, once GLFW has opened it
-            win = subprocess.run(["xdotool", "search", "--name", "MuJoCo"], env=env,
-                                 capture_output=True, text=True).stdout.split()
-            if win or proc.poll() is not None:
-                break
-            time.sleep(0.5)
-        assert win, f"no viewer window: {proc.communicate()[0][-2000:] if proc.poll() is not None else ''}"
-        time.sleep(2.0)
-        subprocess.run(["xdotool", "windowfocus", win[0]], env=env, check=True)
-        subprocess.run(["xdotool", "key", "9"], env=env, check=True)  # z1 (selected) -> strong
-        time.sleep(1.5)
-        shot = subprocess.run(["xwd", "-root", "-silent"], env=env, capture_output=True, check=True).stdout
-        out = proc.communicate(timeout=60)[0]
-        assert proc.returncode == 0, out[-2000:]
-    finally:
-        if proc is not None and proc.poll() is None:
-            proc.kill()
-        xvfb.terminate()
-        xvfb.wait()
-    img = _xwd_image(shot)
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            win = find_window(env, "MuJoCo", proc)
+            time.sleep(2.0)
+            subprocess.run(["xdotool", "windowfocus", win], env=env, check=True)
+            subprocess.run(["xdotool", "key", "9"], env=env, check=True)  # z1 (selected) -> strong
+            time.sleep(1.5)
+            shot = subprocess.run(["xwd", "-root", "-silent"], env=env, capture_output=True,
+                                  check=True).stdout
+            out = proc.communicate(timeout=60)[0]
+            assert proc.returncode == 0, out[-2000:]
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    img = xwd_image(shot)
     from PIL import Image
     Image.fromarray(img).save(tmp_path / "screenshot.png")
     assert img.std() > 10 and len(np.unique(img.reshape(-1, 3), axis=0)) > 100, "blank frame"
