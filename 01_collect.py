@@ -16,7 +16,12 @@ Outputs, for each task under DIR (default results/<profile>):
   DIR/data/<task>/scene.png, levels.png, tracking.json  a snapshot, one demo per level, tracking
 Each task's folder is written under a temporary name and renamed when complete.
 
+A person instead of the script: `--operator person` hands the other flags to scripts/demonstrate.py
+(a person at the leader in the MuJoCo viewer, or a timed key script; docs/DEMONSTRATE.md), whose
+takes are numbered after the demos already in DIR/data/<task>/demos/.
+
 Usage:  python 01_collect.py [--profile cpu] [--run-dir DIR] [--task wiping] [--overwrite]
+        python 01_collect.py --operator person --task wiping [--run-dir DIR] [--keys SCRIPT]
 """
 
 from __future__ import annotations
@@ -51,6 +56,7 @@ DEMOS_PER_COMBINATION = {"smoke": 1, "cpu": 4, "paper": 4}
 REFERENCE_PER_LEVEL = {"smoke": 1, "cpu": paper.REFERENCE_TRIALS_PER_LEVEL,
                        "paper": paper.REFERENCE_TRIALS_PER_LEVEL}
 SMOKE_COMBINATIONS = ((0.0, 0.0), (1.0, 1.0))
+OPERATORS = ("script", "person")  # --operator: the scripted operator, or a person (scripts/demonstrate.py)
 
 
 @dataclass
@@ -226,9 +232,42 @@ def main(cfg: Config) -> None:
 
 
 def parse_args(argv=None) -> Config:
-    return cli.parse(Config, argv, __doc__.split("\n")[0],
+    return cli.parse(Config, argv, __doc__.split("\n")[0] + "\n\n--operator script|person (default "
+                     "script): person hands the other flags to scripts/demonstrate.py (its --help)",
                      choices={"profile": PROFILES, "tasks": paper.TASKS}, repeat={"tasks": "task"})
 
 
+def split_operator(argv: list[str]) -> tuple[str, list[str]]:
+    """The --operator flag's value ('script' when absent) and the other flags."""
+    rest, operator, i = [], "script", 0
+    while i < len(argv):
+        if argv[i] == "--operator":
+            if i + 1 == len(argv):
+                raise StageError("--operator takes script or person")
+            operator, i = argv[i + 1], i + 2
+            continue
+        if argv[i].startswith("--operator="):
+            operator = argv[i].split("=", 1)[1]
+        else:
+            rest.append(argv[i])
+        i += 1
+    check_choice("operator", operator, OPERATORS)
+    return operator, rest
+
+
+def cli_main(argv: list[str]) -> None:
+    operator, rest = split_operator(argv)
+    if operator == "person":  # one process: scripts/demonstrate.py's own parser and main
+        import importlib.util
+        spec = importlib.util.spec_from_file_location(
+            "demonstrate", Path(__file__).resolve().parent / "scripts" / "demonstrate.py")
+        demonstrate = importlib.util.module_from_spec(spec)
+        sys.modules["demonstrate"] = demonstrate
+        spec.loader.exec_module(demonstrate)
+        demonstrate.main(demonstrate.parse_args(rest))
+    else:
+        main(parse_args(rest))
+
+
 if __name__ == "__main__":
-    run_stage(lambda: main(parse_args()))
+    run_stage(lambda: cli_main(sys.argv[1:]))

@@ -8,10 +8,11 @@ annotates intent; we do not infer it from the motion). The split into training a
 by episode, stratified by the episode's directive combination; normalisation statistics come from
 the training episodes only. A label audit compares each demo's measured feature with its label.
 
-Inputs (written by 01_collect.py):
+Inputs (written by 01_collect.py, by the script or by a person: `--operator person`):
     DIR/data/<task>/meta.json
     DIR/data/<task>/demos/episode_NNNN.npz   state (T,24), time_s, directive (T,2), success,
-                                             failure_reason, feature_<directive>
+                                             failure_reason, feature_<directive>; `operator`
+                                             ('person') in a person's demos
 Outputs:
     DIR/datasets/<task>.npz          the WindowDataset (common/learn/dataset.py), self-describing
     DIR/datasets/<task>_audit.csv    feature mean/std/n per directive and level, flagged demos
@@ -92,6 +93,7 @@ class Demo:
     state: np.ndarray  # (T, 24) float32
     directive: np.ndarray  # (T, 2) float32 levels
     features: dict  # directive name -> float (NaN when not produced)
+    operator: str = "script"  # who demonstrated: the `operator` key of a person's demo, else the script
 
 
 def read_demos(task_dir: Path, names: tuple[str, ...], window: int):
@@ -112,6 +114,7 @@ def read_demos(task_dir: Path, names: tuple[str, ...], window: int):
                 directive = f["directive"].astype(np.float32)
                 features = {d: float(f[f"feature_{d}"]) if f"feature_{d}" in f.files else np.nan
                             for d in names}
+                operator = str(f["operator"]) if "operator" in f.files else "script"
         except StageError:
             raise
         except Exception as err:  # numpy/zipfile raise many types for a damaged file
@@ -132,7 +135,7 @@ def read_demos(task_dir: Path, names: tuple[str, ...], window: int):
         if state.shape[0] < window:
             too_short.append(episode)
             continue
-        demos.append(Demo(episode, path, state, directive, features))
+        demos.append(Demo(episode, path, state, directive, features, operator))
     return demos, unsuccessful, too_short
 
 
@@ -307,6 +310,9 @@ def label_task(cfg: Config, task: str) -> str:
         label_rule="y_s = directive[t] at the window's first step (operator's declared intent)",
         std_floor=STD_FLOOR.tolist(), flagged_demos=flagged,
     )
+    person = [demo.episode for demo in demos if demo.operator == "person"]
+    if person:  # (absent where every demo is the script's, as before)
+        meta["person_episodes"] = person
     ds = WindowDataset(task=task, states=states, starts=starts, episode=episode, labels=labels,
                        is_train=is_train, mean=mean, std=std, label_names=names,
                        window=cfg.window, stride=cfg.stride, meta=meta, row_episode=row_episode)
@@ -326,7 +332,8 @@ def label_task(cfg: Config, task: str) -> str:
     if combos_without_train:
         print(f"{task}: warning: directive combinations with no training episode: "
               f"{combos_without_train}")
-    return (f"{task}.npz {len(starts)} windows, {len(demos) - len(val_eps)} train / "
+    who = f" ({len(person)} of {len(demos)} demos from a person)" if person else ""
+    return (f"{task}.npz {len(starts)} windows{who}, {len(demos) - len(val_eps)} train / "
             f"{len(val_eps)} val episodes, {len(unsuccessful)} skipped, flagged demos: "
             f"{', '.join(map(str, flagged)) if flagged else 'none'}")
 

@@ -47,12 +47,14 @@ def set_camera(cam, camera: dict) -> None:
 
 
 def run_viewer(m, d, keymap: dict[int, str], step: Callable, overlay: Callable[[], tuple[str, str]],
-               period_s: float, camera: dict) -> None:
+               period_s: float, camera: dict, plain: bool = False) -> None:
     """The passive viewer in real time. Each period: the keys pressed since the last one (GLFW key
     codes, mapped by keymap; others are ignored), then step(actions, viewer) under the viewer's
     lock (it returns False to end the run), the overlay (left: names, right: values) and a sync,
     which also applies the viewer's mouse perturbation to d.xfrc_applied. Ends when the window
-    closes or step says so."""
+    closes or step says so. plain: no shadows, reflections or skybox (the sync waits for the
+    frame, and software GL, as under Xvfb, draws one in about 100 ms with them: slower than real
+    time; common/sim/render.py measured 136 ms against 17 ms)."""
     import mujoco
     import mujoco.viewer
 
@@ -61,6 +63,11 @@ def run_viewer(m, d, keymap: dict[int, str], step: Callable, overlay: Callable[[
     with mujoco.viewer.launch_passive(m, d, key_callback=keys.put,
                                       show_left_ui=False, show_right_ui=False) as viewer:
         set_camera(viewer.cam, camera)
+        if plain:
+            from common.sim.render import SLOW_FLAGS
+            with viewer.lock():
+                for flag in SLOW_FLAGS:
+                    viewer.user_scn.flags[flag] = False
         next_t = time.perf_counter()
         while viewer.is_running():
             actions = []

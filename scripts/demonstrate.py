@@ -60,8 +60,9 @@ PERSON_SEED_KIND = 3  # a scene reset k draws its start from default_rng([seed, 
 CHECK_EVERY = 12  # ticks (0.48 s) between the live success checks of the take
 SPEED_RANGE_M_S = (0.0125, 0.4)
 LEVELS = {"low": 0.0, "mid": 0.5, "high": 1.0}
-# A person-like view: from behind the robot's base, so the screen's left is the robot's left (+y).
-CAMERA = dict(lookat=(0.27, 0.0, 0.05), distance=0.75, azimuth=0.0, elevation=-35.0)
+# A person-like view: from behind the robot's base and to its right, looking down on the hand, so
+# the screen's left is the robot's left (+y, where the "left" area and the leader are).
+CAMERA = dict(lookat=(0.28, 0.0, 0.04), distance=0.7, azimuth=25.0, elevation=-50.0)
 # GLFW key codes -> actions. The viewer itself uses every letter, the digits 0-5, F1-F7, Tab,
 # Esc, [ ] - = and (while a body is selected) Page Up; these keys do nothing else in a passive viewer.
 KEYMAP = {263: "left", 262: "right", 265: "forward", 264: "back", 266: "up", 267: "down",
@@ -93,6 +94,9 @@ class Config:
     """m/s: the hand target's speed along an axis while a key is held"""
     headless: bool = False
     """run without a window (implied by --keys)"""
+    plain_render: bool = False
+    """live: draw without shadows, reflections and skybox (for software GL, e.g. under Xvfb,
+    which is slower than real time with them)"""
 
     def __post_init__(self):
         check_choice("task", self.task, paper.TASKS)
@@ -144,6 +148,14 @@ class Session:
         self.t, self.unstable = 0.0, ""
         self.hand_speed, self.last_hand = 0.0, None
         self.tau4 = 0.0
+
+    def mouse(self, active: bool, body: int) -> None:
+        """The viewer's mouse perturbation (its sync() puts the force in d.xfrc_applied): kept on
+        the leader's bodies only, as the person holds only the leader; while it moves the leader,
+        the hand target goes with the hand, so the arm spring does not pull it back."""
+        self.sim.d.xfrc_applied[self.not_leader] = 0.0
+        if active and body in self.leader_bodies:
+            self.target.hold_at(self.hand.leader_hand())
 
     # ---- keys ------------------------------------------------------------------------------------
     def apply(self, action: str) -> None:
@@ -402,13 +414,9 @@ def run_live(cfg: Config) -> Session:
     """The passive viewer in real time; its keys go through the same Session.tick. A bad key
     or a failed save is shown in the overlay instead of ending the session."""
     session = Session(cfg)
-    d = session.sim.d
 
     def step(actions, viewer) -> bool:
-        d.xfrc_applied[session.not_leader] = 0.0  # the mouse may push the leader only
-        pert = viewer.perturb
-        if pert.active and pert.select in session.leader_bodies:
-            session.target.hold_at(session.hand.leader_hand())
+        session.mouse(bool(viewer.perturb.active), int(viewer.perturb.select))
         for a in actions:
             try:
                 session.apply(a)
@@ -417,7 +425,8 @@ def run_live(cfg: Config) -> Session:
         session.tick()
         return not (cfg.duration and session.clock >= cfg.duration)
 
-    run_viewer(session.sim.m, d, KEYMAP, step, session.overlay, DT, CAMERA)
+    run_viewer(session.sim.m, session.sim.d, KEYMAP, step, session.overlay, DT, CAMERA,
+               plain=cfg.plain_render)
     return session
 
 

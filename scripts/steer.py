@@ -92,6 +92,9 @@ class Config:
     """seconds to run (0: headless until 8 s after the last scripted key; live until the window closes)"""
     headless: bool = False
     """run without a window (implied by --keys or --video)"""
+    plain_render: bool = False
+    """live: draw without shadows, reflections and skybox (for software GL, e.g. under Xvfb,
+    which is slower than real time with them)"""
     warnings: list = field(default_factory=list, metadata={"cli": False})
 
     def __post_init__(self):
@@ -375,7 +378,8 @@ def run_live(cfg: Config) -> Session:
             _write_rows(cfg.csv, rows)
         return not (cfg.duration and session.clock >= cfg.duration)
 
-    run_viewer(session.sim.m, session.sim.d, KEYMAP, step, session.overlay, DT, render.CAMERA)
+    run_viewer(session.sim.m, session.sim.d, KEYMAP, step, session.overlay, DT, render.CAMERA,
+               plain=cfg.plain_render)
     if cfg.csv:
         _write_rows(cfg.csv, rows)
     return session

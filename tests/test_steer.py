@@ -99,7 +99,7 @@ def test_live_window_under_xvfb(tmp_path):
     with xvfb() as env:
         proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "steer.py"), "--task", "wiping",
                                  "--model", "cvae_lstm_proposed", f"--run-dir={RUN_DIR}",
-                                 "--duration", "5", "--csv", str(csv)], env=env, cwd=ROOT,
+                                 "--duration", "5", "--csv", str(csv), "--plain-render"], env=env, cwd=ROOT,
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         try:
             win = find_window(env, "MuJoCo", proc)
