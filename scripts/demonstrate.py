@@ -57,7 +57,7 @@ from common.sim.simulator import Record, Simulator, hand_position, run_bilateral
 
 DT = paper.LEARNING_PERIOD_S  # one tick: one recorded sample, 20 control steps of 2 ms
 PERSON_SEED_KIND = 3  # a scene reset k draws its start from default_rng([seed, 3, k]) (demos: 0, reference: 1, 2)
-CHECK_EVERY = 12  # ticks (0.48 s) between the live success checks of the take
+CHECK_EVERY = 5  # ticks (0.2 s) between the live success checks of the take
 SPEED_RANGE_M_S = (0.0125, 0.4)
 LEVELS = {"low": 0.0, "mid": 0.5, "high": 1.0}
 # A person-like view: from behind the robot's base and to its right, looking down on the hand, so
