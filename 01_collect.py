@@ -34,8 +34,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 # Headless frames and snapshots: mujoco picks its GL backend once, when first imported (through
-# common.sim below), so a default set later would not count.
-os.environ.setdefault("MUJOCO_GL", "egl")
+# common.sim below), so a default set later would not count. A person's live viewer
+# (--operator person without --keys or --headless) needs GLFW, mujoco's default, instead.
+_argv = " ".join(sys.argv[1:])
+if not (("--operator person" in _argv or "--operator=person" in _argv)
+        and not any(flag in sys.argv for flag in ("--keys", "--headless"))
+        and not any(a.startswith("--keys=") for a in sys.argv)):
+    os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
 import pandas as pd

@@ -438,6 +438,10 @@ def main(cfg: Config) -> None:
         if os.environ.get("MUJOCO_GL", "glfw") != "glfw":
             raise StageError("the live viewer needs MUJOCO_GL=glfw (or unset) and a display; "
                              "use --keys to run headless")
+        if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                     or os.environ.get("WAYLAND_DISPLAY")):
+            raise StageError("the live viewer needs a display (DISPLAY is unset): run it on a "
+                             "desktop or under xvfb-run, or use --keys to run headless")
         session = run_live(cfg)
     ok = sum(s["success"] for s in session.saved)
     episodes = ", ".join(f"episode_{s['episode']:04d}" for s in session.saved)

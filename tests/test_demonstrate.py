@@ -209,6 +209,7 @@ def test_real_keys_in_the_viewer_window_record_an_episode(tmp_path):
     """Under Xvfb: 9 (physical strong), Enter (record), Down (back), Enter (stop), End (save).
     The take cannot succeed in a second; it is kept with its reason, and the window stays up."""
     with xvfb() as env:
+        env.pop("MUJOCO_GL")  # as a person starts it: 01_collect.py must leave GLFW to the viewer
         proc = subprocess.Popen([sys.executable, str(ROOT / "01_collect.py"), "--operator", "person",
                                  "--task", "wiping", "--run-dir", str(tmp_path), "--duration", "5",
                                  "--plain-render"],
