@@ -228,6 +228,8 @@ class Session:
 
     # ---- one tick: 40 ms of the bilateral pair ---------------------------------------------------
     def tick(self, actions=()) -> None:
+        """Apply the actions, then 40 ms of the pair (run_bilateral, pushed by the person's hand),
+        recording the sample while a take is on."""
         for a in actions:
             self.apply(a)
         if not self.unstable:
@@ -420,6 +422,8 @@ def run_live(cfg: Config) -> Session:
         for a in actions:
             try:
                 session.apply(a)
+            except DemoFailed:  # kept with its reason; the overlay already says so
+                pass
             except StageError as err:
                 session.message = str(err)
         session.tick()

@@ -52,7 +52,8 @@ class KeyTarget:
 
     def jog(self, name: str, seconds: float = TAP_S) -> None:
         """As if the key `name` (JOGS, or 'wrist+' / 'wrist-') were held for `seconds`: the goal
-        moves speed * seconds; moves on one axis queue up, moves on different axes run together."""
+        moves speed * seconds and the target follows: presses on one axis add up (opposite ones
+        cancel), moves on different axes run together."""
         if name in ("wrist+", "wrist-"):
             step = WRIST_SPEED_RAD_S * seconds * (1 if name == "wrist+" else -1)
             self.wrist_goal_rad = float(np.clip(self.wrist_goal_rad + step, -WRIST_LIMIT_RAD, WRIST_LIMIT_RAD))

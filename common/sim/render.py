@@ -17,7 +17,7 @@ CAMERA = dict(lookat=(0.25, 0.0, 0.08), distance=0.8, azimuth=200.0, elevation=-
 # Shadows, reflections and the skybox are what make software EGL slow: 136 ms a frame with them,
 # 17 ms without (320x240, measured on the 2-core machine); videos go without them.
 SLOW_FLAGS = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION,
-               mujoco.mjtRndFlag.mjRND_SKYBOX)
+              mujoco.mjtRndFlag.mjRND_SKYBOX)
 VIDEO_SIZE = (240, 320)  # height, width
 VIDEO_EVERY = 2  # every 2nd 25 Hz sample: 12.5 frames per second, played in real time
 
