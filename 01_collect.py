@@ -16,7 +16,12 @@ Outputs, for each task under DIR (default results/<profile>):
   DIR/data/<task>/scene.png, levels.png, tracking.json  a snapshot, one demo per level, tracking
 Each task's folder is written under a temporary name and renamed when complete.
 
+A person instead of the script: `--operator person` hands the other flags to scripts/demonstrate.py
+(a person at the leader in the MuJoCo viewer, or a timed key script; docs/DEMONSTRATE.md), whose
+takes are numbered after the demos already in DIR/data/<task>/demos/.
+
 Usage:  python 01_collect.py [--profile cpu] [--run-dir DIR] [--task wiping] [--overwrite]
+        python 01_collect.py --operator person --task wiping [--run-dir DIR] [--keys SCRIPT]
 """
 
 from __future__ import annotations
@@ -29,8 +34,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 # Headless frames and snapshots: mujoco picks its GL backend once, when first imported (through
-# common.sim below), so a default set later would not count.
-os.environ.setdefault("MUJOCO_GL", "egl")
+# common.sim below), so a default set later would not count. A person's live viewer
+# (--operator person without --keys or --headless) needs GLFW, mujoco's default, instead.
+_argv = " ".join(sys.argv[1:])
+if not (("--operator person" in _argv or "--operator=person" in _argv)
+        and not any(flag in sys.argv for flag in ("--keys", "--headless"))
+        and not any(a.startswith("--keys=") for a in sys.argv)):
+    os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
 import pandas as pd
@@ -40,6 +50,7 @@ from common import cli, paper
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
                        folder_in_place, pyplot, run_stage, save_figure, write_csv, write_json, write_npz)
 from common.sim import scripted_operator as op, tasks
+from common.sim.demos import episode_file
 from common.sim.scripted_operator import run_demo
 from common.sim.simulator import Simulator
 
@@ -50,6 +61,7 @@ DEMOS_PER_COMBINATION = {"smoke": 1, "cpu": 4, "paper": 4}
 REFERENCE_PER_LEVEL = {"smoke": 1, "cpu": paper.REFERENCE_TRIALS_PER_LEVEL,
                        "paper": paper.REFERENCE_TRIALS_PER_LEVEL}
 SMOKE_COMBINATIONS = ((0.0, 0.0), (1.0, 1.0))
+OPERATORS = ("script", "person")  # --operator: the scripted operator, or a person (scripts/demonstrate.py)
 
 
 @dataclass
@@ -95,19 +107,6 @@ class Config:
         """The operator's habits these flags ask for (op.Habits() when none is given)."""
         return op.Habits(settle_s=tuple(self.settle_s) or (0.0, 0.0), noise_m=self.noise_m,
                          phase_jitter=self.phase_jitter, hesitation_p=self.hesitation_p)
-
-
-def episode_file(ep: dict, task: str, levels, seed_key) -> dict:
-    """The arrays stored for one episode (docs/DESIGN.md contract plus what the checks need)."""
-    reason = tasks.check(task, ep)
-    feats = tasks.features(task, ep)
-    out = {k: v for k, v in ep.items() if k not in ("unstable",)}
-    out.update(success=np.bool_(reason == ""), failure_reason=np.str_(reason),
-               levels=np.asarray(levels, np.float32), seed=np.asarray(seed_key, np.int64),
-               unstable=np.str_(ep["unstable"]))
-    for name in paper.DIRECTIVES[task]:
-        out[f"feature_{name}"] = np.float64(feats[name])
-    return out
 
 
 def plan_episodes(cfg: Config, task: str) -> list:
@@ -238,9 +237,42 @@ def main(cfg: Config) -> None:
 
 
 def parse_args(argv=None) -> Config:
-    return cli.parse(Config, argv, __doc__.split("\n")[0],
+    return cli.parse(Config, argv, __doc__.split("\n")[0] + "\n\n--operator script|person (default "
+                     "script): person hands the other flags to scripts/demonstrate.py (its --help)",
                      choices={"profile": PROFILES, "tasks": paper.TASKS}, repeat={"tasks": "task"})
 
 
+def split_operator(argv: list[str]) -> tuple[str, list[str]]:
+    """The --operator flag's value ('script' when absent) and the other flags."""
+    rest, operator, i = [], "script", 0
+    while i < len(argv):
+        if argv[i] == "--operator":
+            if i + 1 == len(argv):
+                raise StageError("--operator takes script or person")
+            operator, i = argv[i + 1], i + 2
+            continue
+        if argv[i].startswith("--operator="):
+            operator = argv[i].split("=", 1)[1]
+        else:
+            rest.append(argv[i])
+        i += 1
+    check_choice("operator", operator, OPERATORS)
+    return operator, rest
+
+
+def cli_main(argv: list[str]) -> None:
+    operator, rest = split_operator(argv)
+    if operator == "person":  # one process: scripts/demonstrate.py's own parser and main
+        import importlib.util
+        spec = importlib.util.spec_from_file_location(
+            "demonstrate", Path(__file__).resolve().parent / "scripts" / "demonstrate.py")
+        demonstrate = importlib.util.module_from_spec(spec)
+        sys.modules["demonstrate"] = demonstrate
+        spec.loader.exec_module(demonstrate)
+        demonstrate.main(demonstrate.parse_args(rest))
+    else:
+        main(parse_args(rest))
+
+
 if __name__ == "__main__":
-    run_stage(lambda: main(parse_args()))
+    run_stage(lambda: cli_main(sys.argv[1:]))
