@@ -222,3 +222,49 @@ def test_seeds_and_tuned_experiments_cover_both_tasks_and_every_model():
     _, jobs = sweep.load_experiment("tuned")
     assert len(jobs) == 8 and {j.job_dir.name for j in jobs} == {"tuned"}
     assert all(j.commands[0][0] == "scripts/tuned.py" for j in jobs)
+
+
+def test_weights_arms_rule_pools_seeds_and_prefers_the_simpler_arm(tmp_path):
+    """scripts/weights_arms.py table: each arm pooled over the baselines' pick-and-place seeds;
+    the most successes wins unless a simpler arm is within RULE_MARGIN; incomplete: no choice."""
+    import importlib.util
+    import pandas as pd
+    spec = importlib.util.spec_from_file_location("weights_arms", ROOT / "scripts" / "weights_arms.py")
+    wa = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(wa)
+    run = tmp_path / "run"
+
+    def write(model, seed, arm, ok, step=3200):
+        out = run / wa.PILOTS / f"pick_and_place_{model}_seed{seed}" / "dev_starts"
+        out.mkdir(parents=True, exist_ok=True)
+        pd.DataFrame([dict(task="pick_and_place", model=model, seed=seed, arm=arm, step=step,
+                           start=i, start_seed=71000 + i, success=i < ok,
+                           failure_reason="" if i < ok else "block missed", duration_s=9.0,
+                           weights_digest="x") for i in range(50)]).to_csv(
+            out / f"{arm}_{step:05d}.csv", index=False)
+    # pooled over 6 trainings: last 120, mean 200, ema 205, decay 150 -> mean (within 9 of ema)
+    for model in ("act", "cvae_lstm"):
+        for seed in (0, 1, 2):
+            for arm, ok in (("last", 20), ("mean", 33 + (seed == 0) * 2), ("ema", 34 + (seed == 0)),
+                            ("decay", 25)):
+                write(model, seed, arm, ok)
+    write("act", 0, "last", 5, step=320)  # a spread point: not an arm at the budget
+    wa.main(["table", "--run-dir", str(run)])
+    md = (run / "tables" / "weights_arms.md").read_text()
+    final = pd.read_csv(run / "tables" / "weights_arms.csv")
+    assert set(final["step"]) == {3200} and len(final) == 24
+    chosen, line = wa.rule_choice(final)
+    assert chosen == "mean" and "mean 202/300" in line and "ema 206/300" in md
+    spread = pd.read_csv(run / "tables" / "checkpoint_spread.csv")
+    assert set(spread["step"]) == {320, 3200} and set(spread["model"]) == {"act"}
+    # the best arm alone when no simpler one is close
+    for model in ("act", "cvae_lstm"):
+        for seed in (0, 1, 2):
+            write(model, seed, "mean", 20)
+    wa.main(["table", "--run-dir", str(run)])
+    assert wa.rule_choice(pd.read_csv(run / "tables" / "weights_arms.csv"))[0] == "ema"
+    # a missing training: the rule is not applied
+    (run / wa.PILOTS / "pick_and_place_cvae_lstm_seed2" / "dev_starts" / "decay_03200.csv").unlink()
+    wa.main(["table", "--run-dir", str(run)])
+    assert wa.rule_choice(pd.read_csv(run / "tables" / "weights_arms.csv"))[0] is None
+    assert "not applied yet" in (run / "tables" / "weights_arms.md").read_text()
