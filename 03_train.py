@@ -143,15 +143,17 @@ class TrainConfig:
     the weight-tuning experiment (experiments/weights_grid.toml), never by the headline run"""
     gamma: float = -1.0
     """weak-label weight (proposed models); -1 = the paper's"""
-    snapshots: int = 0
+    snapshots: int = -1
     """save the weights at every 1/N of the budget into snapshots/step_<n>.pt, with the EMA's
-    (0 = none; the evaluated-weights study uses 10, averaging.SNAPSHOTS). With snapshots, or with
-    --weights ema, an EMA of the weights (time constant budget/10) is tracked and checkpointed"""
-    lr_schedule: str = "constant"
-    """constant (the paper) or linear_tail (the lr falls linearly to zero over the last 20%)"""
-    weights: str = "last"
+    (0 = none; -1 = 10 (averaging.SNAPSHOTS) where paper.EVALUATED_ARM is mean, else none). With
+    snapshots, or with --weights ema, an EMA of the weights (time constant budget/10) is tracked"""
+    lr_schedule: str = ""
+    """constant (the paper) or linear_tail (the lr falls linearly to zero over the last 20%);
+    empty = paper.EVALUATED_ARM's (averaging.ARM_TRAINING)"""
+    weights: str = ""
     """what weights.pt holds, the weights every table evaluates: last (the last iterate), ema, or
-    mean (of the last four snapshots; needs --snapshots 10). paper.CHOICES["evaluated_weights"]"""
+    mean (of the last four snapshots; needs --snapshots 10); empty = paper.EVALUATED_ARM's
+    (paper.CHOICES["evaluated_weights"])"""
     check_latents: bool = False
     """train nothing: recompute each latents.json from weights.pt on the validation windows and
     fail if it differs from the file (how anyone checks the committed latents against the model)"""
@@ -162,6 +164,11 @@ class TrainConfig:
             if getattr(self, value):
                 check_choice(kind, getattr(self, value), allowed)
         check_choice("device", self.device, DEVICES)
+        arm_weights, arm_schedule = averaging.ARM_TRAINING[paper.EVALUATED_ARM]
+        self.weights = self.weights or arm_weights
+        self.lr_schedule = self.lr_schedule or arm_schedule
+        if self.snapshots < 0:
+            self.snapshots = averaging.SNAPSHOTS if self.weights == "mean" else 0
         check_choice("lr schedule", self.lr_schedule, averaging.LR_SCHEDULES)
         check_choice("weights", self.weights, EVALUATED_WEIGHTS)
         if self.weights == "mean" and self.snapshots != averaging.SNAPSHOTS:
@@ -254,7 +261,7 @@ def tracks_ema(cfg: TrainConfig) -> bool:
 def snapshot_steps(cfg: TrainConfig, budget: int) -> list[int]:
     """The steps at which --snapshots N saves the weights: every 1/N of the budget."""
     n = cfg.snapshots
-    return sorted({int(round(budget * k / n)) for k in range(1, n + 1)}) if n > 0 else []
+    return sorted({max(1, int(round(budget * k / n))) for k in range(1, n + 1)}) if n > 0 else []
 
 
 def snapshot_path(out_dir: Path, step: int) -> Path:
@@ -311,6 +318,10 @@ def validate_finished(cfg: TrainConfig, ds: WindowDataset, model_name: str, out_
         ckpt, _ = models.load_checkpoint(out_dir / "model.pt", model_name, ds.task)
         write_weights(out_dir, ckpt, cfg)
     ckpt, net = models.load_checkpoint(weights_path, model_name, ds.task, device=str(device))
+    if ckpt.get("evaluated_weights", "last") != cfg.weights:
+        raise StageError(f"{weights_path} holds the {ckpt.get('evaluated_weights', 'last')} weights, "
+                         f"and this run evaluates the {cfg.weights} weights (paper.EVALUATED_ARM or "
+                         f"--weights): retrain (03_train.py --force) or pass --weights")
     _, val_idx = split_indices(cfg, ds)
     val = Windows(ds, val_idx, device)
     weights = tuple(ckpt.get("loss_weights") or paper.LOSS_WEIGHTS[ds.task][model_name])

@@ -33,6 +33,11 @@ LEARNING_RATE = 1.0e-3
 GRAD_CLIP_NORM = 1.0
 BATCH_SIZE = 256
 EPOCHS = {"act": 5000, "cvae_lstm": 1000}  # "1000 (Seq2Seq), 5000 (ACT)"
+# Which weights every table evaluates, an arm of common/learn/averaging.ARMS. The paper is silent;
+# the arm is chosen by the rule of CHOICES["evaluated_weights"] (tables/weights_arms.md). Set to the
+# chosen arm together with a regeneration of every committed checkpoint (03_train.py refuses to
+# check or evaluate a weights.pt that holds other weights than this names).
+EVALUATED_ARM = "last"
 
 # Table "Hyperparameters of ACT"
 ACT_ENCODER_LAYERS = 2

@@ -15,6 +15,9 @@ LR_SCHEDULES = ("constant", "linear_tail")
 ARMS = ("last", "mean", "ema", "decay")
 ARM_LABELS = {"last": "last iterate", "mean": "mean of the last 4 snapshots",
               "ema": "EMA, time constant budget/10", "decay": "lr linear to 0 over the last 20%"}
+# How each arm is trained and which of its weights weights.pt holds: (--weights, --lr-schedule).
+ARM_TRAINING = {"last": ("last", "constant"), "mean": ("mean", "constant"),
+                "ema": ("ema", "constant"), "decay": ("last", "linear_tail")}
 SNAPSHOTS = 10  # snapshots a study training saves: one at every 10% of its budget
 MEAN_LAST = 4  # arm "mean": the last four snapshots (70, 80, 90, 100% of the budget)
 EMA_FRACTION = 10  # arm "ema": time constant budget / 10 steps

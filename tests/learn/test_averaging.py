@@ -162,3 +162,15 @@ def test_bad_requests_are_one_line_errors(tmp_path, capsys):
     train_stage.main(config(tmp_path, model="act", steps=10, snapshots=10, lr_schedule="linear_tail",
                             resume=True))
     assert "retraining" in capsys.readouterr().out
+
+
+def test_a_weights_file_of_other_weights_is_refused(tmp_path):
+    """A committed weights.pt (no model.pt) that holds other weights than the run evaluates is
+    refused, not checked or used as if it were the chosen ones."""
+    save_dataset(dataset_path(tmp_path, "wiping"), synthetic_dataset())
+    train_stage.main(config(tmp_path, model="act", steps=10, snapshots=10, weights="mean"))
+    (tmp_path / "checkpoints" / "wiping" / "act" / "model.pt").unlink()  # as in a fresh clone
+    train_stage.main(config(tmp_path, model="act", steps=10, snapshots=10, weights="mean",
+                            check_latents=True))
+    with pytest.raises(StageError, match="holds the mean weights"):
+        train_stage.main(config(tmp_path, model="act", steps=10, check_latents=True))
