@@ -98,7 +98,7 @@ def rollout_curves(run_dir: Path, task: str, model: str) -> list[dict]:
             ep = {k: d[k] for k in d.files}
         t, cmd = ep["time_s"], np.asarray(ep["command"], float)
         n = min(len(t), len(cmd))  # the command of step i is what the follower tracks after t_i
-        ep = {k: (v[:n] if hasattr(v, "__len__") and len(v) == len(t) else v) for k, v in ep.items()}
+        ep = {k: (v[:n] if np.ndim(v) and len(v) == len(t) else v) for k, v in ep.items()}
         c = around_closing(t[:n], ep, cmd[:n, 7])
         lag, err = lag_and_error(t[:n], cmd[:n, ARM], np.asarray(ep["state"], float)[:, ARM],
                                  c["t_close"] if c else float("nan"))
@@ -191,8 +191,9 @@ def figure(task: str, groups: dict[str, list[dict]], path: Path) -> None:
             ax.grid(alpha=0.3)
     axes[0, 0].set_ylabel("hand above object (mm)")
     axes[1, 0].set_ylabel("hand speed (mm/s)")
-    axes[2, 0].set_ylabel("finger q8 (rad): measured, - - commanded")
-    fig.suptitle(f"{task}: successes (green), failures (red), demos (grey)", fontsize=10)
+    axes[2, 0].set_ylabel("finger q8 (rad)")
+    fig.suptitle(f"{task}: successes (green), failures (red), demos (grey); finger: measured "
+                 f"(solid), commanded (dashed)", fontsize=10)
     fig.tight_layout()
     save_figure(path, fig)
 
