@@ -93,9 +93,9 @@ def arm_weights(job: Path, task: str, model: str, spread: bool) -> list[tuple[st
 def evaluate(args) -> None:
     torch.set_num_threads(1)
     job, task, model = Path(args.job_dir), args.task, args.model
-    seed = int(_load(job / "checkpoints" / task / model / "model.pt")["seed"])
-    _, net = models.load_checkpoint(job / "checkpoints" / task / model / "model.pt", model, task)
     ckpt = _load(job / "checkpoints" / task / model / "model.pt")
+    seed, budget = int(ckpt["seed"]), int(ckpt["budget"])
+    _, net = models.load_checkpoint(job / "checkpoints" / task / model / "model.pt", model, task)
     specs = starts_specs(START_SPLITS["dev"])
     out_dir = job / "dev_starts"
     spread = args.spread or seed in args.spread_seeds
@@ -107,7 +107,7 @@ def evaluate(args) -> None:
         policy = models.Policy(ckpt, net)
         t0 = time.perf_counter()
         results = run_batch(task, policy, specs)
-        rows = [dict(task=task, model=model, seed=seed, arm=arm, step=step, start=s.trial,
+        rows = [dict(task=task, model=model, seed=seed, arm=arm, step=step, budget=budget, start=s.trial,
                      start_seed=s.seed, success=not r["failure_reason"],
                      failure_reason=r["failure_reason"], duration_s=round(r["duration_s"], 3),
                      weights_digest=dig) for s, r in zip(specs, results)]
@@ -126,7 +126,7 @@ def collect(run_dir: Path) -> pd.DataFrame:
 
 
 def per_training(frame: pd.DataFrame) -> pd.DataFrame:
-    g = frame.groupby(["task", "model", "seed", "arm", "step"])
+    g = frame.groupby(["task", "model", "seed", "arm", "step", "budget"])
     out = g.agg(n=("success", "size"), successes=("success", "sum")).reset_index()
     out["tsr"] = 100.0 * out["successes"] / out["n"]
     reasons = frame[~frame["success"].astype(bool)].groupby(["task", "model", "seed", "arm", "step"])[
@@ -160,7 +160,14 @@ def rule_choice(final: pd.DataFrame) -> tuple[str | None, str]:
                     f"{', '.join(map(str, RULE_SEEDS))} pooled: {counts}.")
 
 
-def arms_markdown(final: pd.DataFrame) -> str:
+def failure_counts(rows: pd.DataFrame) -> str:
+    """'reason count; ...' over the given per-start rows, most frequent first."""
+    return "; ".join(f"{why} {c}" for why, c in
+                     rows.loc[~rows["success"].astype(bool), "failure_reason"].value_counts().items())
+
+
+def arms_markdown(final: pd.DataFrame, starts: pd.DataFrame) -> str:
+    frames_of = {k: g for k, g in starts.groupby(["task", "model", "arm"])}
     _, rule = rule_choice(final)
     seeds = sorted(final["seed"].unique())
     head = (["task", "model", "arm"] + [f"seed {s}" for s in seeds]
@@ -175,7 +182,7 @@ def arms_markdown(final: pd.DataFrame) -> str:
             cells = [f"{by_seed[s].successes}/{by_seed[s].n}" if s in by_seed else "--" for s in seeds]
             lo, hi = metrics.seed_interval(a["tsr"])
             pooled = 100.0 * a["successes"].sum() / a["n"].sum()
-            fails = "; ".join(f for f in a["failures"] if f)
+            fails = failure_counts(frames_of[(task, model, arm)])
             rows.append([task, paper.MODEL_LABELS[model], f"{arm} ({averaging.ARM_LABELS[arm]})"] + cells
                         + [f"{pooled:.1f}{tables.interval_text(lo, hi, 1)}", fails])
     return "\n".join([rule, "", tables.markdown(
@@ -223,12 +230,12 @@ def spread_figure(spread: pd.DataFrame, path: Path) -> None:
 
 def table(args) -> None:
     run_dir = Path(args.run_dir)
-    frame = per_training(collect(run_dir))
-    budget = frame.groupby(["task", "model", "seed"])["step"].transform("max")
-    final = frame[frame["step"] == budget]
+    starts = collect(run_dir)
+    frame = per_training(starts)
+    final = frame[frame["step"] == frame["budget"]]
     out = run_dir / "tables"
     write_csv(out / "weights_arms.csv", final)
-    write_text(out / "weights_arms.md", arms_markdown(final))
+    write_text(out / "weights_arms.md", arms_markdown(final, starts[starts["step"] == starts["budget"]]))
     counts = frame.groupby(["task", "model", "seed"])["step"].nunique()
     spread_keys = counts[counts > 1].index
     spread = frame.set_index(["task", "model", "seed"]).loc[spread_keys].reset_index() if len(

@@ -238,7 +238,7 @@ def test_weights_arms_rule_pools_seeds_and_prefers_the_simpler_arm(tmp_path):
         out = run / wa.PILOTS / f"pick_and_place_{model}_seed{seed}" / "dev_starts"
         out.mkdir(parents=True, exist_ok=True)
         pd.DataFrame([dict(task="pick_and_place", model=model, seed=seed, arm=arm, step=step,
-                           start=i, start_seed=71000 + i, success=i < ok,
+                           budget=3200, start=i, start_seed=71000 + i, success=i < ok,
                            failure_reason="" if i < ok else "block missed", duration_s=9.0,
                            weights_digest="x") for i in range(50)]).to_csv(
             out / f"{arm}_{step:05d}.csv", index=False)
