@@ -39,7 +39,7 @@ from tqdm import tqdm
 
 from common import cli, paper
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
-                       git_revision, read_jsonl, run_stage, write_atomic, write_text)
+                       git_revision, read_jsonl, run_stage, write_atomic, write_json, write_text)
 from common.learn import averaging, models
 from common.learn.dataset import VAL_WINDOWS, WindowDataset, dataset_path, load_dataset
 from common.learn.latents import compare_latents, dead_heads, latent_summary, write_latents
@@ -329,6 +329,19 @@ def validate_finished(cfg: TrainConfig, ds: WindowDataset, model_name: str, out_
     return net, last_val, val, list(ckpt.get("dead_heads_at_init", []))
 
 
+KL_OPEN = 0.1  # nats: a latent dim that carries something (as scripts/weights_grid.py reads it)
+
+
+def latents_moved(last: dict, evaluated: dict) -> list[str]:
+    """The latent dims that open (KL above KL_OPEN) or close under the evaluated weights."""
+    out = []
+    for dim, e in evaluated["per_dim"].items():
+        before, after = last["per_dim"][dim]["kl"], e["kl"]
+        if (before > KL_OPEN) != (after > KL_OPEN):
+            out.append(f"{dim} {'opens' if after > KL_OPEN else 'closes'} (KL {before:.3g} -> {after:.3g} nats)")
+    return out
+
+
 def check_latents(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torch.device) -> dict:
     out_dir = cfg.run_dir / "checkpoints" / ds.task / model_name
     path = out_dir / "latents.json"
@@ -483,9 +496,11 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
         last_val = validate(net, val, weights, batch, cfg)
     if rows:
         write_curves(out_dir, rows, f"{paper.MODEL_LABELS[model_name]} - {task}")
+    last_iterate = None
     if step >= budget and cfg.weights != "last":
         # latents.json and the summary describe the evaluated weights (weights.pt), not the last
-        # iterate that model.pt keeps for resuming
+        # iterate that model.pt keeps for resuming; latents_last.json keeps the last iterate's
+        last_iterate = (net, last_val)
         net = copy.deepcopy(net).eval()
         net.load_state_dict(torch.load(out_dir / "weights.pt", weights_only=True)["state_dict"])
         last_val = validate(net, val, weights, batch, cfg)
@@ -497,6 +512,11 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
     # every model: the baselines' latents are read too (KL per dim, orientation)
     summary["latents"] = write_latents(out_dir, net, last_val, val.labels.cpu().numpy(),
                                        ds.label_names, dead_at_init)
+    if last_iterate is not None:
+        last = latent_summary(*last_iterate, val.labels.cpu().numpy(), ds.label_names, dead_at_init)
+        write_json(out_dir / "latents_last.json", last)
+        for line in latents_moved(last, summary["latents"]):
+            print(f"{task}/{model_name}: {line} ({cfg.weights} weights against the last iterate)")
     fmt = lambda d: " ".join(f"{k}={v:.4g}" for k, v in d.items())  # noqa: E731
     print(f"{task}/{model_name}: {step} steps ({step - start_step} now, "
           f"{summary['samples_per_s']:.0f} samples/s) train[{fmt(summary['train'])}] "

@@ -123,6 +123,12 @@ def test_training_with_snapshots_and_averages(tmp_path):
     assert _equal(w["state_dict"], averaging.mean_state(four))
     assert not _equal(w["state_dict"], tracked["state_dict"])
     assert train_stage.weights_kind(out("plain") / "weights.pt") == "last"
+    last_lat = json.loads((out("tracked") / "latents_last.json").read_text())
+    assert last_lat == json.loads(json.dumps(last_lat)) and set(last_lat["per_dim"]) == {"z1", "z2", "z3"}
+    assert not (out("plain") / "latents_last.json").exists()  # the last iterate is the evaluated
+    moved = train_stage.latents_moved({"per_dim": {"z1": {"kl": 0.01}, "z2": {"kl": 0.5}}},
+                                      {"per_dim": {"z1": {"kl": 0.3}, "z2": {"kl": 0.05}}})
+    assert moved[0].startswith("z1 opens") and moved[1].startswith("z2 closes")
     # asking for other weights of a finished run rewrites weights.pt and latents.json, no training
     lat_mean = (out("tracked") / "latents.json").read_text()
     train_stage.main(config(runs["tracked"], snapshots=10, weights="ema", **kw))
