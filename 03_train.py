@@ -148,7 +148,7 @@ class TrainConfig:
     (0 = none; -1 = 10 (averaging.SNAPSHOTS) where paper.EVALUATED_ARM is mean, else none). With
     snapshots, or with --weights ema, an EMA of the weights (time constant budget/10) is tracked"""
     lr_schedule: str = ""
-    """constant (the paper) or linear_tail (the lr falls linearly to zero over the last 20%);
+    """constant (the paper) or linear_tail (the lr falls linearly to zero over the last fifth);
     empty = paper.EVALUATED_ARM's (averaging.ARM_TRAINING)"""
     weights: str = ""
     """what weights.pt holds, the weights every table evaluates: last (the last iterate), ema, or
@@ -564,7 +564,8 @@ def main(cfg: TrainConfig) -> None:
 
 
 def parse_args(argv=None) -> TrainConfig:
-    choices = {"profile": PROFILES, "device": DEVICES}
+    choices = {"profile": PROFILES, "device": DEVICES, "lr_schedule": ("",) + averaging.LR_SCHEDULES,
+               "weights": ("",) + EVALUATED_WEIGHTS}
     choices.update({f: ("",) + tuple(allowed) if f in ("task", "model") else allowed
                     for _, f, allowed in CHOICES_OF})
     return cli.parse(TrainConfig, argv, __doc__.splitlines()[0], choices)
