@@ -13,6 +13,7 @@ Inputs:  JOB/checkpoints/<task>/<model>/{model.pt, snapshots/step_*.pt}, JOB/dec
 Outputs: JOB/dev_starts/<arm>_<step>.csv   one row per development start (eval; kept, and reused
                                            while the weights' digest is unchanged)
          DIR/tables/weights_arms.{md,csv}  every arm of every training, pooled over seeds, the rule
+         DIR/tables/weights_arms_pooled.csv  each arm over the seeds, and the rule's pool
          DIR/tables/checkpoint_spread.{md,csv,png}  TSR against step (the --spread trainings)
 Usage:   .venv/bin/python scripts/sweep.py weights_arms
          .venv/bin/python scripts/weights_arms.py eval --job-dir JOB --task T --model M [--spread]
@@ -160,6 +161,24 @@ def rule_choice(final: pd.DataFrame) -> tuple[str | None, str]:
                     f"{', '.join(map(str, RULE_SEEDS))} pooled: {counts}.")
 
 
+def pooled(final: pd.DataFrame) -> pd.DataFrame:
+    """Each (task, model, arm) over its seeds, and the rule's pool (model 'rule': its models and
+    seeds together): successes, n, TSR and the seed-cluster interval."""
+    rows = []
+    rule = final[(final["task"] == RULE_TASK) & final["model"].isin(RULE_MODELS)
+                 & final["seed"].isin(RULE_SEEDS)]
+    groups = [((t, m, a), g) for (t, m, a), g in final.groupby(["task", "model", "arm"], sort=False)]
+    groups += [((RULE_TASK, "rule", a), g) for a, g in rule.groupby("arm", sort=False)]
+    for (task, model, arm), g in groups:
+        lo, hi = (metrics.seed_interval(g["tsr"]) if model != "rule" else
+                  metrics.seed_interval(g.groupby("seed")["successes"].sum()
+                                        / g.groupby("seed")["n"].sum() * 100))
+        rows.append(dict(task=task, model=model, arm=arm, seeds=g["seed"].nunique(),
+                         successes=int(g["successes"].sum()), n=int(g["n"].sum()),
+                         tsr=100.0 * g["successes"].sum() / g["n"].sum(), ci_lo=lo, ci_hi=hi))
+    return pd.DataFrame(rows)
+
+
 def failure_counts(rows: pd.DataFrame) -> str:
     """'reason count; ...' over the given per-start rows, most frequent first."""
     return "; ".join(f"{why} {c}" for why, c in
@@ -235,6 +254,7 @@ def table(args) -> None:
     final = frame[frame["step"] == frame["budget"]]
     out = run_dir / "tables"
     write_csv(out / "weights_arms.csv", final)
+    write_csv(out / "weights_arms_pooled.csv", pooled(final))
     write_text(out / "weights_arms.md", arms_markdown(final, starts[starts["step"] == starts["budget"]]))
     counts = frame.groupby(["task", "model", "seed"])["step"].nunique()
     spread_keys = counts[counts > 1].index
