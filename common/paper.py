@@ -508,7 +508,13 @@ CHOICES = {
                          "except that the simplest arm (order L < M < E < D) within 9 successes (3 "
                          "points) of it is chosen instead. The chosen arm is applied to all eight models. "
                          "The step budget is not changed by this study: the TSR-against-step curve is "
-                         "reported, not used to choose.",
+                         "reported, not used to choose. "
+                         "Outcome (pilots of 2026-12-18, tables/weights_arms.md): successes pooled "
+                         "over the 6 trainings, last 72/300, mean 101, ema 143, decay 128: the rule "
+                         "chooses ema (the EMA is at or above the last iterate in all 6 trainings). "
+                         "It is applied with the next regeneration of every committed checkpoint "
+                         "(EVALUATED_ARM = 'ema' then); until then EVALUATED_ARM stays 'last', the "
+                         "weights the committed tables were made from.",
     "start_splits": "two sets of 50 independent starts at neutral z (common/evaluate/rollout.py "
                     "START_SPLITS): the evaluation starts, seeds 11000-11049 (04_rollout's EVAL_SEED0 "
                     "10000 + 1000 + i), which every committed table reads and on which nothing is "
