@@ -90,3 +90,14 @@ def xwd_image(data: bytes):
     px = raw[:, :width * (bpp // 8)].reshape(height, width, bpp // 8)
     rgb = px[..., [2, 1, 0]] if order == 0 else px[..., -3:]  # LSB first: b, g, r(, pad)
     return np.ascontiguousarray(rgb)
+
+
+def saved_screenshot(data: bytes, path: Path):
+    """The XWD screenshot as an image, saved to path (PNG); fails on a blank frame."""
+    import numpy as np
+    from PIL import Image
+    img = xwd_image(data)
+    Image.fromarray(img).save(path)
+    assert img.std() > 10 and len(np.unique(img.reshape(-1, 3), axis=0)) > 100, "blank frame"
+    return img
+

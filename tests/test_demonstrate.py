@@ -18,7 +18,8 @@ import pytest
 
 from common.io import StageError
 from common.sim import robot, tasks
-from helpers import NO_X_TOOLS, find_window, have_x_tools, one_line_error, run_stage, xvfb, xwd_image
+from helpers import (NO_X_TOOLS, find_window, have_x_tools, one_line_error, run_stage,  # noqa: E402
+                     saved_screenshot, xvfb)
 
 ROOT = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("demonstrate", ROOT / "scripts" / "demonstrate.py")
@@ -234,10 +235,7 @@ def test_real_keys_in_the_viewer_window_record_an_episode(tmp_path):
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
-    img = xwd_image(shot)
-    from PIL import Image
-    Image.fromarray(img).save(tmp_path / "screenshot.png")
-    assert img.std() > 10 and len(np.unique(img.reshape(-1, 3), axis=0)) > 100, "blank frame"
+    saved_screenshot(shot, tmp_path / "screenshot.png")
     assert "1 takes saved, 0 successful (episode_0000)" in out
     ep = load(tmp_path / "data" / "wiping" / "demos" / "episode_0000.npz")
     assert str(ep["operator"]) == "person" and not ep["success"] and ep["failure_reason"]

@@ -14,7 +14,7 @@ import pytest
 
 from common.sim import tasks
 from common.io import StageError
-from helpers import NO_X_TOOLS, find_window, have_x_tools, xvfb, xwd_image
+from helpers import NO_X_TOOLS, find_window, have_x_tools, saved_screenshot, xvfb
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_DIR = ROOT / "results" / "cpu"
@@ -115,10 +115,7 @@ def test_live_window_under_xvfb(tmp_path):
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
-    img = xwd_image(shot)
-    from PIL import Image
-    Image.fromarray(img).save(tmp_path / "screenshot.png")
-    assert img.std() > 10 and len(np.unique(img.reshape(-1, 3), axis=0)) > 100, "blank frame"
+    saved_screenshot(shot, tmp_path / "screenshot.png")
     df = pd.read_csv(csv)
     assert df.z1.iloc[0] == 0 and df.z1.iloc[-1] == -2  # strong, mirrored (orientation -1)
 
