@@ -230,8 +230,12 @@ def spread_markdown(spread: pd.DataFrame) -> str:
 def spread_figure(spread: pd.DataFrame, path: Path) -> None:
     plt = pyplot()
     keys = list(spread.groupby(["task", "model", "seed"], sort=False).groups)
-    fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.4), squeeze=False)
-    for ax, (task, model, seed) in zip(axes[0], keys):
+    ncols = min(3, len(keys))
+    nrows = -(-len(keys) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.4 * nrows), squeeze=False)
+    for ax in axes.flat[len(keys):]:
+        ax.set_visible(False)
+    for ax, (task, model, seed) in zip(axes.flat, keys):
         g = spread[(spread["task"] == task) & (spread["model"] == model) & (spread["seed"] == seed)]
         for arm, style in (("last", "o-"), ("ema", "s--"), ("mean", "^-."), ("decay", "D:")):
             a = g[g["arm"] == arm].sort_values("step")
@@ -241,8 +245,9 @@ def spread_figure(spread: pd.DataFrame, path: Path) -> None:
         ax.set_xlabel("training step")
         ax.set_ylim(-3, 103)
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("TSR (%), 50 development starts")
-    axes[0][0].legend(fontsize=7, loc="lower right")
+    for row in axes:
+        row[0].set_ylabel("TSR (%), 50 development starts")
+    axes[0][0].legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     save_figure(path, fig)
 
