@@ -329,16 +329,14 @@ def validate_finished(cfg: TrainConfig, ds: WindowDataset, model_name: str, out_
     return net, last_val, val, list(ckpt.get("dead_heads_at_init", []))
 
 
-KL_OPEN = 0.1  # nats: a latent dim that carries something (as scripts/weights_grid.py reads it)
-
-
 def latents_moved(last: dict, evaluated: dict) -> list[str]:
-    """The latent dims that open (KL above KL_OPEN) or close under the evaluated weights."""
+    """The latent dims that open (KL above paper.KL_OPEN) or close under the evaluated weights."""
     out = []
     for dim, e in evaluated["per_dim"].items():
         before, after = last["per_dim"][dim]["kl"], e["kl"]
-        if (before > KL_OPEN) != (after > KL_OPEN):
-            out.append(f"{dim} {'opens' if after > KL_OPEN else 'closes'} (KL {before:.3g} -> {after:.3g} nats)")
+        if (before > paper.KL_OPEN) != (after > paper.KL_OPEN):
+            out.append(f"{dim} {'opens' if after > paper.KL_OPEN else 'closes'} "
+                       f"(KL {before:.3g} -> {after:.3g} nats)")
     return out
 
 

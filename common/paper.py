@@ -38,6 +38,10 @@ EPOCHS = {"act": 5000, "cvae_lstm": 1000}  # "1000 (Seq2Seq), 5000 (ACT)"
 # chosen arm together with a regeneration of every committed checkpoint (03_train.py refuses to
 # check or evaluate a weights.pt that holds other weights than this names).
 EVALUATED_ARM = "last"
+# Choice (the paper is silent): a latent dim "carries something", is open, when its KL to the prior
+# exceeds this many nats on the validation windows: the one reading for the weight grid's selection
+# rule, the stated objective and 03_train.py's report of latents that averaged weights open or close.
+KL_OPEN = 0.1
 
 # Table "Hyperparameters of ACT"
 ACT_ENCODER_LAYERS = 2

@@ -35,11 +35,11 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper, sweep  # noqa: E402
+from common.paper import KL_OPEN  # noqa: E402  (per constrained dim, as weights_grid.py)
 from common.evaluate import tables  # noqa: E402
 from common.evaluate.results import TUNED_DIR, TUNED_RECORD  # noqa: E402
 from common.io import StageError, last_validation, read_json, run_stage, write_csv, write_text  # noqa: E402
 
-KL_OPEN = 0.1  # nats per constrained dim: scripts/weights_grid.py's test of an open latent
 
 
 def solution(ckpt_dir: Path, kind: str, weights: tuple, model: str) -> dict | None:

@@ -29,11 +29,11 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper, sweep  # noqa: E402
+from common.paper import KL_OPEN  # noqa: E402
 from common.evaluate import tables  # noqa: E402
 from common.io import StageError, last_validation, run_stage, write_csv, write_text  # noqa: E402
 
 EXPERIMENT = "weights_grid"
-KL_OPEN = 0.1  # nats: a latent dim that carries something
 RHO_TIED = 0.8  # |Spearman| of a constrained latent's mean with its own directive's labels
 RULE = __doc__[__doc__.index("SELECTION RULE"):__doc__.index("Inputs:")].strip()
 
