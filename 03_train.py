@@ -258,19 +258,9 @@ def tracks_ema(cfg: TrainConfig) -> bool:
     return cfg.snapshots > 0 or cfg.weights == "ema"
 
 
-def snapshot_steps(cfg: TrainConfig, budget: int) -> list[int]:
-    """The steps at which --snapshots N saves the weights: every 1/N of the budget."""
-    n = cfg.snapshots
-    return sorted({max(1, int(round(budget * k / n))) for k in range(1, n + 1)}) if n > 0 else []
-
-
-def snapshot_path(out_dir: Path, step: int) -> Path:
-    return out_dir / "snapshots" / f"step_{step:05d}.pt"
-
-
 def write_snapshot(out_dir: Path, step: int, state: dict, ema: dict | None) -> None:
     """snapshots/step_<n>.pt: the last iterate's weights at that step, and the EMA's."""
-    path = snapshot_path(out_dir, step)
+    path = averaging.snapshot_path(out_dir, step)
     path.parent.mkdir(exist_ok=True)
     write_atomic(path, lambda p: torch.save(dict(step=step, state_dict=state, ema_state_dict=ema), p))
 
@@ -283,13 +273,13 @@ def evaluated_state(cfg: TrainConfig, out_dir: Path, ckpt: dict) -> dict:
         if ckpt.get("ema") is None:
             raise StageError(f"{out_dir}: the checkpoint has no EMA (train with --weights ema)")
         return ckpt["ema"]
-    steps = snapshot_steps(cfg, int(ckpt["budget"]))[-averaging.MEAN_LAST:]
-    missing = [str(snapshot_path(out_dir, s)) for s in steps if not snapshot_path(out_dir, s).exists()]
+    steps = averaging.snapshot_steps(cfg.snapshots, int(ckpt["budget"]))[-averaging.MEAN_LAST:]
+    paths = [averaging.snapshot_path(out_dir, s) for s in steps]
+    missing = [str(p) for p in paths if not p.exists()]
     if missing:
         raise StageError(f"--weights mean needs the snapshots {', '.join(missing)} (train with "
                          f"--snapshots {averaging.SNAPSHOTS})")
-    return averaging.mean_state([torch.load(snapshot_path(out_dir, s), weights_only=True)["state_dict"]
-                                 for s in steps])
+    return averaging.mean_state([torch.load(p, weights_only=True)["state_dict"] for p in paths])
 
 
 def write_weights(out_dir: Path, ckpt: dict, cfg: TrainConfig | None = None) -> Path:
@@ -456,7 +446,7 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
     acc, n_acc, t_start, start_step, last_val = {}, 0, time.perf_counter(), step, {}
     stop = min(budget, cfg.stop_at) if cfg.stop_at > 0 else budget
     fwd = training_forward(cfg, net, device)
-    snap_steps = set(snapshot_steps(cfg, budget))
+    snap_steps = set(averaging.snapshot_steps(cfg.snapshots, budget))
     while step < stop:
         if cfg.lr_schedule != "constant":
             for group in opt.param_groups:

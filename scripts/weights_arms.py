@@ -60,7 +60,7 @@ def _load(path: Path) -> dict:
 
 
 def _snap(run: Path, task: str, model: str, step: int) -> dict:
-    path = run / "checkpoints" / task / model / "snapshots" / f"step_{step:05d}.pt"
+    path = averaging.snapshot_path(run / "checkpoints" / task / model, step)
     if not path.exists():
         raise StageError(f"{path} missing (train with 03_train.py --snapshots {averaging.SNAPSHOTS})")
     return _load(path)
@@ -75,7 +75,7 @@ def arm_weights(job: Path, task: str, model: str, spread: bool) -> list[tuple[st
     for c, where in ((ckpt, job), (decayed, job / "decay")):
         if int(c["step"]) != budget:
             raise StageError(f"{where}: training at step {c['step']} of {budget}: finish it first")
-    steps = [int(round(budget * k / averaging.SNAPSHOTS)) for k in range(1, averaging.SNAPSHOTS + 1)]
+    steps = averaging.snapshot_steps(averaging.SNAPSHOTS, budget)
     snaps = {s: _snap(job, task, model, s) for s in steps}
     out = []
     for i, s in enumerate(steps):
@@ -94,9 +94,8 @@ def arm_weights(job: Path, task: str, model: str, spread: bool) -> list[tuple[st
 def evaluate(args) -> None:
     torch.set_num_threads(1)
     job, task, model = Path(args.job_dir), args.task, args.model
-    ckpt = _load(job / "checkpoints" / task / model / "model.pt")
+    ckpt, net = models.load_checkpoint(job / "checkpoints" / task / model / "model.pt", model, task)
     seed, budget = int(ckpt["seed"]), int(ckpt["budget"])
-    _, net = models.load_checkpoint(job / "checkpoints" / task / model / "model.pt", model, task)
     specs = starts_specs(START_SPLITS["dev"])
     out_dir = job / "dev_starts"
     spread = args.spread or seed in args.spread_seeds

@@ -8,6 +8,8 @@ bit-identical to one that does not (tests/learn/test_averaging.py)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import torch
 
 LR_SCHEDULES = ("constant", "linear_tail")
@@ -22,6 +24,16 @@ SNAPSHOTS = 10  # snapshots a study training saves: one at every 10% of its budg
 MEAN_LAST = 4  # arm "mean": the last four snapshots (70, 80, 90, 100% of the budget)
 EMA_FRACTION = 10  # arm "ema": time constant budget / 10 steps
 DECAY_FROM = 0.8  # arm "decay": the lr falls linearly to zero over the last 20% of the budget
+
+
+def snapshot_steps(n: int, budget: int) -> list[int]:
+    """The steps at which a training with n snapshots saves them: every 1/n of the budget."""
+    return sorted({max(1, int(round(budget * k / n))) for k in range(1, n + 1)}) if n > 0 else []
+
+
+def snapshot_path(out_dir: Path, step: int) -> Path:
+    """Where a training's checkpoint folder keeps its snapshot of `step`."""
+    return out_dir / "snapshots" / f"step_{step:05d}.pt"
 
 
 def ema_tau(budget: int) -> float:

@@ -321,8 +321,8 @@ def load_checkpoint(path: Path, model_name: str | None = None, task: str | None 
 # batched decoder call is bit for bit the same in every batch of 5 rows or more, whatever the other
 # rows hold, at 1 or 2 threads, for both decoders (ACT from 5, CVAE-LSTM from 2); batches of 1 to 4
 # take other kernels and differ in the last bits, which a marginal grasp can amplify. So a call
-# with fewer rows is padded to MIN_BATCH (tests/learn/test_models.py: batch invariance of the
-# committed weights, and a closed-loop rollout alone against the same inside a batch).
+# with fewer rows is padded to MIN_BATCH (tests/evaluate/test_closed_loop.py: batch invariance of
+# the committed weights, and a closed-loop rollout alone against the same inside a batch).
 MIN_BATCH = 8
 
 
