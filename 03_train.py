@@ -42,7 +42,8 @@ from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensu
                        git_revision, read_jsonl, run_stage, write_atomic, write_json, write_text)
 from common.learn import averaging, models
 from common.learn.dataset import VAL_WINDOWS, WindowDataset, dataset_path, load_dataset
-from common.learn.latents import compare_latents, dead_heads, latent_summary, write_latents
+from common.learn.latents import (compare_latents, dead_heads, latent_summary, latents_moved,
+                                  write_latents)
 from common.learn.training import (BatchSampler, Windows, make_optimizer, training_forward, validate,
                                   write_curves)
 
@@ -319,17 +320,6 @@ def validate_finished(cfg: TrainConfig, ds: WindowDataset, model_name: str, out_
     return net, last_val, val, list(ckpt.get("dead_heads_at_init", []))
 
 
-def latents_moved(last: dict, evaluated: dict) -> list[str]:
-    """The latent dims that open (KL above paper.KL_OPEN) or close under the evaluated weights."""
-    out = []
-    for dim, e in evaluated["per_dim"].items():
-        before, after = last["per_dim"][dim]["kl"], e["kl"]
-        if (before > paper.KL_OPEN) != (after > paper.KL_OPEN):
-            out.append(f"{dim} {'opens' if after > paper.KL_OPEN else 'closes'} "
-                       f"(KL {before:.3g} -> {after:.3g} nats)")
-    return out
-
-
 def check_latents(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torch.device) -> dict:
     out_dir = cfg.run_dir / "checkpoints" / ds.task / model_name
     path = out_dir / "latents.json"
@@ -363,7 +353,9 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
                 and ckpt["model_args"] == model_args(cfg, model_name)
                 and ckpt.get("batch_size") == batch
                 and list(ckpt.get("loss_weights") or []) == list(weights)
-                and ckpt["config"].get("snapshots", 0) == cfg.snapshots
+                # snapshots only add files (the trajectory is the same): a run that asks for
+                # none takes a checkpoint that saved them (the weights study's trainings)
+                and (cfg.snapshots == 0 or ckpt["config"].get("snapshots", 0) == cfg.snapshots)
                 and (ckpt.get("ema") is not None) == tracks_ema(cfg)
                 and averaging.schedules_agree(ckpt["config"].get("lr_schedule", "constant"),
                                               cfg.lr_schedule, int(ckpt["step"]), budget))
@@ -383,8 +375,17 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
                     or weights_kind(out_dir / "weights.pt") != cfg.weights):
                 net, last_val, val, dead = validate_finished(cfg, ds, model_name, out_dir,
                                                              torch.device("cpu"))
-                write_latents(out_dir, net, last_val, val.labels.cpu().numpy(), ds.label_names, dead)
+                labels = val.labels.cpu().numpy()
+                evaluated = write_latents(out_dir, net, last_val, labels, ds.label_names, dead)
                 print(f"{task}/{model_name}: wrote weights.pt ({cfg.weights}) and latents.json from it")
+                if cfg.weights != "last":  # as a run that ends here writes them
+                    net.load_state_dict(ckpt["state_dict"])
+                    last = latent_summary(net, validate(net, val, weights, batch, cfg), labels,
+                                          ds.label_names, dead)
+                    write_json(out_dir / "latents_last.json", last)
+                    for line in latents_moved(last, evaluated):
+                        print(f"{task}/{model_name}: {line} ({cfg.weights} weights against the "
+                              f"last iterate)")
             return dict(task=task, model=model_name, skipped=True)
         elif ckpt["budget"] != budget:
             print(f"{task}/{model_name}: checkpoint budget {ckpt['budget']} != {budget}, retraining")

@@ -107,11 +107,13 @@ if [ "$tune" -eq 1 ] || compgen -G "$run_dir/tuned/checkpoints/*/*/tuned.json" >
         train_mode="${train_or_check[0]}"
 fi
 # The ceiling (recorded demos replayed through the same loop), the closed-loop figures of the
-# finger and the grasp, and which latents steer (docs/STEER.md's table); they read what 01 and
-# 04 wrote and take about a minute.
+# finger and the grasp, where the grasp fails and why (the hand and finger around the first
+# closing, the arm's lag), and which latents steer (docs/STEER.md's table); they read what 01 and
+# 04 wrote and take a few minutes.
 if [ "$profile" != smoke ]; then
     stage "oracle" $PY scripts/oracle.py --run-dir "$run_dir"
     stage "closed_loop_figures" $PY scripts/closed_loop_figures.py --run-dir "$run_dir"
+    stage "grasp_mechanism" $PY scripts/grasp_mechanism.py --run-dir "$run_dir"
     stage "steer_axes" $PY scripts/steer_axes.py --run-dir "$run_dir"
 fi
 extra=()

@@ -36,8 +36,8 @@ EPOCHS = {"act": 5000, "cvae_lstm": 1000}  # "1000 (Seq2Seq), 5000 (ACT)"
 # Which weights every table evaluates, an arm of common/learn/averaging.ARMS. The paper is silent;
 # the arm is chosen by the rule of CHOICES["evaluated_weights"] (tables/weights_arms.md). Set to the
 # chosen arm together with a regeneration of every committed checkpoint (03_train.py refuses to
-# check or evaluate a weights.pt that holds other weights than this names).
-EVALUATED_ARM = "last"
+# check or evaluate a weights.pt that holds other weights than this names). The rule chose "ema".
+EVALUATED_ARM = "ema"
 # Choice (the paper is silent): a latent dim "carries something", is open, when its KL to the prior
 # exceeds this many nats on the validation windows: the one reading for the weight grid's selection
 # rule, the stated objective and 03_train.py's report of latents that averaged weights open or close.
@@ -516,9 +516,9 @@ CHOICES = {
                          "Outcome (pilots of 2026-12-18, tables/weights_arms.md): successes pooled "
                          "over the 6 trainings, last 72/300, mean 101, ema 143, decay 128: the rule "
                          "chooses ema (the EMA is at or above the last iterate in all 6 trainings). "
-                         "It is applied with the next regeneration of every committed checkpoint "
-                         "(EVALUATED_ARM = 'ema' then); until then EVALUATED_ARM stays 'last', the "
-                         "weights the committed tables were made from.",
+                         "Applied to all eight models with the regeneration of every committed "
+                         "checkpoint (EVALUATED_ARM = 'ema'): weights.pt holds the EMA, model.pt the "
+                         "last iterate and the EMA's state for an exact resume.",
     "start_splits": "two sets of 50 independent starts at neutral z (common/evaluate/rollout.py "
                     "START_SPLITS): the evaluation starts, seeds 11000-11049 (04_rollout's EVAL_SEED0 "
                     "10000 + 1000 + i), which every committed table reads and on which nothing is "

@@ -30,6 +30,7 @@ import pandas as pd
 from common import paper
 from common.evaluate import metrics
 from common.learn.dataset import VAL_WINDOWS
+from common.learn.latents import latents_moved
 from common.io import StageError, read_json
 from common.paper import LATENT_AXES as AXES, TABLE_ROW_ORDER as ROW_ORDER, table_directives
 from common.evaluate.rollout import SWITCH_SCHEMES
@@ -150,8 +151,20 @@ def latents_frame(run_dir: Path, tasks) -> pd.DataFrame:
             kl = latent_kl(run_dir, task, model)
             if kl:
                 rows.append({"task": task, "model": model, **{f"kl_{k}": v for k, v in kl.items()},
-                             "kl_total": sum(kl.values())})
+                             "kl_total": sum(kl.values()),
+                             "against_last_iterate": latents_against_last(run_dir, task, model)})
     return pd.DataFrame(rows)
+
+
+def latents_against_last(run_dir: Path, task: str, model: str) -> str:
+    """The latents the evaluated weights open or close against the last iterate's
+    (latents_last.json, written where weights.pt holds averaged weights): "none", or "" where the
+    last iterate is what is evaluated."""
+    folder = run_dir / "checkpoints" / task / model
+    if not (folder / "latents_last.json").exists():
+        return ""
+    moved = latents_moved(read_json(folder / "latents_last.json"), read_json(folder / "latents.json"))
+    return "; ".join(moved) or "none"
 
 
 # ------------------------------------------------------------------------------- grid cells

@@ -140,3 +140,14 @@ def compare_latents(old: dict, new: dict, path: Path, rtol: float = 1e-5, atol: 
             raise StageError(f"{path}: {where} is {a!r} in the file, {b!r} from the model")
     walk(old, new, "")
     return worst
+
+
+def latents_moved(last: dict, evaluated: dict) -> list[str]:
+    """The latent dims that open (KL above paper.KL_OPEN) or close under the evaluated weights."""
+    out = []
+    for dim, e in evaluated["per_dim"].items():
+        before, after = last["per_dim"][dim]["kl"], e["kl"]
+        if (before > paper.KL_OPEN) != (after > paper.KL_OPEN):
+            out.append(f"{dim} {'opens' if after > paper.KL_OPEN else 'closes'} "
+                       f"(KL {before:.3g} -> {after:.3g} nats)")
+    return out

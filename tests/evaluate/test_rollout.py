@@ -321,3 +321,9 @@ def test_development_and_evaluation_starts_are_disjoint_from_each_other_and_the_
     assert _rollout_stage().Config().seed == rollout.START_SPLITS["eval"]
     assert 'START_SPLITS["dev"]' in (root / "scripts" / "weights_arms.py").read_text()
     assert "EVAL" not in (root / "scripts" / "weights_arms.py").read_text()
+    # the demos study over seeds rolls out the development starts (04_rollout --seed DEV_SEED0)
+    from common import sweep
+    _, jobs = sweep.load_experiment("demos_seeds")
+    for job in jobs:
+        cmd = next(c for c in job.commands if c[0] == "04_rollout.py")
+        assert int(cmd[cmd.index("--seed") + 1]) == rollout.START_SPLITS["dev"], job.name

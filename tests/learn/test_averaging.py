@@ -100,7 +100,7 @@ def _equal(a: dict, b: dict) -> bool:
     return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
-def test_training_with_snapshots_and_averages(tmp_path):
+def test_training_with_snapshots_and_averages(tmp_path, capsys):
     ds = synthetic_dataset()
     runs = {}
     for name in ("plain", "tracked", "decayed", "forked"):
@@ -108,7 +108,7 @@ def test_training_with_snapshots_and_averages(tmp_path):
         runs[name] = tmp_path / name
     out = lambda name: runs[name] / "checkpoints" / "wiping" / "act"  # noqa: E731
     kw = dict(model="act", steps=10)
-    train_stage.main(config(runs["plain"], **kw))
+    train_stage.main(config(runs["plain"], weights="last", **kw))
     train_stage.main(config(runs["tracked"], snapshots=10, weights="mean", **kw))
     plain, tracked = _weights(out("plain") / "model.pt"), _weights(out("tracked") / "model.pt")
     # tracking the EMA and saving snapshots leaves the trajectory alone
@@ -130,12 +130,18 @@ def test_training_with_snapshots_and_averages(tmp_path):
                                       {"per_dim": {"z1": {"kl": 0.3}, "z2": {"kl": 0.05}}})
     assert moved[0].startswith("z1 opens") and moved[1].startswith("z2 closes")
     # asking for other weights of a finished run rewrites weights.pt and latents.json, no training
+    # (and latents_last.json, as a run that ends there writes it); a run that saves no snapshots
+    # takes a checkpoint that saved them (they only add files)
     lat_mean = (out("tracked") / "latents.json").read_text()
-    train_stage.main(config(runs["tracked"], snapshots=10, weights="ema", **kw))
+    (out("tracked") / "latents_last.json").unlink()
+    capsys.readouterr()
+    train_stage.main(config(runs["tracked"], weights="ema", **kw))
+    assert "finished checkpoint (step 10) exists, skipping" in capsys.readouterr().out
     w = _weights(out("tracked") / "weights.pt")
     assert w["evaluated_weights"] == "ema" and _equal(w["state_dict"], tracked["ema"])
     assert _weights(out("tracked") / "model.pt")["step"] == 10
     assert json.loads((out("tracked") / "latents.json").read_text()) != json.loads(lat_mean)
+    assert json.loads((out("tracked") / "latents_last.json").read_text()) == last_lat
     train_stage.main(config(runs["tracked"], snapshots=10, weights="ema", check_latents=True, **kw))
     # a decayed lr forked at its start from a constant-rate checkpoint = decayed from the start
     train_stage.main(config(runs["decayed"], snapshots=10, lr_schedule="linear_tail", **kw))
