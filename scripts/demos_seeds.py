@@ -1,0 +1,149 @@
+"""The demonstrations study over three training seeds (experiments/demos_seeds.toml; issue 34 item 5):
+each case's TSR per seed and pooled over the seeds, and the study's contrasts with the seed as the
+unit.
+
+Each job collects one case's demos (the operator's habits as the case sets them), trains one model
+with one seed at the cpu budget on the evaluated weights (paper.EVALUATED_ARM) and rolls out the 50
+development starts at neutral z (rollout.START_SPLITS["dev"]; no committed table reads them). Here:
+- one row per (case, model): successes per seed, the TSR pooled over the seeds with its Student t
+  interval over the seeds' TSRs (metrics.seed_interval), and the failures by reason;
+- one row per contrast, a difference of pooled TSRs in points: person - base (ACT, CVAE-LSTM), and
+  person - person_no_<habit> (ACT: what leaving that habit out costs). Its interval is a Student t
+  over the per-seed differences (the seeds pair the cases: seed k of either case starts training
+  from the same initial weights, on other demos); a contrast "holds" where that interval excludes 0.
+Every job found is counted, whatever its result; a (case, model) with fewer than 3 finished seeds
+is marked.
+
+Inputs:  DIR/<case>/<task>_<model>_seed<k>/rollouts/<task>/<model>/rollouts.csv (04_rollout.py)
+Outputs: TABLES/demos_seeds.{md,csv}, TABLES/demos_seeds_contrasts.csv
+Usage:   .venv/bin/python scripts/sweep.py demos_seeds
+         .venv/bin/python scripts/demos_seeds.py [--run-dir results/cpu/pilots/demos_seeds]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from common import paper, sweep  # noqa: E402
+from common.evaluate import metrics, tables  # noqa: E402
+from common.evaluate.rollout import START_SPLITS, starts_specs  # noqa: E402
+from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
+
+EXPERIMENT = "demos_seeds"
+# (label, model, minuend case, subtrahend case): person's habits against the clean operator, and
+# what each habit left out costs.
+CONTRASTS = [(f"person - base, {paper.MODEL_LABELS[m]}", m, "person", "base")
+             for m in ("act", "cvae_lstm")] + [
+    (f"person - person_no_{h}, ACT", "act", "person", f"person_no_{h}")
+    for h in ("settle", "noise", "timing")]
+DEV_STARTS = {s.seed for s in starts_specs(START_SPLITS["dev"])}
+
+
+def job_successes(run_dir: Path) -> pd.DataFrame:
+    """One row per finished job: case, task, model, seed, successes, rollouts, failures by reason."""
+    _, jobs = sweep.load_experiment(EXPERIMENT, {"run_dir": str(run_dir)})
+    rows = []
+    for job in jobs:
+        p = job.params
+        csv = job.job_dir / "rollouts" / p["task"] / p["model"] / "rollouts.csv"
+        if not csv.exists():
+            continue
+        df = pd.read_csv(csv)
+        df = df[df["kind"] == "starts"]
+        if df.empty:
+            continue
+        if set(df["seed"]) - DEV_STARTS:
+            raise StageError(f"{csv}: starts that are not the development starts")
+        reasons = df.loc[~df["success"], "failure_reason"].value_counts()
+        rows.append(dict(case=p["case"], task=p["task"], model=p["model"], seed=int(p["seed"]),
+                         successes=int(df["success"].sum()), n=len(df),
+                         failures="; ".join(f"{k} {v}" for k, v in reasons.items())))
+    return pd.DataFrame(rows)
+
+
+def pooled(per_job: pd.DataFrame) -> pd.DataFrame:
+    """One row per (case, task, model): per-seed successes, pooled TSR and its seed interval."""
+    out = []
+    for (case, task, model), g in per_job.groupby(["case", "task", "model"], sort=False):
+        g = g.sort_values("seed")
+        tsr = 100.0 * g["successes"] / g["n"]
+        lo, hi = metrics.seed_interval(tsr)
+        out.append(dict(case=case, task=task, model=model, seeds=len(g),
+                        per_seed=" / ".join(f"{s}/{n}" for s, n in zip(g["successes"], g["n"])),
+                        tsr=float(tsr.mean()), lo=lo, hi=hi, failures=" | ".join(g["failures"])))
+    return pd.DataFrame(out)
+
+
+def contrasts(per_job: pd.DataFrame) -> pd.DataFrame:
+    rows = []
+    for label, model, a, b in CONTRASTS:
+        sel = per_job[per_job["model"] == model]
+        A = sel[sel["case"] == a].set_index("seed")
+        B = sel[sel["case"] == b].set_index("seed")
+        seeds = sorted(set(A.index) & set(B.index))
+        if not seeds:
+            continue
+        d = [100.0 * (A.at[s, "successes"] / A.at[s, "n"] - B.at[s, "successes"] / B.at[s, "n"])
+             for s in seeds]
+        mean = float(np.mean(d))
+        if len(d) >= 2:
+            half = metrics.T975[len(d) - 1] * float(np.std(d, ddof=1)) / np.sqrt(len(d))
+            lo, hi = mean - half, mean + half
+        else:
+            lo = hi = float("nan")
+        verdict = ("too few seeds" if len(d) < 2 else "holds" if lo > 0 or hi < 0
+                   else "not supported either way")
+        rows.append(dict(contrast=label, model=model, seeds=len(d),
+                         per_seed=" / ".join(f"{x:+.0f}" for x in d), diff_pts=mean, lo=lo, hi=hi,
+                         verdict=verdict))
+    return pd.DataFrame(rows)
+
+
+def render(pool: pd.DataFrame, con: pd.DataFrame, run_dir: Path) -> str:
+    rows = [[r.case, paper.MODEL_LABELS[r.model], r.per_seed + ("" if r.seeds == 3 else
+                                                                 f" (only {r.seeds} seeds)"),
+             f"{r.tsr:.1f}%", f"[{r.lo:.1f}, {r.hi:.1f}]", r.failures or "-"] for r in pool.itertuples()]
+    top = tables.markdown("The demos study over training seeds (pick-and-place, development starts)",
+                          ["case", "model", "successes per seed (0 / 1 / 2)", "TSR pooled",
+                           "95% interval (t over seeds)", "failures per seed"], rows,
+                          f"Generated by scripts/demos_seeds.py from {run_dir} (experiments/"
+                          f"{EXPERIMENT}.toml): each job trains one model with one seed on one case's "
+                          f"demos, weights {paper.EVALUATED_ARM} (paper.EVALUATED_ARM), rolled out on "
+                          "the 50 development starts at neutral z.")
+    crow = [[r.contrast, r.per_seed, f"{r.diff_pts:+.1f}", f"[{r.lo:+.1f}, {r.hi:+.1f}]", r.verdict]
+            for r in con.itertuples()]
+    bottom = tables.markdown("Contrasts, in TSR points, the seed as the unit",
+                             ["contrast", "per seed", "mean", "95% interval (t over seeds)", "verdict"],
+                             crow, "Difference of the two cases' TSRs at each training seed; the "
+                             "interval a Student t over the per-seed differences; holds = it "
+                             "excludes 0.")
+    return top + "\n" + bottom
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--run-dir", type=Path, default=Path("results/cpu/pilots/demos_seeds"))
+    ap.add_argument("--tables", type=Path, default=Path("results/cpu/tables"))
+    args = ap.parse_args(argv)
+    per_job = job_successes(args.run_dir)
+    if per_job.empty:
+        raise StageError(f"no finished job of {EXPERIMENT} under {args.run_dir} "
+                         f"(run scripts/sweep.py {EXPERIMENT})")
+    pool, con = pooled(per_job), contrasts(per_job)
+    write_csv(args.tables / "demos_seeds.csv", per_job.merge(
+        pool[["case", "task", "model", "tsr", "lo", "hi"]], on=["case", "task", "model"]))
+    write_csv(args.tables / "demos_seeds_contrasts.csv", con)
+    text = render(pool, con, args.run_dir)
+    write_text(args.tables / "demos_seeds.md", text)
+    print(text)
+
+
+if __name__ == "__main__":
+    run_stage(main)

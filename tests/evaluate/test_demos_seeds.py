@@ -1,0 +1,65 @@
+"""scripts/demos_seeds.py: the demos study pooled over training seeds, on a synthetic tree of job
+records: per-seed successes, the pooled TSR with its interval over seeds, and paired contrasts."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+from common.evaluate import metrics  # noqa: E402
+from common.evaluate.rollout import START_SPLITS, starts_specs  # noqa: E402
+from common.io import StageError  # noqa: E402
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("demos_seeds", ROOT / "scripts" / "demos_seeds.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _job(run_dir: Path, case: str, model: str, seed: int, successes: int, seed0: int | None = None):
+    seeds = [s.seed for s in starts_specs(START_SPLITS["dev"] if seed0 is None else seed0)]
+    d = run_dir / case / f"pick_and_place_{model}_seed{seed}" / "rollouts" / "pick_and_place" / model
+    d.mkdir(parents=True)
+    ok = [i < successes for i in range(len(seeds))]
+    pd.DataFrame(dict(kind="starts", seed=seeds, success=ok,
+                      failure_reason=["" if s else "block missed" for s in ok])).to_csv(
+        d / "rollouts.csv", index=False)
+
+
+def test_pooled_over_seeds_and_paired_contrasts(tmp_path):
+    mod = _script()
+    run = tmp_path / "run"
+    for seed, (person, base) in enumerate([(40, 30), (45, 32), (38, 31)]):
+        _job(run, "person", "act", seed, person)
+        _job(run, "base", "act", seed, base)
+    _job(run, "person", "cvae_lstm", 0, 10)  # one seed only: no interval, marked
+    _job(run, "base", "cvae_lstm", 0, 12)
+    mod.main(["--run-dir", str(run), "--tables", str(tmp_path / "t")])
+    pool = pd.read_csv(tmp_path / "t" / "demos_seeds.csv")
+    act = pool[(pool["case"] == "person") & (pool["model"] == "act")]
+    assert list(act["successes"]) == [40, 45, 38]
+    tsr = [80.0, 90.0, 76.0]
+    assert act["tsr"].iloc[0] == pytest.approx(sum(tsr) / 3)
+    assert (act["lo"].iloc[0], act["hi"].iloc[0]) == pytest.approx(metrics.seed_interval(tsr))
+    con = pd.read_csv(tmp_path / "t" / "demos_seeds_contrasts.csv").set_index("contrast")
+    row = con.loc["person - base, ACT"]
+    assert row["diff_pts"] == pytest.approx((20 + 26 + 14) / 3) and row["verdict"] == "holds"
+    assert con.loc["person - base, CVAE-LSTM", "verdict"] == "too few seeds"
+    assert "only 1 seeds" in (tmp_path / "t" / "demos_seeds.md").read_text()
+
+
+def test_records_of_other_starts_or_none_are_refused(tmp_path):
+    mod = _script()
+    with pytest.raises(StageError, match="no finished job"):
+        mod.main(["--run-dir", str(tmp_path / "empty"), "--tables", str(tmp_path / "t")])
+    _job(tmp_path / "run", "base", "act", 0, 10, seed0=START_SPLITS["eval"])
+    with pytest.raises(StageError, match="not the development starts"):
+        mod.main(["--run-dir", str(tmp_path / "run"), "--tables", str(tmp_path / "t")])
