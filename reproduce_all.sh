@@ -8,7 +8,8 @@
 # --seeds N (default 3 for the cpu and paper profiles, 1 for smoke; N > 1) also trains and rolls out all four models of both tasks with training seeds
 # 1..N-1 on the same data (DIR/seeds/seed<k>; experiments/seeds.toml through scripts/sweep.py, one
 # job per (seed, task), one per core at a time, one thread each) and adds tables/seeds.*: every
-# claim's verdict per seed and pooled over seeds x matched sets; a long run (a (seed, task) job
+# claim's verdict per seed and pooled over seeds x matched sets (and tables/starts.* each seed's
+# 50 evaluation starts and their pool); a long run (a (seed, task) job
 # trains for about 50 min and rolls out for 5-12 min on one core, so about 2 h for --seeds 3 on 2
 # cores) that continues across invocations.
 # --from-checkpoints trains nothing: it uses the committed weights (checkpoints/*/*/weights.pt),
@@ -105,6 +106,8 @@ fi
 if [ "$tune" -eq 1 ] || compgen -G "$run_dir/tuned/checkpoints/*/*/tuned.json" > /dev/null; then
     stage "tuned" $PY scripts/sweep.py tuned --set profile="$profile" run_dir="$run_dir" \
         train_mode="${train_or_check[0]}"
+    # the stated objective at the collapsed and the tuned solution (reads the trainings' logs)
+    stage "objective" $PY scripts/objective.py --run-dir "$run_dir" --task wiping --model act_proposed
 fi
 # The ceiling (recorded demos replayed through the same loop), the closed-loop figures of the
 # finger and the grasp, where the grasp fails and why (the hand and finger around the first

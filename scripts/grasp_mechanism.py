@@ -218,7 +218,7 @@ def markdown(frame: pd.DataFrame) -> str:
 def main(args) -> None:
     run_dir = Path(args.run_dir)
     frames = []
-    for task in args.task or ("pick_and_place",):
+    for task in args.task or paper.TASKS:
         groups = {m: rollout_curves(run_dir, task, m) for m in ORDER}
         groups = {m: g for m, g in groups.items() if g}
         if not groups:

@@ -1,5 +1,5 @@
 """The committed tables are what 05_tables.py makes of the committed rollouts: rebuilt from the
-committed rollouts.csv, reference features.csv, latents.json and tuned.json of results/cpu (and
+committed rollouts.csv, reference features.csv, latents.json (and latents_last.json) and tuned.json of results/cpu (and
 its training seeds and tuned rows), every file 05 writes has the committed bytes; the weight
 grid's and the objective's tables likewise from their jobs' latents.json and log.jsonl. A table edited by hand, or a change to
 05_tables.py that alters a number or a caption without regenerating, fails here."""
@@ -14,7 +14,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 RUN = ROOT / "results" / "cpu"
-INPUTS = ("rollouts.csv", "features.csv", "latents.json", "tuned.json")
+INPUTS = ("rollouts.csv", "features.csv", "latents.json", "latents_last.json", "tuned.json")
 
 
 @pytest.mark.skipif(not (RUN / "tables" / "manifest.json").exists(), reason="no committed results/cpu")
