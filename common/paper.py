@@ -389,7 +389,12 @@ CHOICES = {
                        "(clean operator) to 34/50 (21/50 with another training seed), and leaving out "
                        "any one of them, or adding them one at a time, stayed at 0-4/50: no single "
                        "habit carries it. Adopted for that reason and because a person shows them; "
-                       "the values were not changed after the pilots.",
+                       "the values were not changed after the pilots. Those pilots were single trainings' last "
+                       "iterates; repeated over 3 training seeds on the EMA weights and the "
+                       "development starts (experiments/demos_seeds.toml, tables/demos_seeds), "
+                       "a person's habits against the clean operator hold for ACT (+61 points, "
+                       "every seed positive, the interval over seeds excluding 0); the "
+                       "leave-one-out contrasts and CVAE-LSTM's are still to run.",
     "person_operator": "the paper's demonstrator holds the leader arm; here a person drives it from "
                        "the keyboard (scripts/demonstrate.py, common/sim/person_operator.py). Keys move "
                        "a hand target, and the scripted operator's own arm (Operator, HandGains: the "

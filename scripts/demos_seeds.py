@@ -100,16 +100,17 @@ def contrasts(per_job: pd.DataFrame) -> pd.DataFrame:
             lo = hi = float("nan")
         verdict = ("too few seeds" if len(d) < 2 else "holds" if lo > 0 or hi < 0
                    else "not supported either way")
-        rows.append(dict(contrast=label, model=model, seeds=len(d),
+        rows.append(dict(contrast=label, key=f"{a}-{b}_{model}", model=model, seeds=len(d),
                          per_seed=" / ".join(f"{x:+.0f}" for x in d), diff_pts=mean, lo=lo, hi=hi,
                          verdict=verdict))
     return pd.DataFrame(rows)
 
 
 def render(pool: pd.DataFrame, con: pd.DataFrame, run_dir: Path) -> str:
+    interval = lambda lo, hi, fmt: "--" if np.isnan(lo) else f"[{lo:{fmt}}, {hi:{fmt}}]"  # noqa: E731
     rows = [[r.case, paper.MODEL_LABELS[r.model], r.per_seed + ("" if r.seeds == 3 else
-                                                                 f" (only {r.seeds} seeds)"),
-             f"{r.tsr:.1f}%", f"[{r.lo:.1f}, {r.hi:.1f}]", r.failures or "-"] for r in pool.itertuples()]
+                                                                 f" ({r.seeds} of 3 seeds)"),
+             f"{r.tsr:.1f}%", interval(r.lo, r.hi, ".1f"), r.failures or "-"] for r in pool.itertuples()]
     top = tables.markdown("The demos study over training seeds (pick-and-place, development starts)",
                           ["case", "model", "successes per seed (0 / 1 / 2)", "TSR pooled",
                            "95% interval (t over seeds)", "failures per seed"], rows,
@@ -117,7 +118,7 @@ def render(pool: pd.DataFrame, con: pd.DataFrame, run_dir: Path) -> str:
                           f"{EXPERIMENT}.toml): each job trains one model with one seed on one case's "
                           f"demos, weights {paper.EVALUATED_ARM} (paper.EVALUATED_ARM), rolled out on "
                           "the 50 development starts at neutral z.")
-    crow = [[r.contrast, r.per_seed, f"{r.diff_pts:+.1f}", f"[{r.lo:+.1f}, {r.hi:+.1f}]", r.verdict]
+    crow = [[r.contrast, r.per_seed, f"{r.diff_pts:+.1f}", interval(r.lo, r.hi, "+.1f"), r.verdict]
             for r in con.itertuples()]
     bottom = tables.markdown("Contrasts, in TSR points, the seed as the unit",
                              ["contrast", "per seed", "mean", "95% interval (t over seeds)", "verdict"],

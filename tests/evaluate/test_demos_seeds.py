@@ -53,7 +53,7 @@ def test_pooled_over_seeds_and_paired_contrasts(tmp_path):
     row = con.loc["person - base, ACT"]
     assert row["diff_pts"] == pytest.approx((20 + 26 + 14) / 3) and row["verdict"] == "holds"
     assert con.loc["person - base, CVAE-LSTM", "verdict"] == "too few seeds"
-    assert "only 1 seeds" in (tmp_path / "t" / "demos_seeds.md").read_text()
+    assert "(1 of 3 seeds)" in (tmp_path / "t" / "demos_seeds.md").read_text()
 
 
 def test_records_of_other_starts_or_none_are_refused(tmp_path):
