@@ -393,8 +393,9 @@ CHOICES = {
                        "iterates; repeated over 3 training seeds on the EMA weights and the "
                        "development starts (experiments/demos_seeds.toml, tables/demos_seeds), "
                        "a person's habits against the clean operator hold for ACT (+61 points, "
-                       "every seed positive, the interval over seeds excluding 0); the "
-                       "leave-one-out contrasts and CVAE-LSTM's are still to run.",
+                       "every seed positive, the interval over seeds excluding 0); for CVAE-LSTM "
+                       "the contrast is not supported either way (+13 points, one seed of three "
+                       "negative); the leave-one-out contrasts are still to run.",
     "person_operator": "the paper's demonstrator holds the leader arm; here a person drives it from "
                        "the keyboard (scripts/demonstrate.py, common/sim/person_operator.py). Keys move "
                        "a hand target, and the scripted operator's own arm (Operator, HandGains: the "
