@@ -320,6 +320,15 @@ def validate_finished(cfg: TrainConfig, ds: WindowDataset, model_name: str, out_
     return net, last_val, val, list(ckpt.get("dead_heads_at_init", []))
 
 
+def write_latents_last(cfg: TrainConfig, out_dir: Path, last: dict, evaluated: dict) -> None:
+    """latents_last.json (the last iterate's latents, beside the evaluated weights' latents.json)
+    and a line for each latent the evaluated weights open or close against it."""
+    write_json(out_dir / "latents_last.json", last)
+    for line in latents_moved(last, evaluated):
+        print(f"{out_dir.parent.name}/{out_dir.name}: {line} ({cfg.weights} weights against the "
+              f"last iterate)")
+
+
 def check_latents(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torch.device) -> dict:
     out_dir = cfg.run_dir / "checkpoints" / ds.task / model_name
     path = out_dir / "latents.json"
@@ -382,10 +391,7 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
                     net.load_state_dict(ckpt["state_dict"])
                     last = latent_summary(net, validate(net, val, weights, batch, cfg), labels,
                                           ds.label_names, dead)
-                    write_json(out_dir / "latents_last.json", last)
-                    for line in latents_moved(last, evaluated):
-                        print(f"{task}/{model_name}: {line} ({cfg.weights} weights against the "
-                              f"last iterate)")
+                    write_latents_last(cfg, out_dir, last, evaluated)
             return dict(task=task, model=model_name, skipped=True)
         elif ckpt["budget"] != budget:
             print(f"{task}/{model_name}: checkpoint budget {ckpt['budget']} != {budget}, retraining")
@@ -503,9 +509,7 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
                                        ds.label_names, dead_at_init)
     if last_iterate is not None:
         last = latent_summary(*last_iterate, val.labels.cpu().numpy(), ds.label_names, dead_at_init)
-        write_json(out_dir / "latents_last.json", last)
-        for line in latents_moved(last, summary["latents"]):
-            print(f"{task}/{model_name}: {line} ({cfg.weights} weights against the last iterate)")
+        write_latents_last(cfg, out_dir, last, summary["latents"])
     fmt = lambda d: " ".join(f"{k}={v:.4g}" for k, v in d.items())  # noqa: E731
     print(f"{task}/{model_name}: {step} steps ({step - start_step} now, "
           f"{summary['samples_per_s']:.0f} samples/s) train[{fmt(summary['train'])}] "

@@ -93,11 +93,7 @@ def contrasts(per_job: pd.DataFrame) -> pd.DataFrame:
         d = [100.0 * (A.at[s, "successes"] / A.at[s, "n"] - B.at[s, "successes"] / B.at[s, "n"])
              for s in seeds]
         mean = float(np.mean(d))
-        if len(d) >= 2:
-            half = metrics.T975[len(d) - 1] * float(np.std(d, ddof=1)) / np.sqrt(len(d))
-            lo, hi = mean - half, mean + half
-        else:
-            lo = hi = float("nan")
+        lo, hi = metrics.t_interval(d)  # a difference: not clipped as a TSR would be
         verdict = ("too few seeds" if len(d) < 2 else "holds" if lo > 0 or hi < 0
                    else "not supported either way")
         rows.append(dict(contrast=label, key=f"{a}-{b}_{model}", model=model, seeds=len(d),

@@ -91,18 +91,25 @@ BOOTSTRAP_SEED = 0
 T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
 
 
-def seed_interval(tsrs) -> tuple[float, float]:
-    """95% interval of a TSR (%) pooled over training seeds, the seed as the cluster: Student t
-    over the per-seed TSRs (the between-seed spread is what a new seed meets; with 3 seeds,
-    mean +- 4.30 sd / sqrt 3), clipped to [0, 100]; (nan, nan) for fewer than 2 seeds."""
-    tsrs = np.asarray(list(tsrs), float)
-    n = len(tsrs)
+def t_interval(values) -> tuple[float, float]:
+    """95% Student t interval of the mean of a few values (one per training seed): mean +-
+    t sd / sqrt n (with 3 seeds, 4.30 sd / sqrt 3); (nan, nan) for fewer than 2 values."""
+    values = np.asarray(list(values), float)
+    n = len(values)
     if n < 2:
         return float("nan"), float("nan")
     if n - 1 not in T975:
-        raise ValueError(f"seed_interval: {n} seeds; T975 has up to {max(T975) + 1}")
-    m, half = float(tsrs.mean()), T975[n - 1] * float(tsrs.std(ddof=1)) / math.sqrt(n)
-    return max(0.0, m - half), min(100.0, m + half)
+        raise ValueError(f"t_interval: {n} values; T975 has up to {max(T975) + 1}")
+    m, half = float(values.mean()), T975[n - 1] * float(values.std(ddof=1)) / math.sqrt(n)
+    return m - half, m + half
+
+
+def seed_interval(tsrs) -> tuple[float, float]:
+    """95% interval of a TSR (%) pooled over training seeds, the seed as the cluster: the t
+    interval over the per-seed TSRs (the between-seed spread is what a new seed meets), clipped
+    to [0, 100]; (nan, nan) for fewer than 2 seeds."""
+    lo, hi = t_interval(tsrs)
+    return (lo, hi) if np.isnan(lo) else (max(0.0, lo), min(100.0, hi))
 
 
 def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
