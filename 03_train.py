@@ -41,7 +41,7 @@ from common import cli, paper
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
                        git_revision, read_jsonl, run_stage, write_atomic, write_json, write_text)
 from common.learn import averaging, models
-from common.learn.dataset import VAL_WINDOWS, WindowDataset, dataset_path, load_dataset
+from common.learn.dataset import VAL_WINDOWS, WindowDataset, dataset_path, load_dataset, target_rows
 from common.learn.latents import (compare_latents, dead_heads, latent_summary, latents_moved,
                                   write_latents)
 from common.learn.training import (BatchSampler, Windows, make_optimizer, training_forward, validate,
@@ -77,6 +77,7 @@ CHOICES_OF = (("task", "task", paper.TASKS), ("model", "model", paper.MODELS),
               ("label input", "label_input", paper.LABEL_INPUTS),
               ("reduction", "rec_reduction", paper.REC_REDUCTIONS),
               ("decoder output", "decoder_output", paper.DECODER_OUTPUTS),
+              ("target", "target", paper.TARGETS),
               ("compile mode", "compile", ("none", "default", "reduce-overhead")))
 
 
@@ -115,6 +116,9 @@ class TrainConfig:
     """how eq. (L_rec) reduces the 24 state dims: sum (squared norm) or mean"""
     decoder_output: str = paper.DECODER_OUTPUT
     """what the decoder emits: absolute states, or offsets from s_t"""
+    target: str = paper.TARGET
+    """what the decoder predicts from the follower's s_t: the follower's next states (the paper) or
+    the leader's as the follower's command (a pilot variant; paper.CHOICES["target"])"""
     fused_adam: bool = False
     """fused Adam (one kernel for all parameters; CUDA only, plain Adam elsewhere)"""
     compile: str = "none"
@@ -314,7 +318,7 @@ def validate_finished(cfg: TrainConfig, ds: WindowDataset, model_name: str, out_
                          f"and this run evaluates the {cfg.weights} weights (paper.EVALUATED_ARM or "
                          f"--weights): retrain (03_train.py --force) or pass --weights")
     _, val_idx = split_indices(cfg, ds)
-    val = Windows(ds, val_idx, device)
+    val = Windows(ds, val_idx, device, target_rows(ds, cfg.target))
     weights = tuple(ckpt.get("loss_weights") or paper.LOSS_WEIGHTS[ds.task][model_name])
     last_val = validate(net, val, weights, int(ckpt.get("batch_size") or profile_batch(cfg)), cfg)
     return net, last_val, val, list(ckpt.get("dead_heads_at_init", []))
@@ -359,6 +363,7 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
     if ckpt_path.exists() and not cfg.force:
         ckpt, _ = models.load_checkpoint(ckpt_path, model_name, task)
         same = (all(ckpt["config"].get(k) == getattr(cfg, k) for k in ("label_input", "rec_reduction"))
+                and ckpt["config"].get("target", paper.TARGET) == cfg.target
                 and ckpt["model_args"] == model_args(cfg, model_name)
                 and ckpt.get("batch_size") == batch
                 and list(ckpt.get("loss_weights") or []) == list(weights)
@@ -373,7 +378,7 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
                         for k in ("mean", "std"))
         if not same:
             print(f"{task}/{model_name}: checkpoint was trained with other settings (readings, "
-                  f"sizes, batch, loss weights, snapshots, EMA or lr schedule), retraining")
+                  f"target, sizes, batch, loss weights, snapshots, EMA or lr schedule), retraining")
         elif not same_data:
             print(f"{task}/{model_name}: checkpoint was trained on other data (its normalisation "
                   f"statistics differ from {dataset_path(cfg.run_dir, task)}'s), retraining")
@@ -406,7 +411,8 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
     margs = model_args(cfg, model_name)
     net = models.build_model(model_name, **margs).to(device).train()
     opt = make_optimizer(cfg, net, device)
-    train, val = Windows(ds, train_idx, device), Windows(ds, val_idx, device)
+    target = target_rows(ds, cfg.target)
+    train, val = Windows(ds, train_idx, device, target), Windows(ds, val_idx, device, target)
     sampler = BatchSampler(len(train), batch, cfg.seed + 1)
     step, rows, dead_at_init = 0, [], []
     ema = averaging.EMA(net, averaging.ema_tau(budget)) if tracks_ema(cfg) else None
@@ -458,8 +464,8 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
         if cfg.lr_schedule != "constant":
             for group in opt.param_groups:
                 group["lr"] = cfg.lr * averaging.lr_factor(cfg.lr_schedule, step, budget)
-        A, y = train.get(sampler.batch(step))
-        terms = models.compute_losses(fwd, A, y, weights, cfg.label_input, cfg.rec_reduction)
+        A, y, s_t = train.get(sampler.batch(step))
+        terms = models.compute_losses(fwd, A, y, weights, cfg.label_input, cfg.rec_reduction, s_t)
         opt.zero_grad(set_to_none=True)
         terms["total"].backward()
         torch.nn.utils.clip_grad_norm_(net.parameters(), cfg.grad_clip)

@@ -81,6 +81,13 @@ REC_REDUCTION = "mean"
 # Choice: see CHOICES["decoder_output"].
 DECODER_OUTPUTS = ("offset", "absolute")
 DECODER_OUTPUT = "offset"
+# What A_t holds, the sequence the decoder predicts from the follower's s_t: the follower's own
+# states ("follower": Section "Policy Learning", A_t = [s_t .. s_{t+W-1}] of the robot's states) or
+# the leader's over the same steps as the follower's command [q_l, dq_l, -tau_l] ("leader": the
+# reading of the authors' earlier bilateral-control imitation work, Bi-ACT among it). A pilot
+# variant only (issue 34 item 6), never a headline: CHOICES["target"].
+TARGETS = ("follower", "leader")
+TARGET = "follower"
 
 # Table "Loss function weights (alpha, beta, gamma) used in each task and model".
 # gamma is "--" for the baselines ("For baseline models ... gamma was not applied"): None here.
@@ -266,6 +273,14 @@ CHOICES = {
                       "s_t). Predicting the states themselves ('absolute', selectable) did not help "
                       "the closed loop: a CVAE-LSTM (Proposed) pilot on pick-and-place (1600 steps) "
                       "missed the block in 9/9 grid settings either way (README).",
+    "target": "the decoder predicts the follower's own next states (the paper: A_t = [s_t .. "
+              "s_{t+W-1}], 'the robot's states'), and 04_rollout commands them to the follower's "
+              "position/force controller. The authors' earlier bilateral-control imitation work "
+              "(Bi-ACT; Sasagawa et al.) predicts the leader's next states instead, the command the "
+              "4-channel law gave the follower in the demo. That reading is selectable (03_train.py "
+              "--target leader) and measured as a labelled pilot variant (experiments/demos_seeds.toml "
+              "case person_leader_target, 3 seeds, development starts; RESULTS 'Where the grasp still "
+              "fails'); it never feeds a headline table.",
     "lstm_conditioning": "[z, s_t] sets the initial (h, c) of every decoder LSTM layer through a "
                          "linear map and is also the input at every step (non-autoregressive).",
     "act_layers": "'Encoder layers = 2' is used for both the CVAE encoder and the policy encoder; "

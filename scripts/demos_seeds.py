@@ -8,9 +8,12 @@ development starts at neutral z (rollout.START_SPLITS["dev"]; no committed table
 - one row per (case, model): successes per seed, the TSR pooled over the seeds with its Student t
   interval over the seeds' TSRs (metrics.seed_interval), and the failures by reason;
 - one row per contrast, a difference of pooled TSRs in points: person - base (ACT, CVAE-LSTM), and
-  person - person_no_<habit> (ACT: what leaving that habit out costs). Its interval is a Student t
+  person - person_no_<habit> (ACT: what leaving that habit out costs), and the pilot variant
+  person_leader_target - person (ACT: the leader's states as the target, 03_train.py --target
+  leader, on the person's demos). Its interval is a Student t
   over the per-seed differences (the seeds pair the cases: seed k of either case starts training
-  from the same initial weights, on other demos); a contrast "holds" where that interval excludes 0.
+  from the same initial weights, on other demos or with another target); a contrast "holds" where
+  that interval excludes 0.
 Every job found is counted, whatever its result; a (case, model) with fewer than 3 finished seeds
 is marked.
 
@@ -42,7 +45,8 @@ EXPERIMENT = "demos_seeds"
 CONTRASTS = [(f"person - base, {paper.MODEL_LABELS[m]}", m, "person", "base")
              for m in ("act", "cvae_lstm")] + [
     (f"person - person_no_{h}, ACT", "act", "person", f"person_no_{h}")
-    for h in ("settle", "noise", "timing")]
+    for h in ("settle", "noise", "timing")] + [
+    ("person_leader_target - person, ACT", "act", "person_leader_target", "person")]
 DEV_STARTS = {s.seed for s in starts_specs(START_SPLITS["dev"])}
 
 

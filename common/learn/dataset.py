@@ -90,6 +90,40 @@ class WindowDataset:
         return int(self.starts.shape[0])
 
 
+def target_rows(ds: WindowDataset, target: str = paper.TARGET) -> np.ndarray:
+    """(N, 24) raw rows beside ds.states of what the decoder predicts (paper.TARGETS): the follower
+    states themselves, or the demos' leader states as the follower's command [q_l, dq_l, -tau_l]
+    (bilateral.leader_as_command), read from the episode files the dataset was built from (its
+    meta "sources", episode_NNNN.npz), each checked to hold the dataset's follower rows."""
+    if target not in paper.TARGETS:
+        raise StageError(f"target {target!r}; valid: {', '.join(paper.TARGETS)}")
+    if target == "follower":
+        return ds.states
+    from common.sim.bilateral import leader_as_command  # the sim stack only where it is needed
+
+    out = np.full_like(ds.states, np.nan)
+    for src in ds.meta.get("sources", []):
+        path = Path(src)
+        if not path.exists():
+            raise StageError(f"{path}: missing, and --target leader reads the demos' leader states "
+                             f"from the episode files the dataset was built from")
+        rows = ds.row_episode == int(path.stem.split("_")[-1])
+        with np.load(path, allow_pickle=False) as d:
+            if "leader_state" not in d.files:
+                raise StageError(f"{path}: no leader_state (collected without the leader)")
+            follower, leader = d["state"].astype(np.float32), d["leader_state"].astype(np.float32)
+        if not rows.any():
+            continue  # an episode 02_label did not keep
+        if follower.shape != ds.states[rows].shape or not np.array_equal(follower, ds.states[rows]):
+            raise StageError(f"{path}: its follower states differ from the dataset's rows of that "
+                             f"episode (demos re-collected after 02_label.py? re-run it)")
+        out[rows] = leader_as_command(leader)
+    if np.isnan(out).any():
+        raise StageError(f"{dataset_path('.', ds.task)}: rows without a source episode's leader "
+                         f"states (meta sources incomplete; re-run 02_label.py)")
+    return out
+
+
 def dataset_path(run_dir: Path, task: str) -> Path:
     return Path(run_dir) / "datasets" / f"{task}.npz"
 

@@ -94,8 +94,10 @@ class CVAEPolicyNet(nn.Module):
         """(B, latent) -> (B, S) logits y_hat_s, one MLP per constrained coordinate."""
         return torch.stack([head(mu[:, s:s + 1]) for s, head in enumerate(self.label_heads)], -1)
 
-    def forward(self, A: torch.Tensor, label_input: str = paper.LABEL_INPUT) -> dict:
+    def forward(self, A: torch.Tensor, label_input: str = paper.LABEL_INPUT,
+                s_t: torch.Tensor | None = None) -> dict:
         """A: (B, W, D) normalised -> dict(A_hat (B,W,D), mu, logvar (B,Z), z (B,Z), logits (B,S)).
+        The decoder's condition is s_t (B, D), by default A[:, 0] (A_t starts at s_t).
 
         In training z is sampled (reparameterisation), in eval mode z = mu. `label_input` says
         what the weak-label MLPs read in training: "sample" (z^c_s, the paper's text) or "mu"
@@ -108,7 +110,7 @@ class CVAEPolicyNet(nn.Module):
             z = mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
         else:
             z = mu
-        A_hat = self.decode(z, A[:, 0])
+        A_hat = self.decode(z, A[:, 0] if s_t is None else s_t)
         out = dict(A_hat=A_hat, mu=mu, logvar=logvar, z=z)
         if self.n_constrained:
             # "Each constrained latent variable z_s^c is fed into a multi-layer perceptron"
@@ -240,10 +242,12 @@ def modifier_loss(logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
 
 def compute_losses(net: CVAEPolicyNet, A: torch.Tensor, labels: torch.Tensor | None,
                    weights: tuple, label_input: str = paper.LABEL_INPUT,
-                   rec_reduction: str = paper.REC_REDUCTION) -> dict:
-    """Forward + eq. (loss) = alpha L_rec + beta L_kl (+ gamma L_modi). Returns tensors by name."""
+                   rec_reduction: str = paper.REC_REDUCTION,
+                   s_t: torch.Tensor | None = None) -> dict:
+    """Forward + eq. (loss) = alpha L_rec + beta L_kl (+ gamma L_modi). Returns tensors by name.
+    s_t: the decoder's condition where A does not start with it (paper.TARGETS' "leader")."""
     alpha, beta, gamma = weights
-    out = net(A, label_input=label_input)
+    out = net(A, label_input=label_input, s_t=s_t)
     rec = reconstruction_loss(out["A_hat"], A, rec_reduction)
     kl = kl_divergence(out["mu"], out["logvar"])
     terms = dict(rec=rec, kl=kl)

@@ -62,8 +62,14 @@ class BatchSampler:
 class Windows:
     """All windows of one split as one pre-normalised tensor gather (no per-step numpy copies)."""
 
-    def __init__(self, ds: WindowDataset, idx: np.ndarray, device: torch.device):
+    def __init__(self, ds: WindowDataset, idx: np.ndarray, device: torch.device,
+                 target: np.ndarray | None = None):
+        """`target`: (N, 24) raw rows beside ds.states that the windows hold (dataset.target_rows;
+        default the follower states, A_t = [s_t .. s_{t+W-1}]); the decoder's condition s_t is
+        always the follower's state at the window's first row."""
         self.states = torch.from_numpy(ds.normalize(ds.states)).to(device)  # (N, 24)
+        self.targets = (None if target is None or target is ds.states
+                        else torch.from_numpy(ds.normalize(target)).to(device))
         self.starts = torch.from_numpy(ds.starts[idx]).to(device)  # (M,)
         self.labels = torch.from_numpy(ds.labels[idx]).to(device)  # (M, 2)
         self.offsets = torch.arange(ds.window, device=device)  # (W,)
@@ -71,12 +77,15 @@ class Windows:
     def __len__(self) -> int:
         return int(self.starts.shape[0])
 
-    def get(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def get(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """(A (B, W, 24), labels (B, 2), s_t (B, 24) or None where A[:, 0] is s_t)."""
         rows = rows.to(self.starts.device)
         # index_select on flat row ids: 2x faster than advanced indexing with a (B, W) index
         flat = (self.starts[rows, None] + self.offsets).view(-1)  # (B*W,)
-        windows = self.states.index_select(0, flat).view(rows.shape[0], -1, self.states.shape[1])
-        return windows, self.labels[rows]  # (B, W, 24), (B, 2)
+        source = self.states if self.targets is None else self.targets
+        windows = source.index_select(0, flat).view(rows.shape[0], -1, source.shape[1])
+        s_t = None if self.targets is None else self.states.index_select(0, self.starts[rows])
+        return windows, self.labels[rows], s_t
 
 
 @torch.no_grad()
@@ -86,8 +95,8 @@ def validate(net, val: Windows, weights, batch_size: int, cfg) -> dict:
     net.eval()
     sums, mus, logvars = {}, [], []
     for start in range(0, len(val), batch_size):
-        A, y = val.get(torch.arange(start, min(start + batch_size, len(val))))
-        terms = models.compute_losses(net, A, y, weights, cfg.label_input, cfg.rec_reduction)
+        A, y, s_t = val.get(torch.arange(start, min(start + batch_size, len(val))))
+        terms = models.compute_losses(net, A, y, weights, cfg.label_input, cfg.rec_reduction, s_t)
         for k, v in terms.items():
             if k not in ("mu", "logvar"):
                 sums[k] = sums.get(k, 0.0) + float(v) * A.shape[0]
