@@ -9,8 +9,8 @@ development starts at neutral z (rollout.START_SPLITS["dev"]; no committed table
   interval over the seeds' TSRs (metrics.seed_interval), and the failures by reason;
 - one row per contrast, a difference of pooled TSRs in points: person - base (ACT, CVAE-LSTM), and
   person - person_no_<habit> (ACT: what leaving that habit out costs), and the pilot variant
-  person_leader_target - person (ACT: the leader's states as the target, 03_train.py --target
-  leader, on the person's demos). Its interval is a Student t
+  person_leader_target - person (ACT, CVAE-LSTM: the leader's states as the target, 03_train.py
+  --target leader, on the person's demos). Its interval is a Student t
   over the per-seed differences (the seeds pair the cases: seed k of either case starts training
   from the same initial weights, on other demos or with another target); a contrast "holds" where
   that interval excludes 0.
@@ -46,7 +46,8 @@ CONTRASTS = [(f"person - base, {paper.MODEL_LABELS[m]}", m, "person", "base")
              for m in ("act", "cvae_lstm")] + [
     (f"person - person_no_{h}, ACT", "act", "person", f"person_no_{h}")
     for h in ("settle", "noise", "timing")] + [
-    ("person_leader_target - person, ACT", "act", "person_leader_target", "person")]
+    (f"person_leader_target - person, {paper.MODEL_LABELS[m]}", m, "person_leader_target", "person")
+    for m in ("act", "cvae_lstm")]
 DEV_STARTS = {s.seed for s in starts_specs(START_SPLITS["dev"])}
 
 

@@ -1,5 +1,6 @@
 """scripts/demos_seeds.py: the demos study pooled over training seeds, on a synthetic tree of job
-records: per-seed successes, the pooled TSR with its interval over seeds, and paired contrasts."""
+records: per-seed successes, the pooled TSR with its interval over seeds, and paired contrasts;
+scripts/leader_target.py's finger-closing time on synthetic commands."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import importlib.util
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -63,3 +65,15 @@ def test_records_of_other_starts_or_none_are_refused(tmp_path):
     _job(tmp_path / "run", "base", "act", 0, 10, seed0=START_SPLITS["eval"])
     with pytest.raises(StageError, match="not the development starts"):
         mod.main(["--run-dir", str(tmp_path / "run"), "--tables", str(tmp_path / "t")])
+
+
+def test_leader_target_finger_closing_time_tells_a_step_from_a_ramp():
+    spec = importlib.util.spec_from_file_location("leader_target", ROOT / "scripts" / "leader_target.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    t = np.arange(-1.0, 1.0 + 1e-9, 0.04)
+    step = np.where(t < 0.0, 1.0, 0.1)  # closes within one 40 ms sample
+    ramp = np.clip(1.0 - 0.9 * (t + 0.5), 0.1, 1.0)  # falls 1.0 -> 0.1 over t in [-0.5, 0.5]
+    assert mod.close_ms(t, step) == pytest.approx(0.0, abs=1e-6)  # both crossings at the same sample
+    assert mod.close_ms(t, ramp) == pytest.approx(800.0, abs=40.0)  # 10% to 90% of a 1 s ramp
+    assert np.isnan(mod.close_ms(t, np.full_like(t, 0.5)))  # never closes

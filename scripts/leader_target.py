@@ -1,0 +1,161 @@
+"""The leader-target pilot (issue 34 item 6; paper.CHOICES["target"]): does predicting the leader's
+states as the command change the grasp it commands?
+
+The demos study's jobs (experiments/demos_seeds.toml) train ACT and CVAE-LSTM on the same
+person's demos with either target: case person (the follower's next states, the paper's reading) and case
+person_leader_target (03_train.py --target leader, the reading of Bi-ACT). For each, pooled over
+its training seeds and the 50 development starts of each, around the first closing of every
+rollout (scripts/grasp_mechanism.py's window and definitions):
+  - how high the hand is above the block when the finger closes (mm, median);
+  - how long the finger's command takes to close: from 10% to 90% of its fall between its value
+    1 s before the closing and its lowest in the second after (ms, median; the ensembled
+    command's q8), beside the same for the demos' leader (the 4-channel law's command) and the
+    demos' follower (the measured finger, which the follower-target models learn).
+TSRs and their seed intervals are scripts/demos_seeds.py's; this table is the mechanism beside them.
+
+Inputs:  DIR/<case>/pick_and_place_<model>_seed<k>/rollouts/pick_and_place/<model>/{rollouts.csv, traces/}
+         DIR/person/pick_and_place_act_seed0/data/pick_and_place/demos/episode_*.npz
+Outputs: TABLES/leader_target.{md,csv}, TABLES/leader_target.png (the finger command around the
+         closing: one panel per model and target, successes green, failures red, the demos'
+         leader grey)
+Usage:   .venv/bin/python scripts/leader_target.py [--run-dir results/cpu/pilots/demos_seeds]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from common import paper  # noqa: E402
+from common.evaluate import tables  # noqa: E402
+from common.io import StageError, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
+
+TASK, MODELS = "pick_and_place", ("act", "cvae_lstm")
+CASES = {"person": "follower's next states (the paper)",
+         "person_leader_target": "leader's next states (Bi-ACT's reading)"}
+
+
+def _mechanism():
+    spec = importlib.util.spec_from_file_location("grasp_mechanism", ROOT / "scripts" / "grasp_mechanism.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def close_ms(t: np.ndarray, q8: np.ndarray) -> float:
+    """ms from 10% to 90% of the finger's fall over the window (t from the closing, in s)."""
+    before = q8[t <= t[0] + 0.05]
+    after = q8[t >= 0]
+    if not len(before) or not len(after):
+        return float("nan")
+    top, low = float(before.mean()), float(after.min())
+    if top - low < 1e-3:
+        return float("nan")
+    falls = lambda frac: t[np.argmax(q8 <= top - frac * (top - low))]  # noqa: E731
+    return 1000.0 * float(falls(0.9) - falls(0.1))
+
+
+def episodes(run_dir: Path, mech) -> dict:
+    """{(model, case): rollouts with their curves, every seed found; "demos": the person's demos}."""
+    out = {}
+    for model in MODELS:
+        for case in CASES:
+            eps = []
+            for job in sorted((run_dir / case).glob(f"{TASK}_{model}_seed*")):
+                for e in mech.rollout_curves(job, TASK, model):
+                    e["seed"] = int(job.name.rsplit("seed", 1)[1])
+                    eps.append(e)
+            if eps:
+                out[(model, case)] = eps
+    demo_dir = run_dir / "person" / f"{TASK}_act_seed0"
+    out["demos"] = mech.demo_curves(demo_dir, TASK)
+    if not out["demos"]:
+        raise StageError(f"no demos under {demo_dir}/data/{TASK}/demos (run the person case's job)")
+    return out
+
+
+def summary(groups: dict) -> pd.DataFrame:
+    med = lambda v: float(np.nanmedian(v)) if len(v) and np.isfinite(v).any() else float("nan")  # noqa: E731
+    rows = []
+    for key, eps in groups.items():
+        if key == "demos":
+            closed = [e["curves"] for e in eps if e["curves"] is not None]
+            rows.append(dict(model="demos", case="demos", target="(the demos)", outcome="leader (command)",
+                             seeds=0, n=len(eps), closed=len(closed), height_at_close_mm=med(
+                                 [c["height_at_close_mm"] for c in closed]),
+                             command_close_ms=med([close_ms(c["t"], c["q8_cmd"]) for c in closed])))
+            rows.append(dict(model="demos", case="demos", target="(the demos)", outcome="follower (measured)",
+                             seeds=0, n=len(eps), closed=len(closed), height_at_close_mm=med(
+                                 [c["height_at_close_mm"] for c in closed]),
+                             command_close_ms=med([close_ms(c["t"], c["q8"]) for c in closed])))
+            continue
+        model, case = key
+        for outcome in ("success", "failure"):
+            sel = [e for e in eps if e["success"] == (outcome == "success")]
+            closed = [e["curves"] for e in sel if e["curves"] is not None]
+            rows.append(dict(model=model, case=case, target=CASES[case], outcome=outcome,
+                             seeds=len({e["seed"] for e in eps}), n=len(sel), closed=len(closed),
+                             height_at_close_mm=med([c["height_at_close_mm"] for c in closed]),
+                             command_close_ms=med([close_ms(c["t"], c["q8_cmd"]) for c in closed])))
+    return pd.DataFrame(rows)
+
+
+def figure(groups: dict, path: Path) -> None:
+    plt = pyplot()
+    keys = [k for k in groups if k != "demos"]
+    fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.4), sharey=True, squeeze=False)
+    demos = [e["curves"] for e in groups["demos"] if e["curves"] is not None]
+    for ax, (model, case) in zip(axes[0], keys):
+        for c in demos:
+            ax.plot(c["t"], c["q8_cmd"], color="0.6", lw=0.6, alpha=0.5)
+        for e in groups[(model, case)]:
+            if e["curves"] is not None:
+                ax.plot(e["curves"]["t"], e["curves"]["q8_cmd"], lw=0.6, alpha=0.5,
+                        color="tab:green" if e["success"] else "tab:red")
+        ax.axvline(0.0, color="k", lw=0.5)
+        ax.set_title(f"{paper.MODEL_LABELS[model]}, target:\n{CASES[case]}", fontsize=9)
+        ax.set_xlabel("time from the first closing (s)")
+    axes[0][0].set_ylabel("finger command q8 (rad)")
+    fig.suptitle("Pick-and-place: the finger command around the first closing (green success, red "
+                 "failure, grey the demos' leader)", fontsize=9)
+    fig.tight_layout()
+    save_figure(path, fig)
+
+
+def main(args) -> None:
+    mech = _mechanism()
+    groups = episodes(Path(args.run_dir), mech)
+    if len(groups) == 1:
+        raise StageError(f"no finished jobs of the person or person_leader_target cases under "
+                         f"{args.run_dir} (run scripts/sweep.py demos_seeds)")
+    frame = summary(groups)
+    out = Path(args.tables)
+    write_csv(out / "leader_target.csv", frame)
+    rows = [[paper.MODEL_LABELS.get(r.model, "-"), r.target, r.outcome, str(r.seeds or "-"), str(r.n), str(r.closed), f"{r.height_at_close_mm:.1f}",
+             f"{r.command_close_ms:.0f}"] for r in frame.itertuples()]
+    md = tables.markdown(
+        "The leader-target pilot: the grasp on pick-and-place with either target",
+        ["model", "target", "outcome", "seeds", "n", "closed", "hand above block at closing (mm)",
+         "finger command closes in (ms, 10-90%)"], rows,
+        f"Generated by scripts/leader_target.py from {args.run_dir} (experiments/demos_seeds.toml, "
+        "cases person and person_leader_target: the same person's demos, the evaluated "
+        "weights, the 50 development starts per seed). Medians over every rollout of the seeds; "
+        "the demos: their leader's finger (the command the 4-channel law gave) and their measured "
+        "follower finger.")
+    write_text(out / "leader_target.md", md)
+    figure(groups, out / "leader_target.png")
+    print(md)
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--run-dir", default="results/cpu/pilots/demos_seeds")
+    ap.add_argument("--tables", default="results/cpu/tables")
+    run_stage(lambda: main(ap.parse_args()))
