@@ -10,7 +10,14 @@ rollout (scripts/grasp_mechanism.py's window and definitions):
   - how long the finger's command takes to close: from 10% to 90% of its fall between its value
     1 s before the closing and its lowest in the second after (ms, median; the ensembled
     command's q8), beside the same for the demos' leader (the 4-channel law's command) and the
-    demos' follower (the measured finger, which the follower-target models learn).
+    demos' follower (the measured finger, which the follower-target models learn);
+  - where that ramp comes from: the policy's raw chunks (A_hat_t, before eq. (WAC) averages them),
+    recomputed from the trace's states and z_cmd at every 40 ms decision of the second before the
+    closing, with the job's weights.pt. Per chunk that predicts a closing (its q8 falls by more
+    than CHUNK_DROP within the 2 s horizon): its own 10-90% fall time, and the moment it puts the
+    closing (where it crosses the middle of its fall). A sharp chunk with a closing moment that
+    moves from chunk to chunk is turned into a ramp by the averaging; a ramp in each chunk is
+    the prediction itself.
 TSRs and their seed intervals are scripts/demos_seeds.py's; this table is the mechanism beside them.
 
 Inputs:  DIR/<case>/pick_and_place_<model>_seed<k>/rollouts/pick_and_place/<model>/{rollouts.csv, traces/}
@@ -35,9 +42,11 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper  # noqa: E402
 from common.evaluate import tables  # noqa: E402
+from common.learn import models  # noqa: E402
 from common.io import StageError, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
 
 TASK, MODELS = "pick_and_place", ("act", "cvae_lstm")
+CHUNK_DROP = 0.3  # rad: a chunk whose finger falls by more than this predicts a closing
 CASES = {"person": "follower's next states (the paper)",
          "person_leader_target": "leader's next states (Bi-ACT's reading)"}
 
@@ -62,6 +71,35 @@ def close_ms(t: np.ndarray, q8: np.ndarray) -> float:
     return 1000.0 * float(falls(0.9) - falls(0.1))
 
 
+def fall(t: np.ndarray, q8: np.ndarray) -> tuple[float, float]:
+    """(10-90% fall time in ms, time of the middle crossing in s) of a falling q8 from q8[0] to its
+    lowest; NaNs where it falls by less than CHUNK_DROP."""
+    top, low = float(q8[0]), float(q8.min())
+    if top - low < CHUNK_DROP:
+        return float("nan"), float("nan")
+    at = lambda frac: t[np.argmax(q8 <= top - frac * (top - low))]  # noqa: E731
+    return 1000.0 * float(at(0.9) - at(0.1)), float(at(0.5))
+
+
+def raw_chunks(policy: models.Policy, trace: Path, t_close: float) -> dict:
+    """The raw chunks of the second before the closing: median fall time (ms), the spread (sd, ms)
+    of the closing moments they predict, and how many of them predict one."""
+    with np.load(trace) as d:
+        t, states, z = d["time_s"], d["state"], d["z_cmd"]
+    k = np.flatnonzero((t >= t_close - 1.0) & (t < t_close))
+    if not len(k):
+        return dict(chunk_fall_ms=float("nan"), chunk_moment_sd_ms=float("nan"), chunks=0)
+    A = policy.predict(states[k], z[k])  # (K, W, 24) raw
+    horizon = np.arange(A.shape[1]) * paper.CONTROL_PERIOD_S * paper.DOWNSAMPLE
+    falls = [fall(horizon, a[:, 7]) for a in A]
+    ms = np.array([f[0] for f in falls])
+    moment = np.array([t[i] + f[1] for i, f in zip(k, falls)])
+    ok = np.isfinite(ms)
+    return dict(chunk_fall_ms=float(np.median(ms[ok])) if ok.any() else float("nan"),
+                chunk_moment_sd_ms=1000.0 * float(np.std(moment[ok])) if ok.sum() > 1 else float("nan"),
+                chunks=int(ok.sum()))
+
+
 def episodes(run_dir: Path, mech) -> dict:
     """{(model, case): rollouts with their curves, every seed found; "demos": the person's demos}."""
     out = {}
@@ -69,8 +107,17 @@ def episodes(run_dir: Path, mech) -> dict:
         for case in CASES:
             eps = []
             for job in sorted((run_dir / case).glob(f"{TASK}_{model}_seed*")):
-                for e in mech.rollout_curves(job, TASK, model):
+                curves = mech.rollout_curves(job, TASK, model)
+                if not curves:
+                    continue
+                policy = models.load_policy(job / "checkpoints" / TASK / model / "weights.pt")
+                frame = pd.read_csv(job / "rollouts" / TASK / model / "rollouts.csv", keep_default_na=False)
+                traces = frame.loc[frame["kind"] == "starts", "trace"].tolist()
+                for e, trace in zip(curves, traces):  # rollout_curves keeps the csv's order
                     e["seed"] = int(job.name.rsplit("seed", 1)[1])
+                    e.update(raw_chunks(policy, job / "rollouts" / TASK / model / trace,
+                                        e["curves"]["t_close"]) if e["curves"] is not None else
+                             dict(chunk_fall_ms=float("nan"), chunk_moment_sd_ms=float("nan"), chunks=0))
                     eps.append(e)
             if eps:
                 out[(model, case)] = eps
@@ -103,7 +150,9 @@ def summary(groups: dict) -> pd.DataFrame:
             rows.append(dict(model=model, case=case, target=CASES[case], outcome=outcome,
                              seeds=len({e["seed"] for e in eps}), n=len(sel), closed=len(closed),
                              height_at_close_mm=med([c["height_at_close_mm"] for c in closed]),
-                             command_close_ms=med([close_ms(c["t"], c["q8_cmd"]) for c in closed])))
+                             command_close_ms=med([close_ms(c["t"], c["q8_cmd"]) for c in closed]),
+                             chunk_fall_ms=med(np.array([e["chunk_fall_ms"] for e in sel])),
+                             chunk_moment_sd_ms=med(np.array([e["chunk_moment_sd_ms"] for e in sel]))))
     return pd.DataFrame(rows)
 
 
@@ -129,6 +178,10 @@ def figure(groups: dict, path: Path) -> None:
     save_figure(path, fig)
 
 
+def _num(v: float) -> str:
+    return "--" if not np.isfinite(v) else f"{v:.0f}"
+
+
 def main(args) -> None:
     mech = _mechanism()
     groups = episodes(Path(args.run_dir), mech)
@@ -139,16 +192,21 @@ def main(args) -> None:
     out = Path(args.tables)
     write_csv(out / "leader_target.csv", frame)
     rows = [[paper.MODEL_LABELS.get(r.model, "-"), r.target, r.outcome, str(r.seeds or "-"), str(r.n), str(r.closed), f"{r.height_at_close_mm:.1f}",
-             f"{r.command_close_ms:.0f}"] for r in frame.itertuples()]
+             f"{r.command_close_ms:.0f}", _num(r.chunk_fall_ms), _num(r.chunk_moment_sd_ms)]
+            for r in frame.itertuples()]
     md = tables.markdown(
         "The leader-target pilot: the grasp on pick-and-place with either target",
         ["model", "target", "outcome", "seeds", "n", "closed", "hand above block at closing (mm)",
-         "finger command closes in (ms, 10-90%)"], rows,
+         "finger command closes in (ms, 10-90%)", "a raw chunk's finger closes in (ms)",
+         "closing moment, sd over the chunks (ms)"], rows,
         f"Generated by scripts/leader_target.py from {args.run_dir} (experiments/demos_seeds.toml, "
         "cases person and person_leader_target: the same person's demos, the evaluated "
         "weights, the 50 development starts per seed). Medians over every rollout of the seeds; "
         "the demos: their leader's finger (the command the 4-channel law gave) and their measured "
-        "follower finger.")
+        "follower finger. Raw chunks: the policy's own predictions at each 40 ms decision of the "
+        "second before the closing, before eq. (WAC) averages them (per rollout the median fall "
+        "time of the chunks that predict a closing and the sd of the moments they put it at; "
+        "then the median over rollouts).")
     write_text(out / "leader_target.md", md)
     figure(groups, out / "leader_target.png")
     print(md)
