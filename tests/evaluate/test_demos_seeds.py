@@ -77,3 +77,7 @@ def test_leader_target_finger_closing_time_tells_a_step_from_a_ramp():
     assert mod.close_ms(t, step) == pytest.approx(0.0, abs=1e-6)  # both crossings at the same sample
     assert mod.close_ms(t, ramp) == pytest.approx(800.0, abs=40.0)  # 10% to 90% of a 1 s ramp
     assert np.isnan(mod.close_ms(t, np.full_like(t, 0.5)))  # never closes
+    h = np.arange(50) * 0.04  # a raw chunk's horizon
+    ms, moment = mod.fall(h, np.where(h < 0.4, 1.0, 0.1))  # a chunk that closes at 0.4 s
+    assert ms == pytest.approx(0.0, abs=1e-6) and moment == pytest.approx(0.4)
+    assert all(np.isnan(mod.fall(h, np.full(50, 1.0))))  # a chunk that predicts no closing
