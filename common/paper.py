@@ -410,7 +410,12 @@ CHOICES = {
                        "a person's habits against the clean operator hold for ACT (+61 points, "
                        "every seed positive, the interval over seeds excluding 0); for CVAE-LSTM "
                        "the contrast is not supported either way (+13 points, one seed of three "
-                       "negative); the leave-one-out contrasts are still to run.",
+                       "negative). Leaving one habit out lowered ACT in 8 of 9 (habit, seed) pairs "
+                       "(the settle +26, the noise +47, the phases' durations +29 points on "
+                       "average) but no such contrast excludes 0 over three seeds, and without one "
+                       "habit ACT reached 2-43 of 50, not the single-seed study's 0-4: each habit "
+                       "helps on average, none is shown to be needed alone. The habits stay as "
+                       "they were fixed.",
     "person_operator": "the paper's demonstrator holds the leader arm; here a person drives it from "
                        "the keyboard (scripts/demonstrate.py, common/sim/person_operator.py). Keys move "
                        "a hand target, and the scripted operator's own arm (Operator, HandGains: the "

@@ -134,11 +134,11 @@ def summary(groups: dict) -> pd.DataFrame:
     for key, eps in groups.items():
         if key == "demos":
             closed = [e["curves"] for e in eps if e["curves"] is not None]
-            rows.append(dict(model="demos", case="demos", target="(the demos)", outcome="leader (command)",
+            rows.append(dict(model="demos", case="demos_leader", target="(the demos)", outcome="leader (command)",
                              seeds=0, n=len(eps), closed=len(closed), height_at_close_mm=med(
                                  [c["height_at_close_mm"] for c in closed]),
                              command_close_ms=med([close_ms(c["t"], c["q8_cmd"]) for c in closed])))
-            rows.append(dict(model="demos", case="demos", target="(the demos)", outcome="follower (measured)",
+            rows.append(dict(model="demos", case="demos_follower", target="(the demos)", outcome="follower (measured)",
                              seeds=0, n=len(eps), closed=len(closed), height_at_close_mm=med(
                                  [c["height_at_close_mm"] for c in closed]),
                              command_close_ms=med([close_ms(c["t"], c["q8"]) for c in closed])))
