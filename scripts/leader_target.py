@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import itertools
 import sys
 from pathlib import Path
 
@@ -158,10 +159,15 @@ def summary(groups: dict) -> pd.DataFrame:
 
 def figure(groups: dict, path: Path) -> None:
     plt = pyplot()
-    keys = [k for k in groups if k != "demos"]
-    fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.4), sharey=True, squeeze=False)
+    models_found = [m for m in MODELS if any((m, c) in groups for c in CASES)]
+    fig, axes = plt.subplots(len(models_found), len(CASES), figsize=(5.0 * len(CASES), 3.0 * len(models_found)),
+                             sharex=True, sharey=True, squeeze=False)  # a row per model, a column per target
     demos = [e["curves"] for e in groups["demos"] if e["curves"] is not None]
-    for ax, (model, case) in zip(axes[0], keys):
+    for (r, model), (c, case) in itertools.product(enumerate(models_found), enumerate(CASES)):
+        ax = axes[r][c]
+        if (model, case) not in groups:
+            ax.set_title(f"{paper.MODEL_LABELS[model]}: no finished job", fontsize=9)
+            continue
         for c in demos:
             ax.plot(c["t"], c["q8_cmd"], color="0.6", lw=0.6, alpha=0.5)
         for e in groups[(model, case)]:
@@ -169,9 +175,11 @@ def figure(groups: dict, path: Path) -> None:
                 ax.plot(e["curves"]["t"], e["curves"]["q8_cmd"], lw=0.6, alpha=0.5,
                         color="tab:green" if e["success"] else "tab:red")
         ax.axvline(0.0, color="k", lw=0.5)
-        ax.set_title(f"{paper.MODEL_LABELS[model]}, target:\n{CASES[case]}", fontsize=9)
-        ax.set_xlabel("time from the first closing (s)")
-    axes[0][0].set_ylabel("finger command q8 (rad)")
+        ax.set_title(f"{paper.MODEL_LABELS[model]}, target: {CASES[case]}", fontsize=9)
+        if r == len(models_found) - 1:
+            ax.set_xlabel("time from the first closing (s)")
+        if c == 0:
+            ax.set_ylabel("finger command q8 (rad)")
     fig.suptitle("Pick-and-place: the finger command around the first closing (green success, red "
                  "failure, grey the demos' leader)", fontsize=9)
     fig.tight_layout()
