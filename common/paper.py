@@ -84,7 +84,7 @@ DECODER_OUTPUT = "offset"
 # What A_t holds, the sequence the decoder predicts from the follower's s_t: the follower's own
 # states ("follower": Section "Policy Learning", A_t = [s_t .. s_{t+W-1}] of the robot's states) or
 # the leader's over the same steps as the follower's command [q_l, dq_l, -tau_l] ("leader": the
-# reading of the authors' earlier bilateral-control imitation work, Bi-ACT among it). A pilot
+# reading of bilateral-control imitation learning, the authors' earlier work and Bi-ACT). A pilot
 # variant only (issue 34 item 6), never a headline: CHOICES["target"].
 TARGETS = ("follower", "leader")
 TARGET = "follower"
@@ -275,8 +275,9 @@ CHOICES = {
                       "missed the block in 9/9 grid settings either way (README).",
     "target": "the decoder predicts the follower's own next states (the paper: A_t = [s_t .. "
               "s_{t+W-1}], 'the robot's states'), and 04_rollout commands them to the follower's "
-              "position/force controller. The authors' earlier bilateral-control imitation work "
-              "(Bi-ACT; Sasagawa et al.) predicts the leader's next states instead, the command the "
+              "position/force controller. Bilateral-control imitation learning (the authors' earlier "
+              "work, Sasagawa, Sakaino, Tsuji et al.; and Bi-ACT, which builds on it) predicts the "
+              "leader's next states instead, the command the "
               "4-channel law gave the follower in the demo. That reading is selectable (03_train.py "
               "--target leader) and measured as a labelled pilot variant (experiments/demos_seeds.toml "
               "case person_leader_target, 3 seeds, development starts; RESULTS 'Where the grasp still "

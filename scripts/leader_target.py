@@ -2,8 +2,9 @@
 states as the command change the grasp it commands?
 
 The demos study's jobs (experiments/demos_seeds.toml) train ACT and CVAE-LSTM on the same
-person's demos with either target: case person (the follower's next states, the paper's reading) and case
-person_leader_target (03_train.py --target leader, the reading of Bi-ACT). For each, pooled over
+person's demos with either target: case person (the follower's next states, the paper's
+reading) and case person_leader_target (03_train.py --target leader, the reading of
+bilateral-control imitation learning, the authors' earlier work and Bi-ACT). For each, pooled over
 its training seeds and the 50 development starts of each, around the first closing of every
 rollout (scripts/grasp_mechanism.py's window and definitions):
   - how high the hand is above the block when the finger closes (mm, median);
@@ -49,7 +50,7 @@ from common.io import StageError, pyplot, run_stage, save_figure, write_csv, wri
 TASK, MODELS = "pick_and_place", ("act", "cvae_lstm")
 CHUNK_DROP = 0.3  # rad: a chunk whose finger falls by more than this predicts a closing
 CASES = {"person": "follower's next states (the paper)",
-         "person_leader_target": "leader's next states (Bi-ACT's reading)"}
+         "person_leader_target": "leader's next states (bilateral IL's reading)"}
 
 
 def _mechanism():
