@@ -72,10 +72,10 @@ def test_scripted_fast_key_shortens_the_wiping_half_period(tmp_path):
     grasp = session.env.grasp_t
     # Grasped early enough to leave at least 4 s of slow wiping (two half-periods) before the
     # switch; a person's demos settle before closing, so the grasp comes later than the clean
-    # operator's did (measured 5.2 s against 3.4 s).
+    # operator's did (measured 5.2 s against 3.4 s on earlier weights; 2.8 s on the EMA weights).
     assert grasp is not None and grasp < 7.0
     r = tasks.switch_response(ep, t_switch=11.0, t_from=grasp + 1.0, settle_s=2.0)
-    # The commanded direction: fast = a shorter half-period (measured 1.90 s -> 1.45 s).
+    # The commanded direction: fast = a shorter half-period (measured 1.94 s -> 1.35 s on the EMA weights).
     assert r["post_half_period_s"] < r["pre_half_period_s"] - 0.2, r
     assert df.status.iloc[-1] == "SUCCESS"
 
