@@ -103,7 +103,7 @@ def rollout_curves(run_dir: Path, task: str, model: str) -> list[dict]:
         lag, err = lag_and_error(t[:n], cmd[:n, ARM], np.asarray(ep["state"], float)[:, ARM],
                                  c["t_close"] if c else float("nan"))
         out.append(dict(who=model, success=bool(r.success), reason=r.failure_reason, curves=c,
-                        lag_s=lag, error_mrad=err))
+                        lag_s=lag, error_mrad=err, trace=path))
     return out
 
 

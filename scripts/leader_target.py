@@ -60,27 +60,32 @@ def _mechanism():
     return mod
 
 
+def _fall(t: np.ndarray, q8: np.ndarray, top: float, low: float, min_drop: float) -> tuple[float, float]:
+    """(ms from 10% to 90% of q8's fall from top to low, time of its middle crossing in s); NaNs
+    where it falls by less than min_drop."""
+    if top - low < min_drop:
+        return float("nan"), float("nan")
+    at = lambda frac: t[np.argmax(q8 <= top - frac * (top - low))]  # noqa: E731
+    return 1000.0 * float(at(0.9) - at(0.1)), float(at(0.5))
+
+
 def close_ms(t: np.ndarray, q8: np.ndarray) -> float:
-    """ms from 10% to 90% of the finger's fall over the window (t from the closing, in s)."""
+    """ms from 10% to 90% of the finger's fall over the window (t from the closing, in s): from
+    its mean over the window's first 50 ms to its lowest after the closing."""
     before = q8[t <= t[0] + 0.05]
     after = q8[t >= 0]
     if not len(before) or not len(after):
         return float("nan")
-    top, low = float(before.mean()), float(after.min())
-    if top - low < 1e-3:
-        return float("nan")
-    falls = lambda frac: t[np.argmax(q8 <= top - frac * (top - low))]  # noqa: E731
-    return 1000.0 * float(falls(0.9) - falls(0.1))
+    return _fall(t, q8, float(before.mean()), float(after.min()), 1e-3)[0]
 
 
 def fall(t: np.ndarray, q8: np.ndarray) -> tuple[float, float]:
     """(10-90% fall time in ms, time of the middle crossing in s) of a falling q8 from q8[0] to its
     lowest; NaNs where it falls by less than CHUNK_DROP."""
-    top, low = float(q8[0]), float(q8.min())
-    if top - low < CHUNK_DROP:
-        return float("nan"), float("nan")
-    at = lambda frac: t[np.argmax(q8 <= top - frac * (top - low))]  # noqa: E731
-    return 1000.0 * float(at(0.9) - at(0.1)), float(at(0.5))
+    return _fall(t, q8, float(q8[0]), float(q8.min()), CHUNK_DROP)
+
+
+NO_CHUNKS = dict(chunk_fall_ms=float("nan"), chunk_moment_sd_ms=float("nan"), chunks=0)
 
 
 def raw_chunks(policy: models.Policy, trace: Path, t_close: float) -> dict:
@@ -90,7 +95,7 @@ def raw_chunks(policy: models.Policy, trace: Path, t_close: float) -> dict:
         t, states, z = d["time_s"], d["state"], d["z_cmd"]
     k = np.flatnonzero((t >= t_close - 1.0) & (t < t_close))
     if not len(k):
-        return dict(chunk_fall_ms=float("nan"), chunk_moment_sd_ms=float("nan"), chunks=0)
+        return dict(NO_CHUNKS)
     A = policy.predict(states[k], z[k])  # (K, W, 24) raw
     horizon = np.arange(A.shape[1]) * paper.CONTROL_PERIOD_S * paper.DOWNSAMPLE
     falls = [fall(horizon, a[:, 7]) for a in A]
@@ -113,13 +118,10 @@ def episodes(run_dir: Path, mech) -> dict:
                 if not curves:
                     continue
                 policy = models.load_policy(job / "checkpoints" / TASK / model / "weights.pt")
-                frame = pd.read_csv(job / "rollouts" / TASK / model / "rollouts.csv", keep_default_na=False)
-                traces = frame.loc[frame["kind"] == "starts", "trace"].tolist()
-                for e, trace in zip(curves, traces):  # rollout_curves keeps the csv's order
+                for e in curves:
                     e["seed"] = int(job.name.rsplit("seed", 1)[1])
-                    e.update(raw_chunks(policy, job / "rollouts" / TASK / model / trace,
-                                        e["curves"]["t_close"]) if e["curves"] is not None else
-                             dict(chunk_fall_ms=float("nan"), chunk_moment_sd_ms=float("nan"), chunks=0))
+                    e.update(dict(NO_CHUNKS) if e["curves"] is None else
+                             raw_chunks(policy, e["trace"], e["curves"]["t_close"]))
                     eps.append(e)
             if eps:
                 out[(model, case)] = eps
@@ -136,14 +138,12 @@ def summary(groups: dict) -> pd.DataFrame:
     for key, eps in groups.items():
         if key == "demos":
             closed = [e["curves"] for e in eps if e["curves"] is not None]
-            rows.append(dict(model="demos", case="demos_leader", target="(the demos)", outcome="leader (command)",
-                             seeds=0, n=len(eps), closed=len(closed), height_at_close_mm=med(
-                                 [c["height_at_close_mm"] for c in closed]),
-                             command_close_ms=med([close_ms(c["t"], c["q8_cmd"]) for c in closed])))
-            rows.append(dict(model="demos", case="demos_follower", target="(the demos)", outcome="follower (measured)",
-                             seeds=0, n=len(eps), closed=len(closed), height_at_close_mm=med(
-                                 [c["height_at_close_mm"] for c in closed]),
-                             command_close_ms=med([close_ms(c["t"], c["q8"]) for c in closed])))
+            for case, outcome, finger in (("demos_leader", "leader (command)", "q8_cmd"),
+                                          ("demos_follower", "follower (measured)", "q8")):
+                rows.append(dict(model="demos", case=case, target="(the demos)", outcome=outcome,
+                                 seeds=0, n=len(eps), closed=len(closed), height_at_close_mm=med(
+                                     [c["height_at_close_mm"] for c in closed]),
+                                 command_close_ms=med([close_ms(c["t"], c[finger]) for c in closed])))
             continue
         model, case = key
         for outcome in ("success", "failure"):

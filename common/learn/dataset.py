@@ -100,6 +100,7 @@ def target_rows(ds: WindowDataset, target: str = paper.TARGET) -> np.ndarray:
     if target == "follower":
         return ds.states
     from common.sim.bilateral import leader_as_command  # the sim stack only where it is needed
+    from common.sim.demos import EPISODE_RE
 
     out = np.full_like(ds.states, np.nan)
     for src in ds.meta.get("sources", []):
@@ -107,7 +108,10 @@ def target_rows(ds: WindowDataset, target: str = paper.TARGET) -> np.ndarray:
         if not path.exists():
             raise StageError(f"{path}: missing, and --target leader reads the demos' leader states "
                              f"from the episode files the dataset was built from")
-        rows = ds.row_episode == int(path.stem.split("_")[-1])
+        name = EPISODE_RE.match(path.name)
+        if name is None:
+            raise StageError(f"{path}: not an episode_NNNN.npz file (the dataset's meta sources)")
+        rows = ds.row_episode == int(name.group(1))
         with np.load(path, allow_pickle=False) as d:
             if "leader_state" not in d.files:
                 raise StageError(f"{path}: no leader_state (collected without the leader)")
