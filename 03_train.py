@@ -152,6 +152,9 @@ class TrainConfig:
     """save the weights at every 1/N of the budget into snapshots/step_<n>.pt, with the EMA's
     (0 = none; -1 = 10 (averaging.SNAPSHOTS) where paper.EVALUATED_ARM is mean, else none). With
     snapshots, or with --weights ema, an EMA of the weights (time constant budget/10) is tracked"""
+    ema_tau: float = 0.0
+    """the EMA's time constant in steps (0 = a tenth of the budget, averaging.ema_tau). Set only
+    by the step-budget pilot (paper.CHOICES["step_budget"]), which keeps 320 steps at twice the budget"""
     lr_schedule: str = ""
     """constant (the paper) or linear_tail (the lr falls linearly to zero over the last fifth);
     empty = paper.EVALUATED_ARM's (averaging.ARM_TRAINING)"""
@@ -174,6 +177,8 @@ class TrainConfig:
         self.lr_schedule = self.lr_schedule or arm_schedule
         if self.snapshots < 0:
             self.snapshots = averaging.SNAPSHOTS if self.weights == "mean" else 0
+        if self.ema_tau != 0 and self.ema_tau < 1:
+            raise StageError(f"--ema-tau must be 0 (a tenth of the budget) or >= 1 step, got {self.ema_tau}")
         check_choice("lr schedule", self.lr_schedule, averaging.LR_SCHEDULES)
         check_choice("weights", self.weights, EVALUATED_WEIGHTS)
         if self.weights == "mean" and self.snapshots != averaging.SNAPSHOTS:
@@ -261,6 +266,18 @@ WEIGHTS_ONLY_DROP = ("optimizer", "rng", "ema")  # what weights.pt leaves out of
 
 def tracks_ema(cfg: TrainConfig) -> bool:
     return cfg.snapshots > 0 or cfg.weights == "ema"
+
+
+def run_ema_tau(cfg: TrainConfig, budget: int) -> float:
+    """The EMA time constant a run of this config tracks: --ema-tau, or a tenth of the budget."""
+    return float(cfg.ema_tau) if cfg.ema_tau > 0 else averaging.ema_tau(budget)
+
+
+def checkpoint_ema_tau(ckpt: dict) -> float:
+    """The EMA time constant a checkpoint was trained with (its config's ema_tau, or a tenth of its
+    budget: checkpoints from before --ema-tau carry no key)."""
+    tau = float(ckpt["config"].get("ema_tau", 0) or 0)
+    return tau if tau > 0 else averaging.ema_tau(int(ckpt["budget"]))
 
 
 def write_snapshot(out_dir: Path, step: int, state: dict, ema: dict | None) -> None:
@@ -371,6 +388,7 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
                 # none takes a checkpoint that saved them (the weights study's trainings)
                 and (cfg.snapshots == 0 or ckpt["config"].get("snapshots", 0) == cfg.snapshots)
                 and (ckpt.get("ema") is not None) == tracks_ema(cfg)
+                and (not tracks_ema(cfg) or checkpoint_ema_tau(ckpt) == run_ema_tau(cfg, budget))
                 and averaging.schedules_agree(ckpt["config"].get("lr_schedule", "constant"),
                                               cfg.lr_schedule, int(ckpt["step"]), budget))
         # the normalisation statistics fingerprint the training data: new demos or labels move them
@@ -378,7 +396,8 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
                         for k in ("mean", "std"))
         if not same:
             print(f"{task}/{model_name}: checkpoint was trained with other settings (readings, "
-                  f"target, sizes, batch, loss weights, snapshots, EMA or lr schedule), retraining")
+                  f"target, sizes, batch, loss weights, snapshots, EMA, its time constant or lr "
+                  f"schedule), retraining")
         elif not same_data:
             print(f"{task}/{model_name}: checkpoint was trained on other data (its normalisation "
                   f"statistics differ from {dataset_path(cfg.run_dir, task)}'s), retraining")
@@ -415,7 +434,7 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
     train, val = Windows(ds, train_idx, device, target), Windows(ds, val_idx, device, target)
     sampler = BatchSampler(len(train), batch, cfg.seed + 1)
     step, rows, dead_at_init = 0, [], []
-    ema = averaging.EMA(net, averaging.ema_tau(budget)) if tracks_ema(cfg) else None
+    ema = averaging.EMA(net, run_ema_tau(cfg, budget)) if tracks_ema(cfg) else None
     if resume:
         ckpt, net = models.load_checkpoint(ckpt_path, model_name, task, device=str(device))
         net.train()

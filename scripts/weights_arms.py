@@ -91,30 +91,37 @@ def arm_weights(job: Path, task: str, model: str, spread: bool) -> list[tuple[st
     return out
 
 
+def roll_dev_starts(job: Path, ckpt: dict, net, arm: str, step: int, state: dict) -> pd.DataFrame:
+    """Roll `state` (one arm of job's training at `step`) out on the 50 development starts into
+    JOB/dev_starts/<arm>_<step>.csv, one row per start; a file of the same weights' digest is kept."""
+    task, model = ckpt["task"], ckpt["model_name"]
+    path, dig = job / "dev_starts" / f"{arm}_{step:05d}.csv", digest(state)
+    if path.exists():
+        old = pd.read_csv(path, keep_default_na=False)
+        if (old["weights_digest"] == dig).all():
+            return old
+    net.load_state_dict(state)
+    specs = starts_specs(START_SPLITS["dev"])
+    t0 = time.perf_counter()
+    results = run_batch(task, models.Policy(ckpt, net), specs)
+    rows = pd.DataFrame([dict(task=task, model=model, seed=int(ckpt["seed"]), arm=arm, step=step,
+                              budget=int(ckpt["budget"]), start=s.trial, start_seed=s.seed,
+                              success=not r["failure_reason"], failure_reason=r["failure_reason"],
+                              duration_s=round(r["duration_s"], 3), weights_digest=dig)
+                         for s, r in zip(specs, results)])
+    write_csv(path, rows)
+    print(f"{job.name} {arm}@{step}: {int(rows['success'].sum())}/{len(rows)} development starts "
+          f"({time.perf_counter() - t0:.0f} s)")
+    return rows
+
+
 def evaluate(args) -> None:
     torch.set_num_threads(1)
     job, task, model = Path(args.job_dir), args.task, args.model
     ckpt, net = models.load_checkpoint(job / "checkpoints" / task / model / "model.pt", model, task)
-    seed, budget = int(ckpt["seed"]), int(ckpt["budget"])
-    specs = starts_specs(START_SPLITS["dev"])
-    out_dir = job / "dev_starts"
-    spread = args.spread or seed in args.spread_seeds
+    spread = args.spread or int(ckpt["seed"]) in args.spread_seeds
     for arm, step, state in arm_weights(job, task, model, spread):
-        path, dig = out_dir / f"{arm}_{step:05d}.csv", digest(state)
-        if path.exists() and (pd.read_csv(path)["weights_digest"] == dig).all():
-            continue
-        net.load_state_dict(state)
-        policy = models.Policy(ckpt, net)
-        t0 = time.perf_counter()
-        results = run_batch(task, policy, specs)
-        rows = [dict(task=task, model=model, seed=seed, arm=arm, step=step, budget=budget, start=s.trial,
-                     start_seed=s.seed, success=not r["failure_reason"],
-                     failure_reason=r["failure_reason"], duration_s=round(r["duration_s"], 3),
-                     weights_digest=dig) for s, r in zip(specs, results)]
-        write_csv(path, pd.DataFrame(rows))
-        ok = sum(r["success"] for r in rows)
-        print(f"{job.name} {arm}@{step}: {ok}/{len(rows)} development starts "
-              f"({time.perf_counter() - t0:.0f} s)")
+        roll_dev_starts(job, ckpt, net, arm, step, state)
 
 
 def collect(run_dir: Path) -> pd.DataFrame:

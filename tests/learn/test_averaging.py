@@ -6,6 +6,7 @@ a constant-rate checkpoint equals one decayed from the start."""
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -155,6 +156,48 @@ def test_training_with_snapshots_and_averages(tmp_path, capsys):
         tmp_path / "fork2" / "checkpoints" / "wiping" / "act" / "model.pt")
     assert _equal(decayed["state_dict"], forked["state_dict"]) and _equal(decayed["ema"], forked["ema"])
     assert not _equal(decayed["state_dict"], tracked["state_dict"])  # the lr did decay
+
+
+def test_a_training_continued_to_a_longer_budget_is_that_budget_s_run(tmp_path, capsys):
+    """The step-budget pilot (paper.CHOICES["step_budget"]): a finished constant-lr training forked
+    with --budget and resumed with --ema-tau = its own time constant equals, bit for bit, a run of
+    the longer budget with that time constant; without --ema-tau the EMA's settings differ and the
+    fork is retrained, not silently continued under another time constant."""
+    ds = synthetic_dataset()
+    for name in ("short", "long"):
+        save_dataset(dataset_path(tmp_path / name, "wiping"), ds)
+    fork = [sys.executable, str(ROOT / "scripts" / "fork_run.py"), str(tmp_path / "short"),
+            str(tmp_path / "ext"), "--task", "wiping", "--model", "act", "--step", "20", "--budget", "40"]
+    train_stage.main(config(tmp_path / "short", model="act", steps=20, weights="ema"))
+    train_stage.main(config(tmp_path / "long", model="act", steps=40, weights="ema", ema_tau=2.0))
+    subprocess.run(fork, check=True, capture_output=True)
+    ext_dir = tmp_path / "ext" / "checkpoints" / "wiping" / "act"
+    forked = _weights(ext_dir / "model.pt")
+    assert forked["config"]["ema_tau"] == averaging.ema_tau(20) == 2.0 and forked["budget"] == 40
+    capsys.readouterr()
+    train_stage.main(config(tmp_path / "ext", model="act", steps=40, weights="ema", ema_tau=2.0,
+                            resume=True))
+    assert "resuming at step 20/40" in capsys.readouterr().out
+    long_ = _weights(tmp_path / "long" / "checkpoints" / "wiping" / "act" / "model.pt")
+    ext = _weights(ext_dir / "model.pt")
+    assert ext["step"] == long_["step"] == 40
+    assert _equal(long_["state_dict"], ext["state_dict"]) and _equal(long_["ema"], ext["ema"])
+    assert not _equal(ext["ema"], ext["state_dict"])  # the EMA is not the last iterate
+    w = _weights(ext_dir / "weights.pt")
+    assert w["evaluated_weights"] == "ema" and _equal(w["state_dict"], long_["ema"])
+    # the fork's EMA time constant is part of its settings: the default (a tenth of 40) retrains
+    shutil.rmtree(tmp_path / "ext")
+    subprocess.run(fork, check=True, capture_output=True)
+    capsys.readouterr()
+    train_stage.main(config(tmp_path / "ext", model="act", steps=40, weights="ema", resume=True,
+                            stop_at=21))
+    assert "retraining" in capsys.readouterr().out
+    # only a longer budget can be asked for
+    proc = subprocess.run(fork[:3] + [str(tmp_path / "ext3")] + fork[4:-1] + ["10"],
+                          capture_output=True, text=True)
+    assert proc.returncode != 0 and "must exceed" in proc.stderr and "Traceback" not in proc.stderr
+    with pytest.raises(StageError, match="--ema-tau"):
+        config(tmp_path, ema_tau=0.5)
 
 
 def test_bad_requests_are_one_line_errors(tmp_path, capsys):

@@ -1,0 +1,178 @@
+"""The step-budget pilot (paper.CHOICES["step_budget"]; experiments/budget.toml): does twice the cpu
+budget, on the EMA weights, raise the development-start TSR or narrow its spread over training seeds?
+
+Each job continues one finished training of the evaluated-weights study (results/cpu/pilots/weights,
+3200 steps, constant lr) to 6400 steps with the EMA's time constant kept at 320 steps
+(scripts/fork_run.py --budget; 03_train.py --steps --ema-tau), so that the 1x arm (B1) is the 2x
+arm's (B2) state at step 3200. `eval` rolls the EMA of every snapshot from step 3200 on, and the
+last iterate at the end, out on the 50 development starts; `table` pools them over the seeds and
+applies the rule fixed before the pilots ran. Nothing here reads the evaluation starts.
+
+Inputs:  JOB/checkpoints/<task>/<model>/{model.pt, snapshots/step_*.pt} (the sweep's jobs)
+Outputs: JOB/dev_starts/{ema,last}_<step>.csv        one row per development start
+         DIR/tables/budget_arms.{md,csv,png}          TSR against step per seed, B1 vs B2, the rule
+Usage:   .venv/bin/python scripts/sweep.py budget
+         .venv/bin/python scripts/budget_arms.py eval --job-dir JOB --task T --model M
+         .venv/bin/python scripts/budget_arms.py table [--run-dir results/cpu]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+from pathlib import Path
+
+import pandas as pd
+import torch
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from common import paper  # noqa: E402
+from common.evaluate import metrics, tables  # noqa: E402
+from common.io import StageError, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
+from common.learn import averaging, models  # noqa: E402
+
+
+def _weights_arms():
+    spec = importlib.util.spec_from_file_location("weights_arms", ROOT / "scripts" / "weights_arms.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+PILOTS = "pilots/budget"  # under the run dir: one folder per (task, model, seed) job
+# The rule (paper.CHOICES "step_budget"): these models, task and seeds; B1's and B2's steps.
+RULE_TASK, RULE_MODELS, RULE_SEEDS = "pick_and_place", ("act", "cvae_lstm"), (0, 1, 2)
+B1, B2 = 3200, 6400
+RULE_GAIN = 10  # B2 needs at least this many more pooled successes (of 300) than B1
+RULE_RANGE_GROWTH = 5  # and no model's seed range (max - min successes) may grow by more
+
+
+def evaluate(args) -> None:
+    torch.set_num_threads(1)
+    wa = _weights_arms()
+    job, task, model = Path(args.job_dir), args.task, args.model
+    ckpt, net = models.load_checkpoint(job / "checkpoints" / task / model / "model.pt", model, task)
+    budget = int(ckpt["budget"])
+    if int(ckpt["step"]) != budget:
+        raise StageError(f"{job}: training at step {ckpt['step']} of {budget}: finish it first")
+    for step in averaging.snapshot_steps(averaging.SNAPSHOTS, budget):
+        if step >= B1:
+            snap = wa._snap(job, task, model, step)
+            wa.roll_dev_starts(job, ckpt, net, "ema", step, snap["ema_state_dict"])
+    wa.roll_dev_starts(job, ckpt, net, "last", budget, ckpt["state_dict"])
+
+
+def collect(run_dir: Path) -> pd.DataFrame:
+    files = sorted((run_dir / PILOTS).glob("*/dev_starts/*.csv"))
+    if not files:
+        raise StageError(f"no development-start rollouts under {run_dir / PILOTS} (run "
+                         f"scripts/sweep.py budget first)")
+    frame = pd.concat([pd.read_csv(f, keep_default_na=False) for f in files], ignore_index=True)
+    g = frame.groupby(["task", "model", "seed", "arm", "step"])
+    return g.agg(n=("success", "size"), successes=("success", "sum")).reset_index()
+
+
+def rule(per: pd.DataFrame) -> tuple[str | None, str, pd.DataFrame]:
+    """(chosen arm or None while pilots are missing, the line that says why, per-model ranges)."""
+    ema = per[(per["task"] == RULE_TASK) & per["model"].isin(RULE_MODELS)
+              & per["seed"].isin(RULE_SEEDS) & (per["arm"] == "ema")]
+    need = len(RULE_MODELS) * len(RULE_SEEDS)
+    have = {b: int((ema["step"] == b).sum()) for b in (B1, B2)}
+    if any(v < need for v in have.values()):
+        return None, (f"**Rule: not applied yet** (trainings rolled out: B1 {have[B1]}/{need}, "
+                      f"B2 {have[B2]}/{need}).", pd.DataFrame())
+    pool = {b: int(ema[ema["step"] == b]["successes"].sum()) for b in (B1, B2)}
+    n = int(ema[ema["step"] == B1]["n"].sum())
+    ranges = (ema[ema["step"].isin((B1, B2))].groupby(["model", "step"])["successes"]
+              .agg(lambda s: int(s.max() - s.min())).unstack("step").reset_index())
+    gain_ok = pool[B2] >= pool[B1] + RULE_GAIN
+    range_ok = bool(((ranges[B2] - ranges[B1]) <= RULE_RANGE_GROWTH).all())
+    chosen = "B2" if gain_ok and range_ok else "B1"
+    spread = "; ".join(f"{paper.MODEL_LABELS[m]} {int(b1)} -> {int(b2)}"
+                       for m, b1, b2 in zip(ranges["model"], ranges[B1], ranges[B2]))
+    why = (f"(a) {'met' if gain_ok else 'not met'}: {pool[B2]} against {pool[B1]} successes of {n} "
+           f"(needs +{RULE_GAIN}); (b) {'met' if range_ok else 'not met'}: seed range of successes "
+           f"{spread} (may grow by {RULE_RANGE_GROWTH} at most)")
+    label = {"B1": f"B1, {B1} steps (the cpu budget)", "B2": f"B2, {B2} steps"}[chosen]
+    return chosen, (f"**Rule (paper.CHOICES \"step_budget\"): {label} {'adopted' if chosen == 'B2' else 'stays'}.** "
+                    f"EMA weights of {', '.join(paper.MODEL_LABELS[m] for m in RULE_MODELS)} on "
+                    f"{RULE_TASK}, seeds {', '.join(map(str, RULE_SEEDS))}, 50 development starts each: "
+                    f"{why}."), ranges
+
+
+def markdown(per: pd.DataFrame, line: str) -> str:
+    steps = sorted(per.loc[per["arm"] == "ema", "step"].unique())
+    head = (["task", "model", "seed"] + [f"EMA @{s}" for s in steps] + [f"last iterate @{B2}"])
+    rows = []
+    for (task, model), g in per.groupby(["task", "model"], sort=False):
+        for seed in sorted(g["seed"].unique()):
+            e = g[(g["seed"] == seed) & (g["arm"] == "ema")].set_index("step")
+            last = g[(g["seed"] == seed) & (g["arm"] == "last") & (g["step"] == B2)]
+            rows.append([task, paper.MODEL_LABELS[model], str(seed)]
+                        + [f"{int(e.loc[s, 'successes'])}/{int(e.loc[s, 'n'])}" if s in e.index else ""
+                           for s in steps]
+                        + [f"{int(last['successes'].iloc[0])}/{int(last['n'].iloc[0])}" if len(last) else ""])
+        pooled = []
+        for s in steps:
+            e = g[(g["arm"] == "ema") & (g["step"] == s)]
+            lo, hi = metrics.seed_interval(100.0 * e["successes"] / e["n"])
+            pooled.append(f"{100.0 * e['successes'].sum() / e['n'].sum():.1f}%"
+                          f"{tables.interval_text(lo, hi, 1)}")
+        rows.append([task, paper.MODEL_LABELS[model], "pooled"] + pooled + [""])
+    return "\n".join([line, "", tables.markdown(
+        "The step-budget pilot: successes of the EMA weights on the 50 development starts against "
+        "the training step (B1 = step 3200, the cpu budget; B2 = step 6400)", head, rows,
+        "Generated by scripts/budget_arms.py from the rollouts of experiments/budget.toml (the "
+        "evaluated-weights study's trainings continued at constant lr, EMA time constant 320 steps; "
+        "development starts, rollout.DEV_SEED0; never the evaluation starts). Pooled: the TSR over "
+        "the seeds with the 95% t interval that treats the seed as a cluster.")])
+
+
+def figure(per: pd.DataFrame, path: Path) -> None:
+    plt = pyplot()
+    models_ = list(dict.fromkeys(per["model"]))
+    fig, axes = plt.subplots(1, len(models_), figsize=(4.4 * len(models_), 3.4), squeeze=False)
+    for ax, model in zip(axes[0], models_):
+        g = per[(per["model"] == model) & (per["arm"] == "ema")]
+        for seed, s in g.groupby("seed"):
+            s = s.sort_values("step")
+            ax.plot(s["step"], 100.0 * s["successes"] / s["n"], "o-", ms=4, label=f"seed {seed}")
+        ax.axvline(B1, color="0.6", lw=0.8, ls=":")
+        ax.set_title(f"{paper.MODEL_LABELS[model]}, {g['task'].iloc[0]}: EMA weights", fontsize=9)
+        ax.set_xlabel("training step")
+        ax.set_ylim(-3, 103)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("TSR (%), 50 development starts")
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    save_figure(path, fig)
+
+
+def table(args) -> None:
+    run_dir = Path(args.run_dir)
+    per = collect(run_dir)
+    _, line, _ = rule(per)
+    out = run_dir / "tables"
+    write_csv(out / "budget_arms.csv", per)
+    write_text(out / "budget_arms.md", markdown(per, line))
+    figure(per, out / "budget_arms.png")
+    print((out / "budget_arms.md").read_text())
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    ev = sub.add_parser("eval", help="roll a job's EMA snapshots from step 3200 on out on the development starts")
+    ev.add_argument("--job-dir", required=True)
+    ev.add_argument("--task", required=True, choices=paper.TASKS)
+    ev.add_argument("--model", required=True, choices=paper.MODELS)
+    tb = sub.add_parser("table", help="tabulate the jobs and apply the rule")
+    tb.add_argument("--run-dir", default="results/cpu")
+    args = ap.parse_args(argv)
+    (evaluate if args.cmd == "eval" else table)(args)
+
+
+if __name__ == "__main__":
+    run_stage(main)
