@@ -130,6 +130,10 @@ if [ "$seeds" -gt 1 ]; then
 fi
 stage "05_tables" $PY 05_tables.py --profile "$profile" --run-dir "$run_dir" \
     ${extra[@]+--extra-run-dirs "${extra[@]}"}
+if [ "$seeds" -gt 1 ]; then
+    # How far the seeds spread on the evaluation starts against interchangeable seeds (seconds).
+    stage "seed_spread" $PY scripts/seed_spread.py --run-dir "$run_dir"
+fi
 # The docs embed the cpu run's tables: keep them equal to what this run generated. They quote the
 # seeds tables too, which a run with --seeds 1 does not make: then the docs are left as they are.
 if [ "$run_dir" = results/cpu ] && [ -f "$run_dir/tables/seeds.csv" ]; then

@@ -82,7 +82,7 @@ def rule(per: pd.DataFrame) -> tuple[str | None, str, pd.DataFrame]:
     have = {b: int((ema["step"] == b).sum()) for b in (B1, B2)}
     if any(v < need for v in have.values()):
         return None, (f"**Rule: not applied yet** (trainings rolled out: B1 {have[B1]}/{need}, "
-                      f"B2 {have[B2]}/{need}).", pd.DataFrame())
+                      f"B2 {have[B2]}/{need})."), pd.DataFrame()
     pool = {b: int(ema[ema["step"] == b]["successes"].sum()) for b in (B1, B2)}
     n = int(ema[ema["step"] == B1]["n"].sum())
     ranges = (ema[ema["step"].isin((B1, B2))].groupby(["model", "step"])["successes"]

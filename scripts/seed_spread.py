@@ -1,0 +1,174 @@
+"""How much of the spread between training seeds is the seeds' own (issue 34's "within 20 points"):
+for each (task, model), the 50 evaluation starts' outcomes of the 3 training seeds, and what
+interchangeable seeds would give on the same starts.
+
+Every seed's weights are rolled out on the same 50 starts (kind "starts": 04_rollout.py's
+independent starts), so each start is a block and each seed a treatment: Cochran's Q tests
+whether the seeds' success rates differ beyond what the starts' outcomes allow. The permutation
+reading of the same null shuffles, start by start, which seed got which outcome (the starts'
+difficulty stays where it is), and gives (i) how often interchangeable seeds spread at least as
+far as measured, and (ii) how often they land within 20 points, the issue's criterion. Where the
+development starts of the same weights exist (the evaluated-weights study, the baselines on
+pick-and-place), the seeds' order on them is given beside: two independent sets of starts that
+rank the seeds alike say the spread belongs to the weights, not to the starts drawn.
+
+Inputs:  DIR/rollouts/<task>/<model>/rollouts.csv, DIR/seeds/seed<k>/rollouts/... (kind starts),
+         DIR/pilots/weights/<task>_<model>_seed<k>/dev_starts/ema_03200.csv where present
+Outputs: DIR/tables/seed_spread.{md,csv}
+Usage:   .venv/bin/python scripts/seed_spread.py [--run-dir results/cpu] [--permutations 20000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from common import paper  # noqa: E402
+from common.evaluate import tables  # noqa: E402
+from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
+
+CRITERION = 20.0  # points: issue 34's "the 3 seeds' 50-start TSRs lie within 20 points"
+PERM_SEED = 0
+
+
+def seed_runs(run_dir: Path) -> dict[int, Path]:
+    runs = {0: run_dir}
+    for d in sorted((run_dir / "seeds").glob("seed*")):
+        if d.name[4:].isdigit():
+            runs[int(d.name[4:])] = d
+    return runs
+
+
+def outcomes(run_dir: Path, task: str, model: str) -> pd.DataFrame | None:
+    """(start seed x training seed) success matrix on the evaluation starts, or None if a seed's
+    rollouts are missing."""
+    cols = {}
+    for seed, run in seed_runs(run_dir).items():
+        path = run / "rollouts" / task / model / "rollouts.csv"
+        if not path.exists():
+            return None
+        r = pd.read_csv(path, keep_default_na=False)
+        r = r[r["kind"] == "starts"]
+        if r.empty:
+            return None
+        cols[seed] = r.set_index("init_seed")["success"].astype(str).eq("True")
+    frame = pd.DataFrame(cols)
+    if frame.isna().any().any():
+        raise StageError(f"{task}/{model}: the seeds' runs rolled out different starts")
+    return frame.astype(bool)
+
+
+def cochran_q(x: np.ndarray) -> tuple[float, float]:
+    """Cochran's Q (starts x seeds binary matrix) and its chi-square p (k - 1 df); nan where no
+    start's outcome differs between seeds."""
+    n, k = x.shape
+    col, row = x.sum(0), x.sum(1)
+    den = k * row.sum() - (row ** 2).sum()
+    if den == 0:
+        return float("nan"), float("nan")
+    q = (k - 1) * (k * (col ** 2).sum() - row.sum() ** 2) / den
+    return float(q), float(stats.chi2.sf(q, k - 1))
+
+
+def permuted_ranges(x: np.ndarray, n_perm: int, rng: np.random.Generator) -> np.ndarray:
+    """Range (max - min) of the seeds' TSRs in points when each start's outcomes are shuffled
+    between the seeds (interchangeable seeds on the same starts)."""
+    n, k = x.shape
+    keys = rng.random((n_perm, n, k))
+    order = np.argsort(keys, axis=2)
+    shuffled = np.take_along_axis(np.broadcast_to(x, (n_perm, n, k)), order, axis=2)
+    tsr = 100.0 * shuffled.sum(1) / n
+    return tsr.max(1) - tsr.min(1)
+
+
+def dev_successes(run_dir: Path, task: str, model: str, seeds: list[int]) -> list[int] | None:
+    out = []
+    for s in seeds:
+        path = run_dir / "pilots" / "weights" / f"{task}_{model}_seed{s}" / "dev_starts" / "ema_03200.csv"
+        if not path.exists():
+            return None
+        out.append(int(pd.read_csv(path, keep_default_na=False)["success"].astype(str).eq("True").sum()))
+    return out
+
+
+def spread_rows(run_dir: Path, n_perm: int) -> pd.DataFrame:
+    rows = []
+    rng = np.random.default_rng(PERM_SEED)
+    for task in paper.TASKS:
+        for model in paper.MODELS:
+            frame = outcomes(run_dir, task, model)
+            if frame is None:
+                continue
+            x = frame.to_numpy().astype(int)
+            seeds = list(frame.columns)
+            tsr = 100.0 * x.mean(0)
+            observed = float(tsr.max() - tsr.min())
+            q, p = cochran_q(x)
+            perm = permuted_ranges(x, n_perm, rng)
+            dev = dev_successes(run_dir, task, model, seeds)
+            rows.append(dict(
+                task=task, model=model, seeds=" ".join(map(str, seeds)), n_starts=len(x),
+                successes=" ".join(str(int(v)) for v in x.sum(0)), range_pts=observed,
+                within_criterion=observed <= CRITERION,
+                discordant_starts=int(((x.sum(1) > 0) & (x.sum(1) < x.shape[1])).sum()),
+                cochran_q=q, p_cochran=p,
+                p_perm_range=float((perm >= observed - 1e-9).mean()),
+                p_perm_within=float((perm <= CRITERION + 1e-9).mean()),
+                perm_range_median=float(np.median(perm)),
+                dev_successes=" ".join(map(str, dev)) if dev else "",
+                same_order_dev=(bool((np.argsort(np.argsort(-np.array(dev), kind="stable"))
+                                      == np.argsort(np.argsort(-x.sum(0), kind="stable"))).all())
+                                if dev else None)))
+    if not rows:
+        raise StageError(f"no seed runs' independent starts under {run_dir} (run with --seeds 3)")
+    return pd.DataFrame(rows)
+
+
+def markdown(df: pd.DataFrame, n_perm: int) -> str:
+    head = ["task", "model", "successes per seed (of 50)", "range (points)", f"within {CRITERION:.0f}?",
+            "starts where seeds differ", "Cochran's Q (p)", "interchangeable seeds: P(range >= measured)",
+            f"P(range <= {CRITERION:.0f})", "median range", "development starts, same weights"]
+    rows = []
+    for r in df.itertuples():
+        rows.append([r.task, paper.MODEL_LABELS[r.model], r.successes.replace(" ", " / "),
+                     f"{r.range_pts:.0f}", "yes" if r.within_criterion else "no",
+                     str(r.discordant_starts),
+                     "--" if np.isnan(r.cochran_q) else f"{r.cochran_q:.1f} ({r.p_cochran:.3g})",
+                     f"{r.p_perm_range:.3g}", f"{r.p_perm_within:.2f}", f"{r.perm_range_median:.0f}",
+                     (r.dev_successes.replace(" ", " / ") + (" (same order)" if r.same_order_dev else
+                                                              " (another order)"))
+                     if r.dev_successes else ""])
+    return tables.markdown(
+        "How far the 3 training seeds spread on the 50 evaluation starts, against interchangeable seeds",
+        head, rows,
+        f"Generated by scripts/seed_spread.py from the rollouts of kind 'starts' of the main run and "
+        f"its seed runs (the evaluated EMA weights). Every seed runs the same 50 starts; Cochran's Q "
+        f"tests equal success rates with the starts as blocks. Interchangeable seeds: {n_perm} "
+        f"permutations of each start's outcomes between the seeds (permutation seed {PERM_SEED}). "
+        f"Development starts: the evaluated-weights study's rollouts of the same weights on 50 other "
+        f"starts (scripts/weights_arms.py), ranked against the evaluation starts.")
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--run-dir", type=Path, default=Path("results/cpu"))
+    ap.add_argument("--permutations", type=int, default=20000)
+    a = ap.parse_args(argv)
+    if a.permutations < 100:
+        raise StageError(f"--permutations must be at least 100, got {a.permutations}")
+    df = spread_rows(a.run_dir, a.permutations)
+    out = a.run_dir / "tables"
+    write_csv(out / "seed_spread.csv", df)
+    write_text(out / "seed_spread.md", markdown(df, a.permutations))
+    print((out / "seed_spread.md").read_text())
+
+
+if __name__ == "__main__":
+    run_stage(main)

@@ -1,0 +1,92 @@
+"""scripts/seed_spread.py: Cochran's Q against its other closed forms (McNemar for two seeds), the
+permutation null keeping each start's outcomes, and the table on a synthetic run with seed runs;
+scripts/budget_arms.py's rule on synthetic pilots."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+from common.io import StageError  # noqa: E402
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_cochran_q_matches_its_other_forms():
+    ss = _load("seed_spread")
+    rng = np.random.default_rng(3)
+    x = (rng.random((50, 3)) < [0.8, 0.6, 0.3]).astype(int)
+    q, p = ss.cochran_q(x)
+    k, col, row = 3, x.sum(0), x.sum(1)
+    other = k * (k - 1) * ((col - col.sum() / k) ** 2).sum() / (row * (k - row)).sum()
+    assert q == pytest.approx(other) and 0 < p < 0.01
+    # two seeds: Cochran's Q is McNemar's (b - c)^2 / (b + c)
+    y = np.array([[1, 0]] * 9 + [[0, 1]] * 3 + [[1, 1]] * 20 + [[0, 0]] * 18)
+    assert ss.cochran_q(y)[0] == pytest.approx((9 - 3) ** 2 / (9 + 3))
+    # identical seeds: no start differs, no test
+    assert np.isnan(ss.cochran_q(np.ones((5, 3), int))[0])
+
+
+def test_permutations_keep_each_start_s_outcomes():
+    ss = _load("seed_spread")
+    x = np.array([[1, 0, 0]] * 10 + [[1, 1, 1]] * 20 + [[0, 0, 0]] * 20)
+    perm = ss.permuted_ranges(x, 2000, np.random.default_rng(0))
+    # 10 discordant starts, one success each among 3 seeds: the range is at most 20 points
+    assert perm.max() <= 20 + 1e-9 and perm.min() >= 0
+    assert ss.permuted_ranges(np.ones((50, 3), int), 100, np.random.default_rng(0)).max() == 0
+
+
+def _run(tmp: Path, successes: dict[int, int], n: int = 50):
+    for seed, ok in successes.items():
+        run = tmp if seed == 0 else tmp / "seeds" / f"seed{seed}"
+        d = run / "rollouts" / "pick_and_place" / "act"
+        d.mkdir(parents=True)
+        pd.DataFrame(dict(kind=["starts"] * n + ["grid"], init_seed=list(range(11000, 11000 + n)) + [1],
+                          success=[i < ok for i in range(n)] + [True])).to_csv(d / "rollouts.csv",
+                                                                                index=False)
+
+
+def test_table_on_a_synthetic_run(tmp_path):
+    ss = _load("seed_spread")
+    _run(tmp_path, {0: 45, 1: 20, 2: 44})
+    ss.main(["--run-dir", str(tmp_path), "--permutations", "500"])
+    df = pd.read_csv(tmp_path / "tables" / "seed_spread.csv")
+    assert len(df) == 1 and df["successes"].iloc[0] == "45 20 44"
+    assert df["range_pts"].iloc[0] == pytest.approx(50.0) and not df["within_criterion"].iloc[0]
+    assert df["p_perm_range"].iloc[0] < 0.01 and df["p_cochran"].iloc[0] < 0.001
+    assert "ACT" in (tmp_path / "tables" / "seed_spread.md").read_text()
+    with pytest.raises(StageError, match="--seeds 3"):
+        ss.spread_rows(tmp_path / "nothing", 100)
+
+
+def test_budget_rule(tmp_path):
+    ba = _load("budget_arms")
+
+    def per(b1: dict, b2: dict) -> pd.DataFrame:
+        rows = [dict(task="pick_and_place", model=m, seed=s, arm="ema", step=step, n=50, successes=v)
+                for step, d in ((ba.B1, b1), (ba.B2, b2)) for (m, s), v in d.items()]
+        return pd.DataFrame(rows)
+
+    base = {("act", 0): 42, ("act", 1): 40, ("act", 2): 31, ("cvae_lstm", 0): 14,
+            ("cvae_lstm", 1): 12, ("cvae_lstm", 2): 4}
+    more = {k: v + 2 for k, v in base.items()}  # +12 of 300, ranges unchanged
+    assert ba.rule(per(base, more))[0] == "B2"
+    assert ba.rule(per(base, {k: v + 1 for k, v in base.items()}))[0] == "B1"  # +6: a tie
+    wider = dict(more)  # the same +12, but ACT's seed range 11 -> 23 (grows by more than 5)
+    wider[("act", 0)] += 6
+    wider[("act", 2)] -= 6
+    assert ba.rule(per(base, wider))[0] == "B1"
+    chosen, line, _ = ba.rule(per(base, {}))
+    assert chosen is None and "not applied yet" in line
