@@ -11,6 +11,7 @@ applies the rule fixed before the pilots ran. Nothing here reads the evaluation 
 Inputs:  JOB/checkpoints/<task>/<model>/{model.pt, snapshots/step_*.pt} (the sweep's jobs)
 Outputs: JOB/dev_starts/{ema,last}_<step>.csv        one row per development start
          DIR/tables/budget_arms.{md,csv,png}          TSR against step per seed, B1 vs B2, the rule
+         DIR/tables/budget_arms_val.csv               the last iterate's validation L_rec per step
 Usage:   .venv/bin/python scripts/sweep.py budget
          .venv/bin/python scripts/budget_arms.py eval --job-dir JOB --task T --model M
          .venv/bin/python scripts/budget_arms.py table [--run-dir results/cpu]
@@ -30,7 +31,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper  # noqa: E402
 from common.evaluate import metrics, tables  # noqa: E402
-from common.io import StageError, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
+from common.io import StageError, pyplot, read_jsonl, run_stage, save_figure, write_csv, write_text  # noqa: E402
 from common.learn import averaging, models  # noqa: E402
 
 
@@ -72,6 +73,19 @@ def collect(run_dir: Path) -> pd.DataFrame:
     frame = pd.concat([pd.read_csv(f, keep_default_na=False) for f in files], ignore_index=True)
     g = frame.groupby(["task", "model", "seed", "arm", "step"])
     return g.agg(n=("success", "size"), successes=("success", "sum")).reset_index()
+
+
+def val_losses(run_dir: Path) -> pd.DataFrame:
+    """Each job's validation reconstruction loss of the last iterate at every validation pass (its
+    log.jsonl, from step 0 on: the fork keeps the 1x training's rows)."""
+    rows = []
+    for log in sorted((run_dir / PILOTS).glob("*/checkpoints/*/*/log.jsonl")):
+        task, model = log.parent.parent.name, log.parent.name
+        seed = int(log.parents[3].name.rsplit("seed", 1)[1])
+        for r in read_jsonl(log):
+            if r["split"] == "val":
+                rows.append(dict(task=task, model=model, seed=seed, step=int(r["step"]), val_rec=r["rec"]))
+    return pd.DataFrame(rows, columns=["task", "model", "seed", "step", "val_rec"])
 
 
 def rule(per: pd.DataFrame) -> tuple[str | None, str, pd.DataFrame]:
@@ -130,21 +144,30 @@ def markdown(per: pd.DataFrame, line: str) -> str:
         "the seeds with the 95% t interval that treats the seed as a cluster.")])
 
 
-def figure(per: pd.DataFrame, path: Path) -> None:
+def figure(per: pd.DataFrame, val: pd.DataFrame, path: Path) -> None:
+    """Top: the EMA's development-start TSR against the step per seed; bottom: the last iterate's
+    validation reconstruction loss over the whole training."""
     plt = pyplot()
     models_ = list(dict.fromkeys(per["model"]))
-    fig, axes = plt.subplots(1, len(models_), figsize=(4.4 * len(models_), 3.4), squeeze=False)
-    for ax, model in zip(axes[0], models_):
+    fig, axes = plt.subplots(2, len(models_), figsize=(4.4 * len(models_), 6.4), squeeze=False,
+                             sharex="col")
+    for j, model in enumerate(models_):
+        top, bottom = axes[0][j], axes[1][j]
         g = per[(per["model"] == model) & (per["arm"] == "ema")]
-        for seed, s in g.groupby("seed"):
+        for i, (seed, s) in enumerate(g.groupby("seed")):
             s = s.sort_values("step")
-            ax.plot(s["step"], 100.0 * s["successes"] / s["n"], "o-", ms=4, label=f"seed {seed}")
-        ax.axvline(B1, color="0.6", lw=0.8, ls=":")
-        ax.set_title(f"{paper.MODEL_LABELS[model]}, {g['task'].iloc[0]}: EMA weights", fontsize=9)
-        ax.set_xlabel("training step")
-        ax.set_ylim(-3, 103)
-        ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("TSR (%), 50 development starts")
+            top.plot(s["step"], 100.0 * s["successes"] / s["n"], "o-", ms=4, color=f"C{i}",
+                     label=f"seed {seed}")
+            v = val[(val["model"] == model) & (val["seed"] == seed)].sort_values("step")
+            bottom.plot(v["step"], v["val_rec"], ".-", ms=4, color=f"C{i}", label=f"seed {seed}")
+        for ax in (top, bottom):
+            ax.axvline(B1, color="0.6", lw=0.8, ls=":")
+            ax.grid(alpha=0.3)
+        top.set_title(f"{paper.MODEL_LABELS[model]}, {g['task'].iloc[0]}", fontsize=9)
+        top.set_ylim(-3, 103)
+        bottom.set_xlabel("training step")
+    axes[0][0].set_ylabel("EMA weights: TSR (%),\n50 development starts")
+    axes[1][0].set_ylabel("last iterate: validation L_rec")
     axes[0][0].legend(fontsize=7)
     fig.tight_layout()
     save_figure(path, fig)
@@ -155,9 +178,11 @@ def table(args) -> None:
     per = collect(run_dir)
     _, line, _ = rule(per)
     out = run_dir / "tables"
+    val = val_losses(run_dir)
     write_csv(out / "budget_arms.csv", per)
+    write_csv(out / "budget_arms_val.csv", val)
     write_text(out / "budget_arms.md", markdown(per, line))
-    figure(per, out / "budget_arms.png")
+    figure(per, val, out / "budget_arms.png")
     print((out / "budget_arms.md").read_text())
 
 

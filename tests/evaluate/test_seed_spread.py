@@ -90,3 +90,30 @@ def test_budget_rule(tmp_path):
     assert ba.rule(per(base, wider))[0] == "B1"
     chosen, line, _ = ba.rule(per(base, {}))
     assert chosen is None and "not applied yet" in line
+
+
+def test_budget_table_on_synthetic_pilots(tmp_path):
+    """budget_arms.py table: per-seed successes at each step, the pooled row, the rule's line, and
+    the validation losses read from each job's log.jsonl."""
+    ba = _load("budget_arms")
+    for model, seed, b1, b2 in (("act", 0, 42, 44), ("act", 1, 40, 41), ("act", 2, 31, 33),
+                                ("cvae_lstm", 0, 14, 21), ("cvae_lstm", 1, 12, 12), ("cvae_lstm", 2, 4, 9)):
+        job = tmp_path / ba.PILOTS / f"pick_and_place_{model}_seed{seed}"
+        for arm, step, ok in (("ema", ba.B1, b1), ("ema", ba.B2, b2), ("last", ba.B2, b2 - 1)):
+            d = job / "dev_starts"
+            d.mkdir(parents=True, exist_ok=True)
+            pd.DataFrame(dict(task="pick_and_place", model=model, seed=seed, arm=arm, step=step,
+                              success=[i < ok for i in range(50)])).to_csv(
+                d / f"{arm}_{step:05d}.csv", index=False)
+        log = job / "checkpoints" / "pick_and_place" / model / "log.jsonl"
+        log.parent.mkdir(parents=True)
+        log.write_text('{"step": 320, "split": "train", "rec": 0.4}\n'
+                       '{"step": 320, "split": "val", "rec": 0.5}\n{"step": 6400, "split": "val", "rec": 0.6}\n')
+    ba.main(["table", "--run-dir", str(tmp_path)])
+    md = (tmp_path / "tables" / "budget_arms.md").read_text()
+    # 160 against 143 of 300; ACT's seed range 11 -> 11, CVAE-LSTM's 10 -> 12: B2 adopted
+    assert "B2, 6400 steps adopted" in md and "| pick_and_place | ACT | 0 | 42/50 | 44/50 | 43/50 |" in md
+    val = pd.read_csv(tmp_path / "tables" / "budget_arms_val.csv")
+    assert len(val) == 12 and set(val["step"]) == {320, 6400} and (tmp_path / "tables" / "budget_arms.png").exists()
+    with pytest.raises(StageError, match="sweep.py budget"):
+        ba.collect(tmp_path / "empty")
