@@ -566,7 +566,13 @@ CHOICES = {
                    "seeds' successes (max - min) grow by more than 5 (10 points); otherwise B1 "
                    "stays (ties to the cheaper). The EMA at the snapshots between (every 10% of "
                    "B2) is reported, not used to choose. Adopting B2 means retraining all eight "
-                   "models and every seed at 6400 steps, and regenerating every table. ",
+                   "models and every seed at 6400 steps, and regenerating every table. "
+                   "Outcome (pilots of 2026-12-18, tables/budget_arms.md): (a) met, 165 against 143 "
+                   "successes of 300, all of it CVAE-LSTM's (52 against 30 of 150; ACT 113 at "
+                   "both); (b) not met, ACT's seed range grew from 11 to 17 successes and "
+                   "CVAE-LSTM's from 10 to 15. B1 stays: the budget is unchanged, and a longer one "
+                   "does not bring the seeds together (their order changes between steps 3200 and "
+                   "6400).",
     "start_splits": "two sets of 50 independent starts at neutral z (common/evaluate/rollout.py "
                     "START_SPLITS): the evaluation starts, seeds 11000-11049 (04_rollout's EVAL_SEED0 "
                     "10000 + 1000 + i), which every committed table reads and on which nothing is "
