@@ -247,7 +247,7 @@ def test_loss_weight_overrides_are_recorded_and_retrain(tmp_path, ds, capsys):
         paper.LOSS_WEIGHTS["wiping"]["act_proposed"])
     capsys.readouterr()
     train_stage.main(config(tmp_path, steps=2, beta=0.3, gamma=2.5))
-    assert "loss weights, snapshots, EMA or lr schedule), retraining" in capsys.readouterr().out
+    assert "loss weights, snapshots, EMA, its time constant or lr schedule), retraining" in capsys.readouterr().out
     assert torch.load(out / "weights.pt", weights_only=True)["loss_weights"] == [1.0, 0.3, 2.5]
     with pytest.raises(StageError, match="no weak-label loss"):
         train_stage.main(config(tmp_path, model="act", steps=2, gamma=1.0))
