@@ -572,7 +572,16 @@ CHOICES = {
                    "both); (b) not met, ACT's seed range grew from 11 to 17 successes and "
                    "CVAE-LSTM's from 10 to 15. B1 stays: the budget is unchanged, and a longer one "
                    "does not bring the seeds together (their order changes between steps 3200 and "
-                   "6400).",
+                   "6400). "
+                   "Second pilot, its rule fixed before its rollouts ran (2026-12-18, 17:10 UTC): "
+                   "since the seeds wander over thousands of steps, longer than the EMA's window, "
+                   "S = the plain mean of the last iterates at the six snapshots from step 3200 to "
+                   "6400 of the same continued trainings (weight averaging along the second half of "
+                   "a constant-lr run, as stochastic weight averaging does, Izmailov et al. 2018), "
+                   "against B1, with the same test: S is adopted only if (a) it has at least 10 "
+                   "more of the 300 development-start successes than B1 and (b) neither model's "
+                   "seed range grows by more than 5. Adopting S means the 6400-step budget for "
+                   "every model.",
     "start_splits": "two sets of 50 independent starts at neutral z (common/evaluate/rollout.py "
                     "START_SPLITS): the evaluation starts, seeds 11000-11049 (04_rollout's EVAL_SEED0 "
                     "10000 + 1000 + i), which every committed table reads and on which nothing is "
