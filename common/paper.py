@@ -581,7 +581,10 @@ CHOICES = {
                    "against B1, with the same test: S is adopted only if (a) it has at least 10 "
                    "more of the 300 development-start successes than B1 and (b) neither model's "
                    "seed range grows by more than 5. Adopting S means the 6400-step budget for "
-                   "every model.",
+                   "every model. Outcome: (a) not met, 151 against 143 (ACT 112, CVAE-LSTM 39 of "
+                   "150); (b) met, the seed ranges 11 -> 12 and 10 -> 11 successes. B1 stays: "
+                   "averaging over the second half neither raises the TSR by the margin nor "
+                   "narrows the seed spread.",
     "start_splits": "two sets of 50 independent starts at neutral z (common/evaluate/rollout.py "
                     "START_SPLITS): the evaluation starts, seeds 11000-11049 (04_rollout's EVAL_SEED0 "
                     "10000 + 1000 + i), which every committed table reads and on which nothing is "

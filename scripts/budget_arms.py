@@ -4,12 +4,13 @@ budget, on the EMA weights, raise the development-start TSR or narrow its spread
 Each job continues one finished training of the evaluated-weights study (results/cpu/pilots/weights,
 3200 steps, constant lr) to 6400 steps with the EMA's time constant kept at 320 steps
 (scripts/fork_run.py --budget; 03_train.py --steps --ema-tau), so that the 1x arm (B1) is the 2x
-arm's (B2) state at step 3200. `eval` rolls the EMA of every snapshot from step 3200 on, and the
-last iterate at the end, out on the 50 development starts; `table` pools them over the seeds and
-applies the rule fixed before the pilots ran. Nothing here reads the evaluation starts.
+arm's (B2) state at step 3200. `eval` rolls the EMA of every snapshot from step 3200 on, the last
+iterate at the end, and S (the second pilot: the plain mean of the last iterates at those
+snapshots) out on the 50 development starts; `table` pools them over the seeds and applies each
+pilot's rule, fixed before it ran. Nothing here reads the evaluation starts.
 
 Inputs:  JOB/checkpoints/<task>/<model>/{model.pt, snapshots/step_*.pt} (the sweep's jobs)
-Outputs: JOB/dev_starts/{ema,last}_<step>.csv        one row per development start
+Outputs: JOB/dev_starts/{ema,last,swa}_<step>.csv    one row per development start
          DIR/tables/budget_arms.{md,csv,png}          TSR against step per seed, B1 vs B2, the rule
          DIR/tables/budget_arms_val.csv               the last iterate's validation L_rec per step
 Usage:   .venv/bin/python scripts/sweep.py budget
@@ -58,11 +59,15 @@ def evaluate(args) -> None:
     budget = int(ckpt["budget"])
     if int(ckpt["step"]) != budget:
         raise StageError(f"{job}: training at step {ckpt['step']} of {budget}: finish it first")
+    lasts = []
     for step in averaging.snapshot_steps(averaging.SNAPSHOTS, budget):
         if step >= B1:
             snap = wa._snap(job, task, model, step)
             wa.roll_dev_starts(job, ckpt, net, "ema", step, snap["ema_state_dict"])
+            lasts.append(snap["state_dict"])
     wa.roll_dev_starts(job, ckpt, net, "last", budget, ckpt["state_dict"])
+    # arm S of the second pilot: the plain mean of the last iterates at the snapshots from B1 on
+    wa.roll_dev_starts(job, ckpt, net, "swa", budget, averaging.mean_state(lasts))
 
 
 def collect(run_dir: Path) -> pd.DataFrame:
@@ -88,56 +93,67 @@ def val_losses(run_dir: Path) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["task", "model", "seed", "step", "val_rec"])
 
 
-def rule(per: pd.DataFrame) -> tuple[str | None, str, pd.DataFrame]:
-    """(chosen arm or None while pilots are missing, the line that says why, per-model ranges)."""
-    ema = per[(per["task"] == RULE_TASK) & per["model"].isin(RULE_MODELS)
-              & per["seed"].isin(RULE_SEEDS) & (per["arm"] == "ema")]
+# The candidates against B1 (the EMA at step 3200), each its own pilot under the same test:
+# name -> (arm, step, label)
+CANDIDATES = {"B2": ("ema", B2, f"B2, the EMA at {B2} steps"),
+              "S": ("swa", B2, f"S, the mean of the last iterates at the snapshots {B1}-{B2}")}
+
+
+def rule(per: pd.DataFrame, candidate: str = "B2") -> tuple[str | None, str, pd.DataFrame]:
+    """(the chosen one of B1 and `candidate`, or None while pilots are missing; the line that
+    says why; per-model seed ranges of successes)."""
+    arm, step, label = CANDIDATES[candidate]
+    sel = per[(per["task"] == RULE_TASK) & per["model"].isin(RULE_MODELS) & per["seed"].isin(RULE_SEEDS)]
+    base = sel[(sel["arm"] == "ema") & (sel["step"] == B1)]
+    cand = sel[(sel["arm"] == arm) & (sel["step"] == step)]
     need = len(RULE_MODELS) * len(RULE_SEEDS)
-    have = {b: int((ema["step"] == b).sum()) for b in (B1, B2)}
-    if any(v < need for v in have.values()):
-        return None, (f"**Rule: not applied yet** (trainings rolled out: B1 {have[B1]}/{need}, "
-                      f"B2 {have[B2]}/{need})."), pd.DataFrame()
-    pool = {b: int(ema[ema["step"] == b]["successes"].sum()) for b in (B1, B2)}
-    n = int(ema[ema["step"] == B1]["n"].sum())
-    ranges = (ema[ema["step"].isin((B1, B2))].groupby(["model", "step"])["successes"]
-              .agg(lambda s: int(s.max() - s.min())).unstack("step").reset_index())
-    gain_ok = pool[B2] >= pool[B1] + RULE_GAIN
-    range_ok = bool(((ranges[B2] - ranges[B1]) <= RULE_RANGE_GROWTH).all())
-    chosen = "B2" if gain_ok and range_ok else "B1"
-    spread = "; ".join(f"{paper.MODEL_LABELS[m]} {int(b1)} -> {int(b2)}"
-                       for m, b1, b2 in zip(ranges["model"], ranges[B1], ranges[B2]))
-    why = (f"(a) {'met' if gain_ok else 'not met'}: {pool[B2]} against {pool[B1]} successes of {n} "
-           f"(needs +{RULE_GAIN}); (b) {'met' if range_ok else 'not met'}: seed range of successes "
-           f"{spread} (may grow by {RULE_RANGE_GROWTH} at most)")
-    label = {"B1": f"B1, {B1} steps (the cpu budget)", "B2": f"B2, {B2} steps"}[chosen]
-    return chosen, (f"**Rule (paper.CHOICES \"step_budget\"): {label} {'adopted' if chosen == 'B2' else 'stays'}.** "
-                    f"EMA weights of {', '.join(paper.MODEL_LABELS[m] for m in RULE_MODELS)} on "
-                    f"{RULE_TASK}, seeds {', '.join(map(str, RULE_SEEDS))}, 50 development starts each: "
-                    f"{why}."), ranges
+    if len(base) < need or len(cand) < need:
+        return None, (f"**Rule for {candidate}: not applied yet** (trainings rolled out: B1 "
+                      f"{len(base)}/{need}, {candidate} {len(cand)}/{need})."), pd.DataFrame()
+    rng = lambda g: g.groupby("model")["successes"].agg(lambda s: int(s.max() - s.min()))  # noqa: E731
+    ranges = pd.DataFrame({"b1": rng(base), "cand": rng(cand)}).reset_index()
+    pool_b1, pool_c = int(base["successes"].sum()), int(cand["successes"].sum())
+    gain_ok = pool_c >= pool_b1 + RULE_GAIN
+    range_ok = bool(((ranges["cand"] - ranges["b1"]) <= RULE_RANGE_GROWTH).all())
+    chosen = candidate if gain_ok and range_ok else "B1"
+    spread = "; ".join(f"{paper.MODEL_LABELS[m]} {int(a)} -> {int(b)}"
+                       for m, a, b in zip(ranges["model"], ranges["b1"], ranges["cand"]))
+    why = (f"(a) {'met' if gain_ok else 'not met'}: {pool_c} against {pool_b1} successes of "
+           f"{int(base['n'].sum())} (needs +{RULE_GAIN}); (b) {'met' if range_ok else 'not met'}: "
+           f"seed range of successes {spread} (may grow by {RULE_RANGE_GROWTH} at most)")
+    verdict = f"{label} adopted" if chosen == candidate else f"B1 ({B1} steps, the EMA) stays against {label}"
+    return chosen, (f"**Rule (paper.CHOICES \"step_budget\"), {candidate}: {verdict}.** "
+                    f"{', '.join(paper.MODEL_LABELS[m] for m in RULE_MODELS)} on {RULE_TASK}, seeds "
+                    f"{', '.join(map(str, RULE_SEEDS))}, 50 development starts each: {why}."), ranges
 
 
-def markdown(per: pd.DataFrame, line: str) -> str:
+def markdown(per: pd.DataFrame, lines: list[str]) -> str:
     steps = sorted(per.loc[per["arm"] == "ema", "step"].unique())
-    head = (["task", "model", "seed"] + [f"EMA @{s}" for s in steps] + [f"last iterate @{B2}"])
+    head = (["task", "model", "seed"] + [f"EMA @{s}" for s in steps] + [f"last iterate @{B2}",
+                                                                         f"S: mean of last iterates {B1}-{B2}"])
     rows = []
     for (task, model), g in per.groupby(["task", "model"], sort=False):
         for seed in sorted(g["seed"].unique()):
             e = g[(g["seed"] == seed) & (g["arm"] == "ema")].set_index("step")
-            last = g[(g["seed"] == seed) & (g["arm"] == "last") & (g["step"] == B2)]
+            at = lambda arm: g[(g["seed"] == seed) & (g["arm"] == arm) & (g["step"] == B2)]  # noqa: E731
             rows.append([task, paper.MODEL_LABELS[model], str(seed)]
                         + [f"{int(e.loc[s, 'successes'])}/{int(e.loc[s, 'n'])}" if s in e.index else ""
                            for s in steps]
-                        + [f"{int(last['successes'].iloc[0])}/{int(last['n'].iloc[0])}" if len(last) else ""])
-        pooled = []
-        for s in steps:
-            e = g[(g["arm"] == "ema") & (g["step"] == s)]
+                        + [f"{int(a['successes'].iloc[0])}/{int(a['n'].iloc[0])}" if len(a) else ""
+                           for a in (at("last"), at("swa"))])
+
+        def pooled_cell(e: pd.DataFrame) -> str:
+            if e.empty:
+                return ""
             lo, hi = metrics.seed_interval(100.0 * e["successes"] / e["n"])
-            pooled.append(f"{100.0 * e['successes'].sum() / e['n'].sum():.1f}%"
-                          f"{tables.interval_text(lo, hi, 1)}")
-        rows.append([task, paper.MODEL_LABELS[model], "pooled"] + pooled + [""])
-    return "\n".join([line, "", tables.markdown(
-        "The step-budget pilot: successes of the EMA weights on the 50 development starts against "
-        "the training step (B1 = step 3200, the cpu budget; B2 = step 6400)", head, rows,
+            return f"{100.0 * e['successes'].sum() / e['n'].sum():.1f}%{tables.interval_text(lo, hi, 1)}"
+        rows.append([task, paper.MODEL_LABELS[model], "pooled"]
+                    + [pooled_cell(g[(g["arm"] == "ema") & (g["step"] == s)]) for s in steps]
+                    + [pooled_cell(g[(g["arm"] == a) & (g["step"] == B2)]) for a in ("last", "swa")])
+    return "\n\n".join(lines + [tables.markdown(
+        "The step-budget pilots: successes on the 50 development starts of the EMA weights against "
+        "the training step (B1 = step 3200, the cpu budget; B2 = step 6400), and at step 6400 of the "
+        "last iterate and of S (the mean of the last iterates at the six snapshots 3200-6400)", head, rows,
         "Generated by scripts/budget_arms.py from the rollouts of experiments/budget.toml (the "
         "evaluated-weights study's trainings continued at constant lr, EMA time constant 320 steps; "
         "development starts, rollout.DEV_SEED0; never the evaluation starts). Pooled: the TSR over "
@@ -176,12 +192,12 @@ def figure(per: pd.DataFrame, val: pd.DataFrame, path: Path) -> None:
 def table(args) -> None:
     run_dir = Path(args.run_dir)
     per = collect(run_dir)
-    _, line, _ = rule(per)
+    lines = [rule(per, c)[1] for c in CANDIDATES]
     out = run_dir / "tables"
     val = val_losses(run_dir)
     write_csv(out / "budget_arms.csv", per)
     write_csv(out / "budget_arms_val.csv", val)
-    write_text(out / "budget_arms.md", markdown(per, line))
+    write_text(out / "budget_arms.md", markdown(per, lines))
     figure(per, val, out / "budget_arms.png")
     print((out / "budget_arms.md").read_text())
 

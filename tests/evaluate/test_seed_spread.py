@@ -112,7 +112,7 @@ def test_budget_table_on_synthetic_pilots(tmp_path):
     ba.main(["table", "--run-dir", str(tmp_path)])
     md = (tmp_path / "tables" / "budget_arms.md").read_text()
     # 160 against 143 of 300; ACT's seed range 11 -> 11, CVAE-LSTM's 10 -> 12: B2 adopted
-    assert "B2, 6400 steps adopted" in md and "| pick_and_place | ACT | 0 | 42/50 | 44/50 | 43/50 |" in md
+    assert "B2, the EMA at 6400 steps adopted" in md and "Rule for S: not applied yet" in md and "| pick_and_place | ACT | 0 | 42/50 | 44/50 | 43/50 |" in md
     val = pd.read_csv(tmp_path / "tables" / "budget_arms_val.csv")
     assert len(val) == 12 and set(val["step"]) == {320, 6400} and (tmp_path / "tables" / "budget_arms.png").exists()
     with pytest.raises(StageError, match="sweep.py budget"):
