@@ -217,6 +217,11 @@ def test_bad_requests_are_one_line_errors(tmp_path, capsys):
     train_stage.main(config(tmp_path, model="act", steps=10, snapshots=10, lr_schedule="linear_tail",
                             resume=True))
     assert "retraining" in capsys.readouterr().out
+    # a decayed training cannot be continued to a longer budget (its lr depends on the budget)
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "fork_run.py"), str(tmp_path),
+                           str(tmp_path / "g"), "--task", "wiping", "--model", "act", "--step", "10",
+                           "--budget", "20"], capture_output=True, text=True)
+    assert proc.returncode != 0 and "constant-lr" in proc.stderr and "Traceback" not in proc.stderr
 
 
 def test_a_weights_file_of_other_weights_is_refused(tmp_path):
