@@ -99,9 +99,9 @@ CANDIDATES = {"B2": ("ema", B2, f"B2, the EMA at {B2} steps"),
               "S": ("swa", B2, f"S, the mean of the last iterates at the snapshots {B1}-{B2}")}
 
 
-def rule(per: pd.DataFrame, candidate: str = "B2") -> tuple[str | None, str, pd.DataFrame]:
+def rule(per: pd.DataFrame, candidate: str = "B2") -> tuple[str | None, str]:
     """(the chosen one of B1 and `candidate`, or None while pilots are missing; the line that
-    says why; per-model seed ranges of successes)."""
+    says why)."""
     arm, step, label = CANDIDATES[candidate]
     sel = per[(per["task"] == RULE_TASK) & per["model"].isin(RULE_MODELS) & per["seed"].isin(RULE_SEEDS)]
     base = sel[(sel["arm"] == "ema") & (sel["step"] == B1)]
@@ -109,7 +109,7 @@ def rule(per: pd.DataFrame, candidate: str = "B2") -> tuple[str | None, str, pd.
     need = len(RULE_MODELS) * len(RULE_SEEDS)
     if len(base) < need or len(cand) < need:
         return None, (f"**Rule for {candidate}: not applied yet** (trainings rolled out: B1 "
-                      f"{len(base)}/{need}, {candidate} {len(cand)}/{need})."), pd.DataFrame()
+                      f"{len(base)}/{need}, {candidate} {len(cand)}/{need}).")
     rng = lambda g: g.groupby("model")["successes"].agg(lambda s: int(s.max() - s.min()))  # noqa: E731
     ranges = pd.DataFrame({"b1": rng(base), "cand": rng(cand)}).reset_index()
     pool_b1, pool_c = int(base["successes"].sum()), int(cand["successes"].sum())
@@ -124,7 +124,7 @@ def rule(per: pd.DataFrame, candidate: str = "B2") -> tuple[str | None, str, pd.
     verdict = f"{label} adopted" if chosen == candidate else f"B1 ({B1} steps, the EMA) stays against {label}"
     return chosen, (f"**Rule (paper.CHOICES \"step_budget\"), {candidate}: {verdict}.** "
                     f"{', '.join(paper.MODEL_LABELS[m] for m in RULE_MODELS)} on {RULE_TASK}, seeds "
-                    f"{', '.join(map(str, RULE_SEEDS))}, 50 development starts each: {why}."), ranges
+                    f"{', '.join(map(str, RULE_SEEDS))}, 50 development starts each: {why}.")
 
 
 def markdown(per: pd.DataFrame, lines: list[str]) -> str:

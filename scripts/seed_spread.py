@@ -123,8 +123,8 @@ def spread_rows(run_dir: Path, n_perm: int) -> pd.DataFrame:
                 p_perm_within=float((perm <= CRITERION + 1e-9).mean()),
                 perm_range_median=float(np.median(perm)),
                 dev_successes=" ".join(map(str, dev)) if dev else "",
-                same_order_dev=(bool((np.argsort(np.argsort(-np.array(dev), kind="stable"))
-                                      == np.argsort(np.argsort(-x.sum(0), kind="stable"))).all())
+                same_order_dev=(bool((np.argsort(-np.array(dev), kind="stable")
+                                      == np.argsort(-x.sum(0), kind="stable")).all())
                                 if dev else None)))
     if not rows:
         raise StageError(f"no seed runs' independent starts under {run_dir} (run with --seeds 3)")

@@ -88,7 +88,7 @@ def test_budget_rule(tmp_path):
     wider[("act", 0)] += 6
     wider[("act", 2)] -= 6
     assert ba.rule(per(base, wider))[0] == "B1"
-    chosen, line, _ = ba.rule(per(base, {}))
+    chosen, line = ba.rule(per(base, {}))
     assert chosen is None and "not applied yet" in line
 
 
