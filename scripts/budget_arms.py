@@ -47,8 +47,6 @@ PILOTS = "pilots/budget"  # under the run dir: one folder per (task, model, seed
 # The rule (paper.CHOICES "step_budget"): these models, task and seeds; B1's and B2's steps.
 RULE_TASK, RULE_MODELS, RULE_SEEDS = "pick_and_place", ("act", "cvae_lstm"), (0, 1, 2)
 B1, B2 = 3200, 6400
-RULE_GAIN = 10  # B2 needs at least this many more pooled successes (of 300) than B1
-RULE_RANGE_GROWTH = 5  # and no model's seed range (max - min successes) may grow by more
 
 
 def evaluate(args) -> None:
@@ -110,17 +108,14 @@ def rule(per: pd.DataFrame, candidate: str = "B2") -> tuple[str | None, str]:
     if len(base) < need or len(cand) < need:
         return None, (f"**Rule for {candidate}: not applied yet** (trainings rolled out: B1 "
                       f"{len(base)}/{need}, {candidate} {len(cand)}/{need}).")
-    rng = lambda g: g.groupby("model")["successes"].agg(lambda s: int(s.max() - s.min()))  # noqa: E731
-    ranges = pd.DataFrame({"b1": rng(base), "cand": rng(cand)}).reset_index()
-    pool_b1, pool_c = int(base["successes"].sum()), int(cand["successes"].sum())
-    gain_ok = pool_c >= pool_b1 + RULE_GAIN
-    range_ok = bool(((ranges["cand"] - ranges["b1"]) <= RULE_RANGE_GROWTH).all())
-    chosen = candidate if gain_ok and range_ok else "B1"
-    spread = "; ".join(f"{paper.MODEL_LABELS[m]} {int(a)} -> {int(b)}"
-                       for m, a, b in zip(ranges["model"], ranges["b1"], ranges["cand"]))
-    why = (f"(a) {'met' if gain_ok else 'not met'}: {pool_c} against {pool_b1} successes of "
-           f"{int(base['n'].sum())} (needs +{RULE_GAIN}); (b) {'met' if range_ok else 'not met'}: "
-           f"seed range of successes {spread} (may grow by {RULE_RANGE_GROWTH} at most)")
+    per_model = lambda g: {m: list(s) for m, s in g.groupby("model")["successes"]}  # noqa: E731
+    t = metrics.lever_test(per_model(base), per_model(cand))
+    chosen = candidate if t.adopt else "B1"
+    spread = "; ".join(f"{paper.MODEL_LABELS[m]} {a} -> {b}" for m, (a, b) in sorted(t.ranges.items()))
+    why = (f"(a) {'met' if t.gain_ok else 'not met'}: {t.pooled_cand} against {t.pooled_base} "
+           f"successes of {int(base['n'].sum())} (needs +{metrics.LEVER_GAIN}); (b) "
+           f"{'met' if t.range_ok else 'not met'}: seed range of successes {spread} (may grow by "
+           f"{metrics.LEVER_RANGE_GROWTH} at most)")
     verdict = f"{label} adopted" if chosen == candidate else f"B1 ({B1} steps, the EMA) stays against {label}"
     return chosen, (f"**Rule (paper.CHOICES \"step_budget\"), {candidate}: {verdict}.** "
                     f"{', '.join(paper.MODEL_LABELS[m] for m in RULE_MODELS)} on {RULE_TASK}, seeds "

@@ -7,7 +7,7 @@ reference line y = a x + b from the reference trials:  MDE = sqrt(((a-c)/a)^2 + 
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -102,6 +102,38 @@ def t_interval(values) -> tuple[float, float]:
         raise ValueError(f"t_interval: {n} values; T975 has up to {max(T975) + 1}")
     m, half = float(values.mean()), T975[n - 1] * float(values.std(ddof=1)) / math.sqrt(n)
     return m - half, m + half
+
+
+# A lever on the trainings against the committed setting (paper.CHOICES "step_budget" and
+# "demos_per_combination"): the candidate needs at least LEVER_GAIN more pooled development-start
+# successes (of 300: 2 models x 3 seeds x 50 starts), and no model's seed range (max - min
+# successes over its seeds) may grow by more than LEVER_RANGE_GROWTH.
+LEVER_GAIN = 10
+LEVER_RANGE_GROWTH = 5
+
+
+class LeverTest(NamedTuple):
+    adopt: bool
+    gain_ok: bool
+    range_ok: bool
+    pooled_base: int
+    pooled_cand: int
+    ranges: dict  # model -> (seed range of the base, seed range of the candidate), in successes
+
+
+def lever_test(base: dict, cand: dict, gain: int = LEVER_GAIN,
+               growth: int = LEVER_RANGE_GROWTH) -> LeverTest:
+    """The (a)/(b) test of a candidate against the base: `base` and `cand` map each model to its
+    seeds' successes (the same models; every seed's count, in any order)."""
+    if set(base) != set(cand) or not base:
+        raise ValueError(f"lever_test: models differ or none: {sorted(base)} vs {sorted(cand)}")
+    spread = lambda xs: int(max(xs) - min(xs))  # noqa: E731
+    ranges = {m: (spread(base[m]), spread(cand[m])) for m in base}
+    pb = int(sum(sum(v) for v in base.values()))
+    pc = int(sum(sum(v) for v in cand.values()))
+    gain_ok = pc >= pb + gain
+    range_ok = all(c - b <= growth for b, c in ranges.values())
+    return LeverTest(gain_ok and range_ok, gain_ok, range_ok, pb, pc, ranges)
 
 
 def seed_interval(tsrs) -> tuple[float, float]:

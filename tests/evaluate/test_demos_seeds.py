@@ -81,3 +81,37 @@ def test_leader_target_finger_closing_time_tells_a_step_from_a_ramp():
     ms, moment = mod.fall(h, np.where(h < 0.4, 1.0, 0.1))  # a chunk that closes at 0.4 s
     assert ms == pytest.approx(0.0, abs=1e-6) and moment == pytest.approx(0.4)
     assert all(np.isnan(mod.fall(h, np.full(50, 1.0))))  # a chunk that predicts no closing
+
+
+def test_lever_test_needs_the_gain_and_no_wider_spread():
+    t = metrics.lever_test({"act": [40, 35, 30], "cvae_lstm": [10, 5, 0]},
+                           {"act": [45, 40, 35], "cvae_lstm": [15, 10, 5]})
+    assert t.adopt and (t.pooled_base, t.pooled_cand) == (120, 150)
+    assert t.ranges == {"act": (10, 10), "cvae_lstm": (10, 10)}
+    # +9 is one short of the gain
+    assert not metrics.lever_test({"m": [10, 10]}, {"m": [15, 14]}).gain_ok
+    # the gain, but one model's range grows by 6 > 5
+    t = metrics.lever_test({"a": [20, 20], "b": [20, 20]}, {"a": [26, 20], "b": [30, 30]})
+    assert t.gain_ok and not t.range_ok and not t.adopt and t.ranges["a"] == (0, 6)
+    with pytest.raises(ValueError, match="models differ"):
+        metrics.lever_test({"a": [1]}, {"b": [1]})
+
+
+def test_demos_rule_waits_for_its_trainings_then_applies_the_lever_test(tmp_path):
+    mod = _script()
+    run = tmp_path / "run"
+    for seed, (n4, n8) in enumerate([(40, 44), (30, 40), (35, 41)]):
+        _job(run, "person", "act", seed, n4)
+        _job(run, "person_demos8", "act", seed, n8)
+        _job(run, "person", "cvae_lstm", seed, 10)
+    mod.main(["--run-dir", str(run), "--tables", str(tmp_path / "t")])
+    md = (tmp_path / "t" / "demos_seeds.md").read_text()
+    assert "not applied yet** (trainings rolled out: N4 6/6, N8 3/6)" in md
+    for seed in range(3):  # CVAE-LSTM's N8 seeds: +20 in all, but its range grows 0 -> 10
+        _job(run, "person_demos8", "cvae_lstm", seed, [5, 15, 10][seed] + 10)
+    mod.main(["--run-dir", str(run), "--tables", str(tmp_path / "t")])
+    md = (tmp_path / "t" / "demos_seeds.md").read_text()
+    assert "N4 (4 demos per combination, the committed data) stays against N8" in md
+    assert "(a) met: 185 against 135" in md and "(b) not met" in md and "CVAE-LSTM 0 -> 10" in md
+    con = pd.read_csv(tmp_path / "t" / "demos_seeds_contrasts.csv").set_index("contrast")
+    assert con.loc["person_demos8 - person, ACT", "diff_pts"] == pytest.approx((8 + 20 + 12) / 3)
