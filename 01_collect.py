@@ -48,7 +48,8 @@ from tqdm import tqdm
 
 from common import cli, paper
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
-                       folder_in_place, pyplot, run_stage, save_figure, write_csv, write_json, write_npz)
+                       folder_in_place, load_script, pyplot, run_stage, save_figure, write_csv,
+                       write_json, write_npz)
 from common.sim import scripted_operator as op, tasks
 from common.sim.demos import episode_file
 from common.sim.scripted_operator import run_demo
@@ -263,12 +264,8 @@ def split_operator(argv: list[str]) -> tuple[str, list[str]]:
 def cli_main(argv: list[str]) -> None:
     operator, rest = split_operator(argv)
     if operator == "person":  # one process: scripts/demonstrate.py's own parser and main
-        import importlib.util
-        spec = importlib.util.spec_from_file_location(
-            "demonstrate", Path(__file__).resolve().parent / "scripts" / "demonstrate.py")
-        demonstrate = importlib.util.module_from_spec(spec)
-        sys.modules["demonstrate"] = demonstrate
-        spec.loader.exec_module(demonstrate)
+        demonstrate = load_script(Path(__file__).resolve().parent / "scripts" / "demonstrate.py",
+                                  "demonstrate")
         demonstrate.main(demonstrate.parse_args(rest))
     else:
         main(parse_args(rest))

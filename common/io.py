@@ -61,6 +61,20 @@ def git_revision() -> str:
     return (rev or "unknown") + ("+dirty" if dirty else "")
 
 
+def load_script(path: Path, name: str) -> Any:
+    """A stage (01_collect.py ...) or a script of scripts/ as a module, which `import` cannot reach
+    (a name that starts with a digit, a folder that is no package). Registered in sys.modules under
+    `name` before it runs, so that dataclasses defined in it resolve their own module."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise StageError(f"cannot load {path} as a module")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def ensure_writable_dir(path: Path) -> Path:
     """Create `path` (and parents) or raise StageError saying why it cannot be written."""
     path = Path(path)

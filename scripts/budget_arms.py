@@ -21,7 +21,6 @@ Usage:   .venv/bin/python scripts/sweep.py budget
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import sys
 from pathlib import Path
 
@@ -32,15 +31,12 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper  # noqa: E402
 from common.evaluate import metrics, tables  # noqa: E402
-from common.io import StageError, pyplot, read_jsonl, run_stage, save_figure, write_csv, write_text  # noqa: E402
+from common.io import StageError, load_script, pyplot, read_jsonl, run_stage, save_figure, write_csv, write_text  # noqa: E402
 from common.learn import averaging, models  # noqa: E402
 
 
 def _weights_arms():
-    spec = importlib.util.spec_from_file_location("weights_arms", ROOT / "scripts" / "weights_arms.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(ROOT / "scripts" / "weights_arms.py", "weights_arms")
 
 
 PILOTS = "pilots/budget"  # under the run dir: one folder per (task, model, seed) job

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib.util
 import json
 import os
 import platform
@@ -35,6 +34,7 @@ import torch
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper  # noqa: E402
+from common.io import load_script  # noqa: E402
 from common.learn import models  # noqa: E402
 from common.learn.dataset import dataset_path, load_dataset  # noqa: E402
 
@@ -44,11 +44,7 @@ VARIANTS = {"plain": dict(fused_adam=False, compile="none"),
 
 
 def train_stage():
-    spec = importlib.util.spec_from_file_location("train_stage", ROOT / "03_train.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["train_stage"] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(ROOT / "03_train.py", "train_stage")
 
 
 def timed_training(stage, ds, cfg, name: str, device: torch.device) -> float:

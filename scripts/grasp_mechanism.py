@@ -25,7 +25,6 @@ Usage:   .venv/bin/python scripts/grasp_mechanism.py --run-dir results/cpu [--ta
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import sys
 from pathlib import Path
 
@@ -36,7 +35,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper  # noqa: E402
 from common.evaluate import rollout, tables  # noqa: E402
-from common.io import StageError, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
+from common.io import StageError, load_script, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
 from common.sim import tasks  # noqa: E402
 
 ORDER = ("cvae_lstm", "cvae_lstm_proposed", "act", "act_proposed")
@@ -46,10 +45,7 @@ ARM = slice(0, 7)
 
 
 def _oracle():
-    spec = importlib.util.spec_from_file_location("oracle_script", ROOT / "scripts" / "oracle.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(ROOT / "scripts" / "oracle.py", "oracle_script")
 
 
 def around_closing(t: np.ndarray, ep: dict, q8_cmd: np.ndarray) -> dict | None:

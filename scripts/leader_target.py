@@ -32,7 +32,6 @@ Usage:   .venv/bin/python scripts/leader_target.py [--run-dir results/cpu/pilots
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import itertools
 import sys
 from pathlib import Path
@@ -45,7 +44,7 @@ sys.path.insert(0, str(ROOT))
 from common import paper  # noqa: E402
 from common.evaluate import tables  # noqa: E402
 from common.learn import models  # noqa: E402
-from common.io import StageError, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
+from common.io import StageError, load_script, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
 
 TASK, MODELS = "pick_and_place", ("act", "cvae_lstm")
 CHUNK_DROP = 0.3  # rad: a chunk whose finger falls by more than this predicts a closing
@@ -54,10 +53,7 @@ CASES = {"person": "follower's next states (the paper)",
 
 
 def _mechanism():
-    spec = importlib.util.spec_from_file_location("grasp_mechanism", ROOT / "scripts" / "grasp_mechanism.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(ROOT / "scripts" / "grasp_mechanism.py", "grasp_mechanism")
 
 
 def _fall(t: np.ndarray, q8: np.ndarray, top: float, low: float, min_drop: float) -> tuple[float, float]:
