@@ -56,7 +56,7 @@ def evaluate(args) -> None:
     lasts = []
     for step in averaging.snapshot_steps(averaging.SNAPSHOTS, budget):
         if step >= B1:
-            snap = wa._snap(job, task, model, step)
+            snap = wa.load_snapshot(job, task, model, step)
             wa.roll_dev_starts(job, ckpt, net, "ema", step, snap["ema_state_dict"])
             lasts.append(snap["state_dict"])
     wa.roll_dev_starts(job, ckpt, net, "last", budget, ckpt["state_dict"])

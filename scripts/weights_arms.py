@@ -59,7 +59,8 @@ def _load(path: Path) -> dict:
     return torch.load(path, weights_only=True)
 
 
-def _snap(run: Path, task: str, model: str, step: int) -> dict:
+def load_snapshot(run: Path, task: str, model: str, step: int) -> dict:
+    """The checkpoint a training saved at `step` (03_train.py --snapshots), or a StageError."""
     path = averaging.snapshot_path(run / "checkpoints" / task / model, step)
     if not path.exists():
         raise StageError(f"{path} missing (train with 03_train.py --snapshots {averaging.SNAPSHOTS})")
@@ -76,7 +77,7 @@ def arm_weights(job: Path, task: str, model: str, spread: bool) -> list[tuple[st
         if int(c["step"]) != budget:
             raise StageError(f"{where}: training at step {c['step']} of {budget}: finish it first")
     steps = averaging.snapshot_steps(averaging.SNAPSHOTS, budget)
-    snaps = {s: _snap(job, task, model, s) for s in steps}
+    snaps = {s: load_snapshot(job, task, model, s) for s in steps}
     out = []
     for i, s in enumerate(steps):
         if not spread and s != budget:
@@ -87,7 +88,7 @@ def arm_weights(job: Path, task: str, model: str, spread: bool) -> list[tuple[st
                 [snaps[t]["state_dict"] for t in steps[i + 1 - averaging.MEAN_LAST:i + 1]])))
     for s in steps:
         if s == budget or (spread and s > averaging.decay_start(budget)):
-            out.append(("decay", s, _snap(job / "decay", task, model, s)["state_dict"]))
+            out.append(("decay", s, load_snapshot(job / "decay", task, model, s)["state_dict"]))
     return out
 
 
