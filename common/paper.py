@@ -399,7 +399,14 @@ CHOICES = {
                              "has at least 10 more successes than N4 and (b) for neither model "
                              "does the range of its three seeds' successes grow by more than 5; "
                              "otherwise N4 stays (the cheaper). Adopting N8 means collecting "
-                             "again and regenerating every table.",
+                             "again and regenerating every table. "
+                             "Its second arm, fixed with it before any of its results were seen "
+                             "(2026-12-18, 18:45 UTC; case person_demos8_6400): the paper sets its "
+                             "budget in epochs, so twice the demos at the paper's protocol means "
+                             "twice the steps; N8E = N8's trainings continued to 6400 steps (the "
+                             "EMA's time constant kept at 320; the same epochs over 72 demos as "
+                             "N4's 3200 steps over 36), tested against N4 by the same (a)/(b) test. "
+                             "Adopting N8E means 72 demos and 6400 steps for every model.",
     "operator_habits": "the paper's demonstrations come from a person at the leader; the scripted "
                        "operator is cleaner than a person (it closes the hand the instant the "
                        "descent ends, never corrects, and varies only its overall timing, amplitude "
