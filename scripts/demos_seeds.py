@@ -10,8 +10,9 @@ development starts at neutral z (rollout.START_SPLITS["dev"]; no committed table
 - one row per contrast, a difference of pooled TSRs in points: person - base (ACT, CVAE-LSTM), and
   person - person_no_<habit> (ACT: what leaving that habit out costs), and the pilot variant
   person_leader_target - person (ACT, CVAE-LSTM: the leader's states as the target, 03_train.py
-  --target leader, on the person's demos), and person_demos8 - person (ACT, CVAE-LSTM: twice the
-  demos, the third lever on the seed spread, with its rule's line). Its interval is a Student t
+  --target leader, on the person's demos), and person_demos8(_6400) - person (ACT, CVAE-LSTM:
+  twice the demos at the same steps or the same epochs, the third lever on the seed spread, with
+  its rule's lines). Its interval is a Student t
   over the per-seed differences (the seeds pair the cases: seed k of either case starts training
   from the same initial weights, on other demos or with another target); a contrast "holds" where
   that interval excludes 0.
@@ -49,12 +50,15 @@ CONTRASTS = [(f"person - base, {paper.MODEL_LABELS[m]}", m, "person", "base")
     for h in ("settle", "noise", "timing")] + [
     (f"person_leader_target - person, {paper.MODEL_LABELS[m]}", m, "person_leader_target", "person")
     for m in ("act", "cvae_lstm")] + [
-    (f"person_demos8 - person, {paper.MODEL_LABELS[m]}", m, "person_demos8", "person")
-    for m in ("act", "cvae_lstm")]
+    (f"{c} - person, {paper.MODEL_LABELS[m]}", m, c, "person")
+    for c in ("person_demos8", "person_demos8_6400") for m in ("act", "cvae_lstm")]
 # The third lever's rule (paper.CHOICES "demos_per_combination", fixed before its jobs ran): twice
-# the demos (case person_demos8, N8) against the committed 36 (case person, N4), these models and
-# seeds, the step budget's test (metrics.lever_test).
-RULE_BASE, RULE_CAND, RULE_MODELS, RULE_SEEDS = "person", "person_demos8", ("act", "cvae_lstm"), (0, 1, 2)
+# the demos, at the same steps (case person_demos8, N8) or at the same epochs (person_demos8_6400,
+# N8E), each against the committed 36 (case person, N4), these models and seeds, the step
+# budget's test (metrics.lever_test).
+RULE_BASE, RULE_MODELS, RULE_SEEDS = "person", ("act", "cvae_lstm"), (0, 1, 2)
+RULE_CANDIDATES = {"N8": ("person_demos8", "8 demos per combination, 3200 steps"),
+                   "N8E": ("person_demos8_6400", "8 demos per combination, 6400 steps")}
 DEV_STARTS = {s.seed for s in starts_specs(START_SPLITS["dev"])}
 
 
@@ -114,20 +118,23 @@ def contrasts(per_job: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def demos_rule(per_job: pd.DataFrame) -> str:
-    """The line that applies the demos rule, or says which of its trainings are missing."""
+def demos_rule(per_job: pd.DataFrame, candidate: str) -> str:
+    """The line that applies the demos rule to one candidate, or says which trainings are missing."""
+    case, label = RULE_CANDIDATES[candidate]
     sel = per_job[per_job["model"].isin(RULE_MODELS) & per_job["seed"].isin(RULE_SEEDS)]
-    base, cand = sel[sel["case"] == RULE_BASE], sel[sel["case"] == RULE_CAND]
+    base, cand = sel[sel["case"] == RULE_BASE], sel[sel["case"] == case]
     need = len(RULE_MODELS) * len(RULE_SEEDS)
+    head = f"**Rule (paper.CHOICES \"demos_per_combination\"), {candidate}"
     if len(base) < need or len(cand) < need:
-        return (f"**Rule (paper.CHOICES \"demos_per_combination\"): not applied yet** (trainings "
-                f"rolled out: N4 {len(base)}/{need}, N8 {len(cand)}/{need}).")
+        return (f"{head}: not applied yet** (trainings rolled out: N4 {len(base)}/{need}, "
+                f"{candidate} {len(cand)}/{need}).")
     per_model = lambda g: {m: list(x) for m, x in g.groupby("model")["successes"]}  # noqa: E731
     t = metrics.lever_test(per_model(base), per_model(cand))
     spread = "; ".join(f"{paper.MODEL_LABELS[m]} {a} -> {b}" for m, (a, b) in sorted(t.ranges.items()))
-    verdict = ("N8 (8 demos per combination) adopted" if t.adopt
-               else "N4 (4 demos per combination, the committed data) stays against N8")
-    return (f"**Rule (paper.CHOICES \"demos_per_combination\"): {verdict}.** "
+    verdict = (f"{candidate} ({label}) adopted" if t.adopt
+               else f"N4 (4 demos per combination, 3200 steps: the committed data) stays against "
+                    f"{candidate} ({label})")
+    return (f"{head}: {verdict}.** "
             f"{', '.join(paper.MODEL_LABELS[m] for m in RULE_MODELS)} on pick-and-place, seeds "
             f"{', '.join(map(str, RULE_SEEDS))}, 50 development starts each: (a) "
             f"{'met' if t.gain_ok else 'not met'}: {t.pooled_cand} against {t.pooled_base} successes "
@@ -136,7 +143,7 @@ def demos_rule(per_job: pd.DataFrame) -> str:
             f"{metrics.LEVER_RANGE_GROWTH} at most).")
 
 
-def render(pool: pd.DataFrame, con: pd.DataFrame, run_dir: Path, rule_line: str = "") -> str:
+def render(pool: pd.DataFrame, con: pd.DataFrame, run_dir: Path, rule_lines: tuple = ()) -> str:
     interval = lambda lo, hi, fmt: "--" if np.isnan(lo) else f"[{lo:{fmt}}, {hi:{fmt}}]"  # noqa: E731
     rows = [[r.case, paper.MODEL_LABELS[r.model], r.per_seed + ("" if r.seeds == 3 else
                                                                  f" ({r.seeds} of 3 seeds)"),
@@ -155,7 +162,7 @@ def render(pool: pd.DataFrame, con: pd.DataFrame, run_dir: Path, rule_line: str 
                              crow, "Difference of the two cases' TSRs at each training seed; the "
                              "interval a Student t over the per-seed differences; holds = it "
                              "excludes 0.")
-    return top + "\n" + bottom + (f"\n{rule_line}\n" if rule_line else "")
+    return top + "\n" + bottom + "".join(f"\n{line}\n" for line in rule_lines)
 
 
 def main(argv=None) -> None:
@@ -171,7 +178,7 @@ def main(argv=None) -> None:
     write_csv(args.tables / "demos_seeds.csv", per_job.merge(
         pool[["case", "task", "model", "tsr", "lo", "hi"]], on=["case", "task", "model"]))
     write_csv(args.tables / "demos_seeds_contrasts.csv", con)
-    text = render(pool, con, args.run_dir, demos_rule(per_job))
+    text = render(pool, con, args.run_dir, tuple(demos_rule(per_job, c) for c in RULE_CANDIDATES))
     write_text(args.tables / "demos_seeds.md", text)
     print(text)
 

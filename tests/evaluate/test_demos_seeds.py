@@ -106,12 +106,13 @@ def test_demos_rule_waits_for_its_trainings_then_applies_the_lever_test(tmp_path
         _job(run, "person", "cvae_lstm", seed, 10)
     mod.main(["--run-dir", str(run), "--tables", str(tmp_path / "t")])
     md = (tmp_path / "t" / "demos_seeds.md").read_text()
-    assert "not applied yet** (trainings rolled out: N4 6/6, N8 3/6)" in md
+    assert "N8: not applied yet** (trainings rolled out: N4 6/6, N8 3/6)" in md
+    assert "N8E: not applied yet** (trainings rolled out: N4 6/6, N8E 0/6)" in md
     for seed in range(3):  # CVAE-LSTM's N8 seeds: +20 in all, but its range grows 0 -> 10
         _job(run, "person_demos8", "cvae_lstm", seed, [5, 15, 10][seed] + 10)
     mod.main(["--run-dir", str(run), "--tables", str(tmp_path / "t")])
     md = (tmp_path / "t" / "demos_seeds.md").read_text()
-    assert "N4 (4 demos per combination, the committed data) stays against N8" in md
+    assert "N4 (4 demos per combination, 3200 steps: the committed data) stays against N8 (" in md
     assert "(a) met: 185 against 135" in md and "(b) not met" in md and "CVAE-LSTM 0 -> 10" in md
     con = pd.read_csv(tmp_path / "t" / "demos_seeds_contrasts.csv").set_index("contrast")
     assert con.loc["person_demos8 - person, ACT", "diff_pts"] == pytest.approx((8 + 20 + 12) / 3)
