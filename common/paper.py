@@ -406,7 +406,14 @@ CHOICES = {
                              "twice the steps; N8E = N8's trainings continued to 6400 steps (the "
                              "EMA's time constant kept at 320; the same epochs over 72 demos as "
                              "N4's 3200 steps over 36), tested against N4 by the same (a)/(b) test. "
-                             "Adopting N8E means 72 demos and 6400 steps for every model.",
+                             "Adopting N8E means 72 demos and 6400 steps for every model. "
+                             "Outcome (pilots of 2026-12-18, tables/demos_seeds.md): N8 107 "
+                             "against 143 successes of 300, (a) and (b) not met (ACT's seed range "
+                             "11 -> 29: 46/25/17; CVAE-LSTM's 10 -> 3 at 6/5/8); N8E 123 against "
+                             "143, (a) and (b) not met (ACT 11 -> 18: 31/20/38; CVAE-LSTM 10 -> 11). "
+                             "N4 stays: twice the demos, at the same steps or the same epochs, "
+                             "neither raises the development-start TSR nor brings the seeds "
+                             "together.",
     "operator_habits": "the paper's demonstrations come from a person at the leader; the scripted "
                        "operator is cleaner than a person (it closes the hand the instant the "
                        "descent ends, never corrects, and varies only its overall timing, amplitude "
