@@ -61,7 +61,7 @@ def git_revision() -> str:
     return (rev or "unknown") + ("+dirty" if dirty else "")
 
 
-def load_script(path: Path, name: str) -> Any:
+def load_script(path: Path | str, name: str) -> Any:
     """A stage (01_collect.py ...) or a script of scripts/ as a module, which `import` cannot reach
     (a name that starts with a digit, a folder that is no package). Registered in sys.modules under
     `name` before it runs, so that dataclasses defined in it resolve their own module."""

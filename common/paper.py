@@ -620,7 +620,7 @@ CHOICES = {
                    "150); (b) met, the seed ranges 11 -> 12 and 10 -> 11 successes. B1 stays: "
                    "averaging over the second half neither raises the TSR by the margin nor "
                    "narrows the seed spread. "
-                   "Third pilot, its rule fixed before its jobs ran (2026-12-18, 19:48 UTC; "
+                   "Third pilot, its rule fixed before its jobs ran (2026-12-18, 19:47 UTC; "
                    "experiments/demos_seeds.toml case person_batch256, scripts/demos_seeds.py): "
                    "the cpu profile trains at batch 64 where the paper gives 256 "
                    "(cpu_protocol), so the gradient noise, which at a constant lr sets how far "

@@ -51,14 +51,25 @@ CONTRASTS = [(f"person - base, {paper.MODEL_LABELS[m]}", m, "person", "base")
     (f"person_leader_target - person, {paper.MODEL_LABELS[m]}", m, "person_leader_target", "person")
     for m in ("act", "cvae_lstm")] + [
     (f"{c} - person, {paper.MODEL_LABELS[m]}", m, c, "person")
-    for c in ("person_demos8", "person_demos8_6400") for m in ("act", "cvae_lstm")]
-# The third lever's rule (paper.CHOICES "demos_per_combination", fixed before its jobs ran): twice
-# the demos, at the same steps (case person_demos8, N8) or at the same epochs (person_demos8_6400,
-# N8E), each against the committed 36 (case person, N4), these models and seeds, the step
-# budget's test (metrics.lever_test).
-RULE_BASE, RULE_MODELS, RULE_SEEDS = "person", ("act", "cvae_lstm"), (0, 1, 2)
-RULE_CANDIDATES = {"N8": ("person_demos8", "8 demos per combination, 3200 steps"),
-                   "N8E": ("person_demos8_6400", "8 demos per combination, 6400 steps")}
+    for c in ("person_demos8", "person_demos8_6400") for m in ("act", "cvae_lstm")] + [
+    ("person_batch256 - person, ACT", "act", "person_batch256", "person")]
+# The rules of the levers these jobs measure, each fixed before its jobs ran, each against the
+# committed setting (case person: 36 demos, batch 64, 3200 steps) by the step budget's test
+# (metrics.lever_test) at seeds 0-2: twice the demos at the same steps (N8) or at the same epochs
+# (N8E; paper.CHOICES "demos_per_combination", ACT and CVAE-LSTM), and the paper's batch of 256
+# (P256; paper.CHOICES "step_budget", ACT only, the gain halved with the rollouts).
+# name -> (case, what it is, CHOICES key, what stays, models, gain)
+RULE_BASE, RULE_SEEDS = "person", (0, 1, 2)
+RULE_CANDIDATES = {
+    "N8": ("person_demos8", "8 demos per combination, 3200 steps", "demos_per_combination",
+           "N4 (4 demos per combination, 3200 steps: the committed data)", ("act", "cvae_lstm"),
+           metrics.LEVER_GAIN),
+    "N8E": ("person_demos8_6400", "8 demos per combination, 6400 steps", "demos_per_combination",
+            "N4 (4 demos per combination, 3200 steps: the committed data)", ("act", "cvae_lstm"),
+            metrics.LEVER_GAIN),
+    "P256": ("person_batch256", "batch 256, 3200 steps", "step_budget",
+             "B1 (batch 64, the committed protocol)", ("act",), metrics.LEVER_GAIN // 2),
+}
 DEV_STARTS = {s.seed for s in starts_specs(START_SPLITS["dev"])}
 
 
@@ -119,26 +130,24 @@ def contrasts(per_job: pd.DataFrame) -> pd.DataFrame:
 
 
 def demos_rule(per_job: pd.DataFrame, candidate: str) -> str:
-    """The line that applies the demos rule to one candidate, or says which trainings are missing."""
-    case, label = RULE_CANDIDATES[candidate]
-    sel = per_job[per_job["model"].isin(RULE_MODELS) & per_job["seed"].isin(RULE_SEEDS)]
+    """The line that applies one lever's rule, or says which of its trainings are missing."""
+    case, label, key, stays, models, gain = RULE_CANDIDATES[candidate]
+    sel = per_job[per_job["model"].isin(models) & per_job["seed"].isin(RULE_SEEDS)]
     base, cand = sel[sel["case"] == RULE_BASE], sel[sel["case"] == case]
-    need = len(RULE_MODELS) * len(RULE_SEEDS)
-    head = f"**Rule (paper.CHOICES \"demos_per_combination\"), {candidate}"
+    need = len(models) * len(RULE_SEEDS)
+    head = f"**Rule (paper.CHOICES \"{key}\"), {candidate}"
     if len(base) < need or len(cand) < need:
-        return (f"{head}: not applied yet** (trainings rolled out: N4 {len(base)}/{need}, "
-                f"{candidate} {len(cand)}/{need}).")
+        return (f"{head}: not applied yet** (trainings rolled out: {stays.split(' ')[0]} "
+                f"{len(base)}/{need}, {candidate} {len(cand)}/{need}).")
     per_model = lambda g: {m: list(x) for m, x in g.groupby("model")["successes"]}  # noqa: E731
-    t = metrics.lever_test(per_model(base), per_model(cand))
+    t = metrics.lever_test(per_model(base), per_model(cand), gain=gain)
     spread = "; ".join(f"{paper.MODEL_LABELS[m]} {a} -> {b}" for m, (a, b) in sorted(t.ranges.items()))
-    verdict = (f"{candidate} ({label}) adopted" if t.adopt
-               else f"N4 (4 demos per combination, 3200 steps: the committed data) stays against "
-                    f"{candidate} ({label})")
+    verdict = (f"{candidate} ({label}) passes" if t.adopt else f"{stays} stays against {candidate} ({label})")
     return (f"{head}: {verdict}.** "
-            f"{', '.join(paper.MODEL_LABELS[m] for m in RULE_MODELS)} on pick-and-place, seeds "
+            f"{', '.join(paper.MODEL_LABELS[m] for m in models)} on pick-and-place, seeds "
             f"{', '.join(map(str, RULE_SEEDS))}, 50 development starts each: (a) "
             f"{'met' if t.gain_ok else 'not met'}: {t.pooled_cand} against {t.pooled_base} successes "
-            f"of {int(base['n'].sum())} (needs +{metrics.LEVER_GAIN}); (b) "
+            f"of {int(base['n'].sum())} (needs +{gain}); (b) "
             f"{'met' if t.range_ok else 'not met'}: seed range of successes {spread} (may grow by "
             f"{metrics.LEVER_RANGE_GROWTH} at most).")
 

@@ -3,13 +3,13 @@ unknown task / model / profile, a bad number, a missing input) is refused in one
 before anything is written. The flags come from each stage's config dataclass (common/cli.py)."""
 
 import dataclasses
-import importlib.util
 import sys
 from pathlib import Path
 
 import pytest
 
 from common import cli
+from common.io import load_script
 from helpers import one_line_error, run_stage as run
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -17,11 +17,7 @@ STAGES = ("01_collect", "02_label", "03_train", "04_rollout", "05_tables")
 
 
 def load(stage: str):
-    spec = importlib.util.spec_from_file_location(f"stage_{stage}", ROOT / f"{stage}.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses resolve string annotations through sys.modules
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(ROOT / f"{stage}.py", f"stage_{stage}")
 
 
 def config_class(mod):

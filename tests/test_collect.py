@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 from common.sim import robot, tasks
+from common.io import load_script
 from common.sim.scripted_operator import run_demo
 from common.sim.simulator import Simulator
 from helpers import run_stage
@@ -182,13 +183,8 @@ def test_cli_smoke_collection_writes_design_files(tmp_path):
 
 
 def test_demos_per_combination_sets_the_demo_count():
-    import importlib.util
-    import sys
     root = Path(__file__).resolve().parent.parent
-    spec = importlib.util.spec_from_file_location("collect_stage", root / "01_collect.py")
-    collect = importlib.util.module_from_spec(spec)
-    sys.modules["collect_stage"] = collect
-    spec.loader.exec_module(collect)
+    collect = load_script(root / "01_collect.py", "collect_stage")
     default = collect.plan_episodes(collect.Config(), "wiping")
     more = collect.plan_episodes(collect.Config(demos_per_combination=6), "wiping")
     demos = lambda jobs: [j for j in jobs if j[0] == "demo"]  # noqa: E731

@@ -6,7 +6,6 @@ viewer window record an episode."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -16,16 +15,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.io import StageError
+from common.io import StageError, load_script
 from common.sim import robot, tasks
 from helpers import (NO_X_TOOLS, find_window, have_x_tools, one_line_error, run_stage,  # noqa: E402
                      saved_screenshot, xvfb)
 
 ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("demonstrate", ROOT / "scripts" / "demonstrate.py")
-dm = importlib.util.module_from_spec(_spec)
-sys.modules["demonstrate"] = dm
-_spec.loader.exec_module(dm)
+dm = load_script(ROOT / "scripts" / "demonstrate.py", "demonstrate")
 
 # Seed 0, reset 0: the eraser 4 mm behind and 4 mm right of its nominal place, the hand's target
 # starting 1.2 cm behind and 1.1 cm above the grasp. Forward and down onto the eraser, close, press

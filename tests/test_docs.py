@@ -5,14 +5,13 @@ under results/ exists. The docs say what the reproduction shows, not how the pro
 
 from __future__ import annotations
 
-import importlib.util
 import re
 from pathlib import Path
 
+from common.io import load_script
+
 ROOT = Path(__file__).resolve().parent.parent
-_spec = importlib.util.spec_from_file_location("sync_docs", ROOT / "scripts" / "sync_doc_tables.py")
-sync = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(sync)
+sync = load_script(ROOT / "scripts" / "sync_doc_tables.py", "sync_docs")
 
 
 def test_doc_tables_equal_the_generated_tables():

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -16,15 +15,12 @@ sys.path.insert(0, str(ROOT))  # the repo has no package config; import common/ 
 
 from common import paper  # noqa: E402
 from common.learn.dataset import SCHEMA_VERSION, STD_FLOOR, dataset_path, load_dataset  # noqa: E402
-from common.io import StageError  # noqa: E402
+from common.io import StageError, load_script  # noqa: E402
 
 W = paper.WINDOW
 LEVELS = paper.WEAK_LABEL_LEVELS
 
-_spec = importlib.util.spec_from_file_location("label_stage", ROOT / "02_label.py")
-label_stage = importlib.util.module_from_spec(_spec)
-sys.modules["label_stage"] = label_stage  # dataclasses look their module up here
-_spec.loader.exec_module(label_stage)
+label_stage = load_script(ROOT / "02_label.py", "label_stage")
 
 
 def write_demo(demos_dir: Path, episode: int, directive: np.ndarray, success: bool = True,

@@ -2,7 +2,6 @@
 steer, a scripted switch to "fast" shortens CVAE-LSTM (Proposed)'s wiping half-period, the headless
 outputs are written, and (under Xvfb) a key sent to the real viewer window changes z_cmd."""
 
-import importlib.util
 import subprocess
 import sys
 import time
@@ -13,16 +12,13 @@ import pandas as pd
 import pytest
 
 from common.sim import tasks
-from common.io import StageError
+from common.io import StageError, load_script
 from helpers import NO_X_TOOLS, find_window, have_x_tools, saved_screenshot, xvfb
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_DIR = ROOT / "results" / "cpu"
 WEIGHTS = RUN_DIR / "checkpoints" / "wiping" / "cvae_lstm_proposed" / "weights.pt"
-_spec = importlib.util.spec_from_file_location("steer", ROOT / "scripts" / "steer.py")
-steer = importlib.util.module_from_spec(_spec)
-sys.modules["steer"] = steer
-_spec.loader.exec_module(steer)
+steer = load_script(ROOT / "scripts" / "steer.py", "steer")
 
 needs_weights = pytest.mark.skipif(not WEIGHTS.exists(), reason=f"{WEIGHTS} not committed here")
 
@@ -124,9 +120,7 @@ def test_steer_axes_table_on_a_hand_built_run(tmp_path):
     """scripts/steer_axes.py: rho over the axis's own successful grid rows, medians at the ends,
     and a collapsed latent marked as not steering."""
     import json
-    spec = importlib.util.spec_from_file_location("steer_axes", ROOT / "scripts" / "steer_axes.py")
-    sa = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(sa)
+    sa = load_script(ROOT / "scripts" / "steer_axes.py", "steer_axes")
     rows = []
     for z, tau, t3, ok in ((-2, -2.0, 12.0, True), (-1, -1.5, 12.0, True), (0, -1.2, 12.0, True),
                            (1, -1.0, 12.0, True), (2, -0.8, 12.0, True), (2, -9.0, 12.0, False)):

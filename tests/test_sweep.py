@@ -12,6 +12,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import sweep  # noqa: E402
+from common.io import load_script  # noqa: E402
 
 TOY = '''
 description = "toy"
@@ -98,11 +99,8 @@ def test_local_sweep_runs_skips_finished_jobs_and_names_a_failure(tmp_path):
 def test_weights_grid_selection_rule_reads_validation_windows_only(tmp_path):
     """A setting that does not tie its latents to their directives is not chosen even with the
     lowest L_rec; among those that do, the lowest L_rec is."""
-    import importlib.util
     import json
-    spec = importlib.util.spec_from_file_location("weights_grid", ROOT / "scripts" / "weights_grid.py")
-    wg = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(wg)
+    wg = load_script(ROOT / "scripts" / "weights_grid.py", "weights_grid")
     run = tmp_path / "run"
 
     def write(task, model, beta, gamma, rec, kl, rho):
@@ -145,12 +143,8 @@ def test_demos_ablation_declares_every_setting_with_its_flags():
     """experiments/demos_ablation.toml: one job per (case, task, model), each collecting with its
     case's habits stated in full (base: every habit off; person: PERSON_HABITS, whatever
     01_collect.py's defaults are), and rolling out the starts with both finger modes."""
-    import importlib.util
     from common.sim import scripted_operator as op
-    spec_ = importlib.util.spec_from_file_location("collect_stage", ROOT / "01_collect.py")
-    collect = importlib.util.module_from_spec(spec_)
-    sys.modules["collect_stage"] = collect  # dataclasses look their module up
-    spec_.loader.exec_module(collect)
+    collect = load_script(ROOT / "01_collect.py", "collect_stage")
     spec, jobs = sweep.load_experiment("demos_ablation")
     cases = [c["case"] for c in spec["case"]]
     assert len(jobs) == len(cases) and cases[0] == "base"
@@ -173,11 +167,8 @@ def test_demos_ablation_declares_every_setting_with_its_flags():
 def test_objective_is_evaluated_at_each_weights_from_the_logged_terms(tmp_path):
     """scripts/objective.py: L_rec + beta KL + gamma L_modi of each solution's last validation pass,
     at the paper's weights and at the tuned ones; open = KL > 0.1 nats on both constrained dims."""
-    import importlib.util
     import json
-    spec = importlib.util.spec_from_file_location("objective", ROOT / "scripts" / "objective.py")
-    ob = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(ob)
+    ob = load_script(ROOT / "scripts" / "objective.py", "objective")
     run = tmp_path / "run"
 
     def write(out, rec, kl, modi, extra=None):
@@ -204,9 +195,7 @@ def test_objective_is_evaluated_at_each_weights_from_the_logged_terms(tmp_path):
     assert (frame.iloc[2]["trained_beta"], frame.iloc[2]["trained_gamma"]) == (2.0, 5.0)
     md = ob.markdown(frame, "wiping", "act_proposed", tuned_w, run)
     assert "objective at the tuned β = 0.3, γ = 2.5" in md and "lower objective: paper weights" in md
-    spec = importlib.util.spec_from_file_location("weights_grid", ROOT / "scripts" / "weights_grid.py")
-    wg = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(wg)
+    wg = load_script(ROOT / "scripts" / "weights_grid.py", "weights_grid")
     assert ob.KL_OPEN == wg.KL_OPEN  # "open" means the same in the objective and the selection rule
     (run / "empty").mkdir()
     (run / "empty" / "log.jsonl").write_text(json.dumps({"step": 64, "split": "train", "rec": 1.0}) + "\n")
@@ -227,11 +216,8 @@ def test_seeds_and_tuned_experiments_cover_both_tasks_and_every_model():
 def test_weights_arms_rule_pools_seeds_and_prefers_the_simpler_arm(tmp_path):
     """scripts/weights_arms.py table: each arm pooled over the baselines' pick-and-place seeds;
     the most successes wins unless a simpler arm is within RULE_MARGIN; incomplete: no choice."""
-    import importlib.util
     import pandas as pd
-    spec = importlib.util.spec_from_file_location("weights_arms", ROOT / "scripts" / "weights_arms.py")
-    wa = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(wa)
+    wa = load_script(ROOT / "scripts" / "weights_arms.py", "weights_arms")
     run = tmp_path / "run"
 
     def write(model, seed, arm, ok, step=3200):

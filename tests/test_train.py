@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
 import subprocess
 import sys
@@ -19,12 +18,9 @@ sys.path.insert(0, str(ROOT))  # import common/ from the checkout
 from common import paper  # noqa: E402
 from common.learn import models  # noqa: E402
 from common.learn.dataset import WindowDataset, dataset_path, save_dataset  # noqa: E402
-from common.io import StageError  # noqa: E402
+from common.io import StageError, load_script  # noqa: E402
 
-spec = importlib.util.spec_from_file_location("train_stage", ROOT / "03_train.py")
-train_stage = importlib.util.module_from_spec(spec)
-sys.modules["train_stage"] = train_stage  # dataclasses look their module up here
-spec.loader.exec_module(train_stage)
+train_stage = load_script(ROOT / "03_train.py", "train_stage")
 W = paper.WINDOW
 
 

@@ -4,7 +4,6 @@ scripts/leader_target.py's finger-closing time on synthetic commands."""
 
 from __future__ import annotations
 
-import importlib.util
 import sys
 from pathlib import Path
 
@@ -16,14 +15,11 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 from common.evaluate import metrics  # noqa: E402
 from common.evaluate.rollout import START_SPLITS, starts_specs  # noqa: E402
-from common.io import StageError  # noqa: E402
+from common.io import StageError, load_script  # noqa: E402
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("demos_seeds", ROOT / "scripts" / "demos_seeds.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(ROOT / "scripts" / "demos_seeds.py", "demos_seeds")
 
 
 def _job(run_dir: Path, case: str, model: str, seed: int, successes: int, seed0: int | None = None):
@@ -68,9 +64,7 @@ def test_records_of_other_starts_or_none_are_refused(tmp_path):
 
 
 def test_leader_target_finger_closing_time_tells_a_step_from_a_ramp():
-    spec = importlib.util.spec_from_file_location("leader_target", ROOT / "scripts" / "leader_target.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_script(ROOT / "scripts" / "leader_target.py", "leader_target")
     t = np.arange(-1.0, 1.0 + 1e-9, 0.04)
     step = np.where(t < 0.0, 1.0, 0.1)  # closes within one 40 ms sample
     ramp = np.clip(1.0 - 0.9 * (t + 0.5), 0.1, 1.0)  # falls 1.0 -> 0.1 over t in [-0.5, 0.5]
@@ -116,3 +110,17 @@ def test_demos_rule_waits_for_its_trainings_then_applies_the_lever_test(tmp_path
     assert "(a) met: 185 against 135" in md and "(b) not met" in md and "CVAE-LSTM 0 -> 10" in md
     con = pd.read_csv(tmp_path / "t" / "demos_seeds_contrasts.csv").set_index("contrast")
     assert con.loc["person_demos8 - person, ACT", "diff_pts"] == pytest.approx((8 + 20 + 12) / 3)
+
+
+def test_batch_rule_reads_act_alone_with_half_the_gain(tmp_path):
+    mod = _script()
+    run = tmp_path / "run"
+    for seed, (b1, p256) in enumerate([(40, 42), (30, 31), (35, 37)]):  # +5 of 150, ranges 10 -> 11
+        _job(run, "person", "act", seed, b1)
+        _job(run, "person_batch256", "act", seed, p256)
+    mod.main(["--run-dir", str(run), "--tables", str(tmp_path / "t")])
+    md = (tmp_path / "t" / "demos_seeds.md").read_text()
+    assert ('**Rule (paper.CHOICES "step_budget"), P256: P256 (batch 256, 3200 steps) passes.** ACT on '
+            "pick-and-place") in md
+    assert "(a) met: 110 against 105 successes of 150 (needs +5)" in md and "ACT 10 -> 11" in md
+    assert "N8: not applied yet** (trainings rolled out: N4 3/6, N8 0/6)" in md  # CVAE-LSTM missing

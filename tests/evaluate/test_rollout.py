@@ -2,9 +2,7 @@
 own future (so the loop, the ensembler and the checks are tested before any learning), a rollout
 that is deterministic for a fixed seed, and an unstable one that becomes a recorded failure."""
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +10,7 @@ import pandas as pd
 import pytest
 
 from common import paper
+from common.io import load_script
 from common.sim import scripted_operator as op, robot, tasks
 from common.evaluate import rollout
 from common.sim.scripted_operator import run_demo
@@ -179,12 +178,7 @@ def test_command_jump_reads_the_largest_step_after_the_switch():
 
 
 def _rollout_stage():
-    path = Path(__file__).resolve().parents[2] / "04_rollout.py"
-    spec = importlib.util.spec_from_file_location("rollout_stage", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["rollout_stage"] = mod  # dataclasses look their module up here
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(Path(__file__).resolve().parents[2] / "04_rollout.py", "rollout_stage")
 
 
 def test_rollouts_count_as_done_only_with_traces_and_the_same_checkpoint(tmp_path):
@@ -294,9 +288,7 @@ def test_latched_rollout_of_a_demo_still_passes(monkeypatch):
 def test_pilot_rollouts_are_the_starts_only():
     """04_rollout.py --sets 0 --no-zero-offset --no-chunking (the demos study's pilots): the 50
     independent starts and nothing else, for a proposed wiping model too."""
-    spec = importlib.util.spec_from_file_location("rollout_stage", Path(__file__).resolve().parents[2] / "04_rollout.py")
-    stage = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(stage)
+    stage = load_script(Path(__file__).resolve().parents[2] / "04_rollout.py", "rollout_stage")
     cfg = stage.Config(sets=0, no_zero_offset=True, no_chunking=True, run_dir=Path("x"))
     specs = stage.specs_for(cfg, "wiping", "cvae_lstm_proposed")
     assert len(specs) == rollout.N_STARTS and {s.kind for s in specs} == {"starts"}

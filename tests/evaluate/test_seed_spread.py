@@ -4,7 +4,6 @@ scripts/budget_arms.py's rule on synthetic pilots."""
 
 from __future__ import annotations
 
-import importlib.util
 import sys
 from pathlib import Path
 
@@ -14,14 +13,11 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
-from common.io import StageError  # noqa: E402
+from common.io import StageError, load_script  # noqa: E402
 
 
 def _load(name: str):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(ROOT / "scripts" / f"{name}.py", name)
 
 
 def test_cochran_q_matches_its_other_forms():

@@ -6,7 +6,6 @@ Reference trials lie exactly on: wiping temporal (-6, 12), physical (-1, -1); pi
 temporal (-7, 16), spatial (-0.7, 3.5).
 """
 
-import importlib.util
 import json
 import math
 import shutil
@@ -22,12 +21,9 @@ sys.path.insert(0, str(ROOT))  # repo root, for `common`
 
 from common import paper  # noqa: E402
 from common.evaluate import claims  # noqa: E402
-from common.io import StageError  # noqa: E402
+from common.io import StageError, load_script  # noqa: E402
 
-_spec = importlib.util.spec_from_file_location("tables_stage", ROOT / "05_tables.py")
-tables = importlib.util.module_from_spec(_spec)
-sys.modules["tables_stage"] = tables  # dataclasses look their module up here
-_spec.loader.exec_module(tables)
+tables = load_script(ROOT / "05_tables.py", "tables_stage")
 
 REF = {("wiping", "temporal"): (-6.0, 12.0), ("wiping", "physical"): (-1.0, -1.0),
        ("pick_and_place", "temporal"): (-7.0, 16.0), ("pick_and_place", "spatial"): (-0.7, 3.5)}
@@ -664,9 +660,7 @@ def test_tuned_reads_the_grid_selection(tmp_path):
             {"task": "wiping", "model": "act", "beta": 4.0, "gamma": float("nan"), "steps": 800,
              "val_rec": 0.2, "selected": True}]
     pd.DataFrame(rows).to_csv(tmp_path / "tables" / "weights_grid.csv", index=False)
-    spec = importlib.util.spec_from_file_location("tuned_script", ROOT / "scripts" / "tuned.py")
-    tuned = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tuned)
+    tuned = load_script(ROOT / "scripts" / "tuned.py", "tuned_script")
     assert tuned.selected(tmp_path, "wiping", "act_proposed")["beta"] == 0.3
     assert tuned.selected(tmp_path, "wiping", "act")["gamma"] is None  # a baseline: no gamma
     assert tuned.selected(tmp_path, "pick_and_place", "act") is None

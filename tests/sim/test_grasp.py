@@ -4,7 +4,6 @@ The object is placed by hand relative to the hand's grasp site (no physics in be
 finger angle is driven directly, so each test checks the geometric rule alone; the last test runs
 a recorded pick-and-place demo through the rollout loop under the rule (the oracle)."""
 
-import importlib.util
 from pathlib import Path
 
 import mujoco
@@ -12,6 +11,7 @@ import numpy as np
 import pytest
 
 from common import paper
+from common.io import load_script
 from common.sim import scripted_operator as op, robot, tasks
 from common.evaluate import rollout
 from common.sim.scripted_operator import run_demo
@@ -134,9 +134,7 @@ def test_opening_releases_and_reopening_early_lets_go(hand):
 
 
 def test_the_oracle_passes_a_short_pick_and_place_rollout():
-    spec_ = importlib.util.spec_from_file_location("oracle", "scripts/oracle.py")
-    oracle = importlib.util.module_from_spec(spec_)
-    spec_.loader.exec_module(oracle)
+    oracle = load_script("scripts/oracle.py", "oracle")
     demo = run_demo(Simulator("pick_and_place", with_leader=True), (1.0, 0.5),
                     np.random.default_rng([0, 0, 5]))
     assert tasks.check("pick_and_place", demo) == ""
