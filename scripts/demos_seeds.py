@@ -129,7 +129,7 @@ def contrasts(per_job: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def demos_rule(per_job: pd.DataFrame, candidate: str) -> str:
+def lever_rule(per_job: pd.DataFrame, candidate: str) -> str:
     """The line that applies one lever's rule, or says which of its trainings are missing."""
     case, label, key, stays, models, gain = RULE_CANDIDATES[candidate]
     sel = per_job[per_job["model"].isin(models) & per_job["seed"].isin(RULE_SEEDS)]
@@ -187,7 +187,7 @@ def main(argv=None) -> None:
     write_csv(args.tables / "demos_seeds.csv", per_job.merge(
         pool[["case", "task", "model", "tsr", "lo", "hi"]], on=["case", "task", "model"]))
     write_csv(args.tables / "demos_seeds_contrasts.csv", con)
-    text = render(pool, con, args.run_dir, tuple(demos_rule(per_job, c) for c in RULE_CANDIDATES))
+    text = render(pool, con, args.run_dir, tuple(lever_rule(per_job, c) for c in RULE_CANDIDATES))
     write_text(args.tables / "demos_seeds.md", text)
     print(text)
 
