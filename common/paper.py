@@ -632,7 +632,11 @@ CHOICES = {
                    "more of ACT's 150 successes (the 10-of-300 margin, halved with the "
                    "rollouts) and (b) ACT's seed range grows by no more than 5; passing does not "
                    "adopt it alone: CVAE-LSTM is then measured the same way first, and adopting "
-                   "P256 means batch 256 for every model (training 4 times as long).",
+                   "P256 means batch 256 for every model (training 4 times as long). "
+                   "Outcome (tables/demos_seeds.md): ACT 36/39/30 of 50 against "
+                   "42/40/31 at batch 64, 105 against 113 of 150: (a) "
+                   "not met, (b) met (seed range 11 -> 9). "
+                   "B1 stays: batch 64.",
     "start_splits": "two sets of 50 independent starts at neutral z (common/evaluate/rollout.py "
                     "START_SPLITS): the evaluation starts, seeds 11000-11049 (04_rollout's EVAL_SEED0 "
                     "10000 + 1000 + i), which every committed table reads and on which nothing is "
