@@ -107,11 +107,7 @@ def rule(per: pd.DataFrame, candidate: str = "B2") -> tuple[str | None, str]:
     per_model = lambda g: {m: list(s) for m, s in g.groupby("model")["successes"]}  # noqa: E731
     t = metrics.lever_test(per_model(base), per_model(cand))
     chosen = candidate if t.adopt else "B1"
-    spread = "; ".join(f"{paper.MODEL_LABELS[m]} {a} -> {b}" for m, (a, b) in sorted(t.ranges.items()))
-    why = (f"(a) {'met' if t.gain_ok else 'not met'}: {t.pooled_cand} against {t.pooled_base} "
-           f"successes of {int(base['n'].sum())} (needs +{metrics.LEVER_GAIN}); (b) "
-           f"{'met' if t.range_ok else 'not met'}: seed range of successes {spread} (may grow by "
-           f"{metrics.LEVER_RANGE_GROWTH} at most)")
+    why = t.why(int(base["n"].sum()))
     verdict = f"{label} adopted" if chosen == candidate else f"B1 ({B1} steps, the EMA) stays against {label}"
     return chosen, (f"**Rule (paper.CHOICES \"step_budget\"), {candidate}: {verdict}.** "
                     f"{', '.join(paper.MODEL_LABELS[m] for m in RULE_MODELS)} on {RULE_TASK}, seeds "

@@ -141,15 +141,11 @@ def lever_rule(per_job: pd.DataFrame, candidate: str) -> str:
                 f"{len(base)}/{need}, {candidate} {len(cand)}/{need}).")
     per_model = lambda g: {m: list(x) for m, x in g.groupby("model")["successes"]}  # noqa: E731
     t = metrics.lever_test(per_model(base), per_model(cand), gain=gain)
-    spread = "; ".join(f"{paper.MODEL_LABELS[m]} {a} -> {b}" for m, (a, b) in sorted(t.ranges.items()))
     verdict = (f"{candidate} ({label}) passes" if t.adopt else f"{stays} stays against {candidate} ({label})")
     return (f"{head}: {verdict}.** "
             f"{', '.join(paper.MODEL_LABELS[m] for m in models)} on pick-and-place, seeds "
-            f"{', '.join(map(str, RULE_SEEDS))}, 50 development starts each: (a) "
-            f"{'met' if t.gain_ok else 'not met'}: {t.pooled_cand} against {t.pooled_base} successes "
-            f"of {int(base['n'].sum())} (needs +{gain}); (b) "
-            f"{'met' if t.range_ok else 'not met'}: seed range of successes {spread} (may grow by "
-            f"{metrics.LEVER_RANGE_GROWTH} at most).")
+            f"{', '.join(map(str, RULE_SEEDS))}, 50 development starts each: "
+            f"{t.why(int(base['n'].sum()))}.")
 
 
 def render(pool: pd.DataFrame, con: pd.DataFrame, run_dir: Path, rule_lines: tuple = ()) -> str:

@@ -119,6 +119,16 @@ class LeverTest(NamedTuple):
     pooled_base: int
     pooled_cand: int
     ranges: dict  # model -> (seed range of the base, seed range of the candidate), in successes
+    gain: int
+    growth: int
+
+    def why(self, rollouts: int) -> str:
+        """The (a)/(b) clause of a rule's line, `rollouts` the base's rollouts in all."""
+        spread = "; ".join(f"{paper.MODEL_LABELS[m]} {a} -> {b}" for m, (a, b) in sorted(self.ranges.items()))
+        return (f"(a) {'met' if self.gain_ok else 'not met'}: {self.pooled_cand} against "
+                f"{self.pooled_base} successes of {rollouts} (needs +{self.gain}); (b) "
+                f"{'met' if self.range_ok else 'not met'}: seed range of successes {spread} (may "
+                f"grow by {self.growth} at most)")
 
 
 def lever_test(base: dict, cand: dict, gain: int = LEVER_GAIN,
@@ -133,7 +143,7 @@ def lever_test(base: dict, cand: dict, gain: int = LEVER_GAIN,
     pc = int(sum(sum(v) for v in cand.values()))
     gain_ok = pc >= pb + gain
     range_ok = all(c - b <= growth for b, c in ranges.values())
-    return LeverTest(gain_ok and range_ok, gain_ok, range_ok, pb, pc, ranges)
+    return LeverTest(gain_ok and range_ok, gain_ok, range_ok, pb, pc, ranges, gain, growth)
 
 
 def seed_interval(tsrs) -> tuple[float, float]:
