@@ -94,7 +94,11 @@ class TrainConfig:
     model: str = ""
     """one of paper.MODELS; empty = all"""
     seed: int = 0
-    """seed of weights, reparameterisation noise, dropout and batch sampling"""
+    """seed of weights, reparameterisation noise, dropout and (unless --batch-seed) batch sampling"""
+    batch_seed: int = -1
+    """seed of the batch order alone (-1 = seed + 1, as every committed run). Set only by the
+    seed-factors study (experiments/seed_factors.toml), which varies the weights' seed and the
+    batch order's apart"""
     resume: bool = False
     """continue from the last saved checkpoint (bit-identical to an uninterrupted run); a
     checkpoint of other settings or other data (its normalisation statistics) is retrained"""
@@ -184,6 +188,10 @@ class TrainConfig:
         if self.weights == "mean" and self.snapshots != averaging.SNAPSHOTS:
             raise StageError(f"--weights mean averages the last {averaging.MEAN_LAST} of "
                              f"{averaging.SNAPSHOTS} snapshots: pass --snapshots {averaging.SNAPSHOTS}")
+        if self.batch_seed < -1:
+            raise StageError(f"--batch-seed must be >= 0 (or -1 = seed + 1), got {self.batch_seed}")
+        if self.batch_seed == -1:
+            self.batch_seed = self.seed + 1
         self.run_dir = cli.as_path(self.run_dir, default_run_dir(self.profile))
 
     @property
@@ -380,6 +388,9 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
     if ckpt_path.exists() and not cfg.force:
         ckpt, _ = models.load_checkpoint(ckpt_path, model_name, task)
         same = (all(ckpt["config"].get(k) == getattr(cfg, k) for k in ("label_input", "rec_reduction"))
+                and ckpt.get("seed") == cfg.seed
+                # checkpoints from before --batch-seed drew their batches with seed + 1
+                and ckpt["config"].get("batch_seed", ckpt.get("seed", 0) + 1) == cfg.batch_seed
                 and ckpt["config"].get("target", paper.TARGET) == cfg.target
                 and ckpt["model_args"] == model_args(cfg, model_name)
                 and ckpt.get("batch_size") == batch
@@ -395,7 +406,7 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
         same_data = all(torch.equal(ckpt[k], torch.from_numpy(getattr(ds, k).copy()))
                         for k in ("mean", "std"))
         if not same:
-            print(f"{task}/{model_name}: checkpoint was trained with other settings (readings, "
+            print(f"{task}/{model_name}: checkpoint was trained with other settings (seeds, readings, "
                   f"target, sizes, batch, loss weights, snapshots, EMA, its time constant or lr "
                   f"schedule), retraining")
         elif not same_data:
@@ -425,14 +436,15 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
         else:
             resume = True
 
-    # One seed per run drives everything: weights, dropout + eps (global torch RNG), batches.
+    # One seed per run drives the weights, dropout + eps (global torch RNG) and, as seed + 1 unless
+    # --batch-seed sets it apart, the batch order.
     torch.manual_seed(cfg.seed)
     margs = model_args(cfg, model_name)
     net = models.build_model(model_name, **margs).to(device).train()
     opt = make_optimizer(cfg, net, device)
     target = target_rows(ds, cfg.target)
     train, val = Windows(ds, train_idx, device, target), Windows(ds, val_idx, device, target)
-    sampler = BatchSampler(len(train), batch, cfg.seed + 1)
+    sampler = BatchSampler(len(train), batch, cfg.batch_seed)
     step, rows, dead_at_init = 0, [], []
     ema = averaging.EMA(net, run_ema_tau(cfg, budget)) if tracks_ema(cfg) else None
     if resume:

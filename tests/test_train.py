@@ -179,6 +179,29 @@ def test_same_seed_same_training(tmp_path, ds):
     assert all(torch.equal(a[k], b[k]) for k in a)
 
 
+def test_batch_seed_sets_the_batch_order_apart_from_the_weights_seed(tmp_path, ds, capsys):
+    """--batch-seed seed+1 is the default run bit for bit; another batch seed changes the batch
+    order and the training; a checkpoint of another seed or batch order is retrained."""
+    def train(run, **kw):
+        save_dataset(dataset_path(tmp_path / run, "wiping"), ds)
+        train_stage.main(config(tmp_path / run, model="act", steps=3, seed=3, **kw))
+        return torch.load(tmp_path / run / "checkpoints/wiping/act/model.pt", weights_only=True)
+    default, same, other = train("default"), train("same", batch_seed=4), train("other", batch_seed=9)
+    assert default["config"]["batch_seed"] == 4
+    assert all(torch.equal(default["state_dict"][k], same["state_dict"][k]) for k in default["state_dict"])
+    assert not all(torch.equal(default["state_dict"][k], other["state_dict"][k])
+                   for k in default["state_dict"])
+    assert torch.equal(default["rng"]["data"]["perm"], same["rng"]["data"]["perm"])
+    assert not torch.equal(default["rng"]["data"]["perm"], other["rng"]["data"]["perm"])
+    capsys.readouterr()
+    for kw in (dict(seed=3, batch_seed=9), dict(seed=4, batch_seed=4)):
+        train_stage.main(config(tmp_path / "default", model="act", steps=3, resume=True, **kw))
+        out = capsys.readouterr().out
+        assert "other settings (seeds" in out and "skipping" not in out
+    with pytest.raises(StageError, match="batch-seed"):
+        config(tmp_path, batch_seed=-2)
+
+
 def test_cli_smoke_and_missing_dataset(tmp_path, ds):
     save_dataset(dataset_path(tmp_path, "pick_and_place"), synthetic_dataset("pick_and_place"))
     run = subprocess.run([sys.executable, str(ROOT / "03_train.py"), "--profile", "smoke",
