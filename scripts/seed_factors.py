@@ -1,0 +1,278 @@
+"""What a training seed is made of (experiments/seed_factors.toml; issue 34's "within 20 points"):
+the seed's two parts set apart, the initial weights (03_train.py --seed) and the batch order
+(--batch-seed), for ACT and CVAE-LSTM on pick-and-place.
+
+Each training is fixed by its pair (weights seed m, batch seed b). The 3 x 3 grid m in {0, 1, 2},
+b in {1, 2, 3}: the diagonal b = m + 1 is the person case of experiments/demos_seeds.toml (the
+committed seeds), the rest this experiment's jobs; each cell is its successes on the same 50
+development starts at neutral z. The reading, fixed in the experiment file before its jobs ran:
+- a two-way additive decomposition of the 3 x 3 successes (weights seed as rows, batch seed as
+  columns): each factor's sum of squares, its share of the total and its F test against the
+  residual (2 and 4 degrees of freedom);
+- the range of successes along a row (the weights fixed, only the batch order changed), along a
+  column (the batch order fixed, only the weights changed), each averaged, and along the diagonal;
+- a factor "carries the spread" if its p < 0.05 and its sum of squares is at least half the total;
+  if neither does, the spread belongs to neither part alone.
+Beyond that reading (said so in the table): what interchangeable trainings would give on the same
+starts (each start's 9 outcomes shuffled between the trainings, as scripts/seed_spread.py does
+between seeds): how often the 9 spread as far as measured (their variance), and how often each
+factor's sum of squares is as large.
+A check job retrains the diagonal's (0, 1) ACT with --batch-seed 1 given: it must reproduce the
+person case's weights (sha256) and its 50 outcomes.
+
+Inputs:  DIR/<task>_<model>_seed<m>_batch<b>/rollouts/<task>/<model>/{rollouts.csv,info.json},
+         DEMOS/person/<task>_<model>_seed<m>/rollouts/... (the diagonal)
+Outputs: TABLES/seed_factors.{md,csv}, TABLES/seed_factors_summary.csv, TABLES/seed_factors.png
+Usage:   .venv/bin/python scripts/sweep.py seed_factors
+         .venv/bin/python scripts/seed_factors.py [--run-dir results/cpu/pilots/seed_factors]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from common import paper, sweep  # noqa: E402
+from common.evaluate import tables  # noqa: E402
+from common.evaluate.rollout import START_SPLITS, starts_specs  # noqa: E402
+from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
+
+EXPERIMENT, DIAGONAL_EXPERIMENT, DIAGONAL_CASE = "seed_factors", "demos_seeds", "person"
+TASK, MODELS = "pick_and_place", ("act", "cvae_lstm")
+WEIGHT_SEEDS, BATCH_SEEDS = (0, 1, 2), (1, 2, 3)
+CHECK = ("act", 0, 1)  # (model, weights seed, batch seed): the check job on the diagonal
+ALPHA, SHARE = 0.05, 0.5  # the reading's thresholds: p < ALPHA and a share >= SHARE of the total
+PERMUTATIONS, PERM_SEED = 20000, 0
+DEV_STARTS = {s.seed for s in starts_specs(START_SPLITS["dev"])}
+
+
+def read_job(rollout_dir: Path) -> dict | None:
+    """A finished job's development-start outcomes (start seed -> success), failures and weights
+    sha256, or None where it has not rolled out yet."""
+    csv = rollout_dir / "rollouts.csv"
+    if not csv.exists():
+        return None
+    df = pd.read_csv(csv, keep_default_na=False)
+    df = df[df["kind"] == "starts"]
+    if df.empty:
+        return None
+    if set(df["init_seed"]) - DEV_STARTS:
+        raise StageError(f"{csv}: starts that are not the development starts")
+    success = df.set_index("init_seed")["success"].astype(str).eq("True")
+    reasons = df.loc[~success.values, "failure_reason"].value_counts()
+    info = json.loads((rollout_dir / "info.json").read_text())
+    return dict(outcomes=success, sha256=info.get("checkpoint_sha256", ""),
+                failures="; ".join(f"{k} {v}" for k, v in reasons.items()))
+
+
+def collect(run_dir: Path, demos_dir: Path) -> tuple[dict, dict]:
+    """{(model, m, b): job} over the grid (the diagonal from the demos study), and the check job."""
+    cells, checks = {}, {}
+    _, jobs = sweep.load_experiment(EXPERIMENT, {"run_dir": str(run_dir)})
+    for job in jobs:
+        p = job.params
+        got = read_job(job.job_dir / "rollouts" / p["task"] / p["model"])
+        key = (p["model"], int(p["seed"]), int(p["batch_seed"]))
+        if got is not None:
+            (checks if key[2] == key[1] + 1 else cells)[key] = dict(got, source=str(job.job_dir))
+    _, jobs = sweep.load_experiment(DIAGONAL_EXPERIMENT, {"run_dir": str(demos_dir)})
+    for job in jobs:
+        p = job.params
+        if p["case"] != DIAGONAL_CASE or p["model"] not in MODELS or p["task"] != TASK:
+            continue
+        got = read_job(job.job_dir / "rollouts" / p["task"] / p["model"])
+        if got is not None:
+            cells[(p["model"], int(p["seed"]), int(p["seed"]) + 1)] = dict(got, source=str(job.job_dir))
+    return cells, checks
+
+
+def decompose(y: np.ndarray) -> dict:
+    """Two-way additive decomposition of a rows x cols table without replication: sums of squares,
+    each factor's F against the residual and its p."""
+    a, b = y.shape
+    grand = y.mean()
+    ss_rows = b * float(((y.mean(1) - grand) ** 2).sum())
+    ss_cols = a * float(((y.mean(0) - grand) ** 2).sum())
+    ss_total = float(((y - grand) ** 2).sum())
+    ss_resid = max(ss_total - ss_rows - ss_cols, 0.0)
+    df_r, df_c, df_e = a - 1, b - 1, (a - 1) * (b - 1)
+    out = dict(ss_total=ss_total, ss_rows=ss_rows, ss_cols=ss_cols, ss_resid=ss_resid)
+    for name, ss, df in (("rows", ss_rows, df_r), ("cols", ss_cols, df_c)):
+        f = (ss / df) / (ss_resid / df_e) if ss_resid > 0 else np.inf
+        out[f"f_{name}"], out[f"p_{name}"] = f, float(stats.f.sf(f, df, df_e))
+        out[f"share_{name}"] = ss / ss_total if ss_total > 0 else np.nan
+    return out
+
+
+def permuted(x: np.ndarray, n_perm: int, seed: int = PERM_SEED) -> dict[str, np.ndarray]:
+    """x: (starts, 3, 3) outcomes. Each start's 9 outcomes shuffled between the trainings: the
+    variance of the 9 successes and each factor's sum of squares, per permutation."""
+    rng = np.random.default_rng(seed)
+    n = x.shape[0]
+    flat = x.reshape(n, -1)
+    out = {"var": np.empty(n_perm), "ss_rows": np.empty(n_perm), "ss_cols": np.empty(n_perm)}
+    for i in range(n_perm):
+        y = rng.permuted(flat, axis=1).sum(0).reshape(3, 3).astype(float)
+        d = decompose(y)
+        out["var"][i], out["ss_rows"][i], out["ss_cols"][i] = y.var(), d["ss_rows"], d["ss_cols"]
+    return out
+
+
+def verdict(d: dict) -> str:
+    carriers = [name for key, name in (("rows", "the weights seed"), ("cols", "the batch order"))
+                if d[f"p_{key}"] < ALPHA and d[f"share_{key}"] >= SHARE]
+    if carriers:
+        return f"{' and '.join(carriers)} carries the spread"
+    return "neither part alone carries the spread"
+
+
+def analyse(cells: dict, n_perm: int) -> tuple[pd.DataFrame, pd.DataFrame]:
+    rows, summary = [], []
+    for (model, m, b), c in sorted(cells.items()):
+        rows.append(dict(task=TASK, model=model, weights_seed=m, batch_seed=b,
+                         diagonal=b == m + 1, successes=int(c["outcomes"].sum()),
+                         n=len(c["outcomes"]), failures=c["failures"], source=c["source"]))
+    for model in MODELS:
+        keys = [(model, m, b) for m in WEIGHT_SEEDS for b in BATCH_SEEDS]
+        if not all(k in cells for k in keys):
+            summary.append(dict(task=TASK, model=model, cells=sum(k in cells for k in keys)))
+            continue
+        frame = pd.DataFrame({k: cells[k]["outcomes"] for k in keys})
+        if frame.isna().any().any():
+            raise StageError(f"{model}: the trainings rolled out different starts")
+        x = frame.to_numpy(bool).reshape(len(frame), 3, 3)
+        y = x.sum(0).astype(float)
+        d = decompose(y)
+        perm = permuted(x, n_perm)
+        summary.append(dict(
+            task=TASK, model=model, cells=9, n_starts=len(frame),
+            successes=" ".join(str(int(v)) for v in y.ravel()), **d,
+            range_within_rows=float(np.mean(y.max(1) - y.min(1))),
+            range_within_cols=float(np.mean(y.max(0) - y.min(0))),
+            range_diagonal=float(np.ptp([y[i, i] for i in range(3)])),
+            range_all=float(np.ptp(y)), sd_all=float(y.std(ddof=1)),
+            p_perm_var=float((perm["var"] >= y.var() - 1e-9).mean()),
+            p_perm_rows=float((perm["ss_rows"] >= d["ss_rows"] - 1e-9).mean()),
+            p_perm_cols=float((perm["ss_cols"] >= d["ss_cols"] - 1e-9).mean()),
+            perm_sd_median=float(np.median(np.sqrt(perm["var"] * 9 / 8))),
+            verdict=verdict(d)))
+    return pd.DataFrame(rows), pd.DataFrame(summary)
+
+
+def check_line(cells: dict, checks: dict) -> str:
+    model, m, b = CHECK
+    got, ref = checks.get(CHECK), cells.get(CHECK)
+    what = f"{paper.MODEL_LABELS[model]}, weights seed {m} with --batch-seed {b} given"
+    if got is None or ref is None:
+        return f"Check ({what}): not run yet."
+    same_sha = bool(got["sha256"]) and got["sha256"] == ref["sha256"]
+    same_out = got["outcomes"].sort_index().equals(ref["outcomes"].sort_index())
+    ok = "passed" if same_sha and same_out else "FAILED"
+    return (f"Check ({what}, retrained here against the demos study's seed-{m} training): {ok}: "
+            f"weights sha256 {'equal' if same_sha else 'differ'}, the 50 outcomes "
+            f"{'equal' if same_out else 'differ'} ({int(got['outcomes'].sum())} against "
+            f"{int(ref['outcomes'].sum())} successes).")
+
+
+def render(per_cell: pd.DataFrame, summary: pd.DataFrame, check: str, run_dir: Path,
+           n_perm: int = PERMUTATIONS) -> str:
+    parts = []
+    for model in MODELS:
+        sel = per_cell[per_cell["model"] == model]
+        grid = {(r.weights_seed, r.batch_seed): r.successes for r in sel.itertuples()}
+        body = [[f"weights seed {m}"] + [
+            ("--" if (m, b) not in grid else f"**{grid[m, b]}**" if b == m + 1 else str(grid[m, b]))
+            for b in BATCH_SEEDS] for m in WEIGHT_SEEDS]
+        parts.append(tables.markdown(
+            f"{paper.MODEL_LABELS[model]}, pick-and-place: successes on the 50 development starts "
+            f"by weights seed (rows) and batch seed (columns)",
+            ["", *(f"batch seed {b}" for b in BATCH_SEEDS)], body,
+            "Bold: the diagonal (batch seed = weights seed + 1), the committed seeds' trainings "
+            "(experiments/demos_seeds.toml, case person)."))
+    srows = []
+    for r in summary.itertuples():
+        if r.cells < 9:
+            srows.append([paper.MODEL_LABELS[r.model], f"{r.cells} of 9 cells"] + ["--"] * 6)
+            continue
+        srows.append([
+            paper.MODEL_LABELS[r.model],
+            f"{r.share_rows:.0%}, F {r.f_rows:.2f} (p {r.p_rows:.3g})",
+            f"{r.share_cols:.0%}, F {r.f_cols:.2f} (p {r.p_cols:.3g})",
+            f"{r.ss_resid / r.ss_total:.0%}",
+            f"{r.range_within_rows:.1f} / {r.range_within_cols:.1f} / {r.range_diagonal:.0f}",
+            f"{r.p_perm_var:.3g} (sd {r.sd_all:.1f} against {r.perm_sd_median:.1f})",
+            f"{r.p_perm_rows:.3g} / {r.p_perm_cols:.3g}", r.verdict])
+    parts.append(tables.markdown(
+        "The spread set apart: the weights seed against the batch order",
+        ["model", "weights seed: share of SS, F test", "batch order: share of SS, F test",
+         "residual (interaction)", "range of successes: batch order alone / weights alone / both "
+         "(diagonal)", "beyond the reading: interchangeable trainings, P(variance >= measured)",
+         "beyond the reading: P(SS >= measured), weights / batch order", "reading (fixed first)"],
+        srows,
+        f"Generated by scripts/seed_factors.py from {run_dir} and the demos study's person case. "
+        f"Two-way additive decomposition of each model's 3 x 3 successes (F with 2 and 4 df); a "
+        f"factor carries the spread if p < {ALPHA} and its share is at least {SHARE:.0%}. Ranges: "
+        f"the mean over rows of a row's range (the weights fixed), over columns of a column's "
+        f"range, and the diagonal's. Interchangeable trainings: {n_perm} shuffles of each "
+        f"start's 9 outcomes between the trainings (seed {PERM_SEED}); sd of the 9 successes "
+        f"measured against the shuffles' median."))
+    return "\n".join(parts) + f"\n{check}\n"
+
+
+def figure(per_cell: pd.DataFrame, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, len(MODELS), figsize=(4.2 * len(MODELS), 3.6), constrained_layout=True)
+    for ax, model in zip(np.atleast_1d(axes), MODELS):
+        y = np.full((3, 3), np.nan)
+        for r in per_cell[per_cell["model"] == model].itertuples():
+            y[WEIGHT_SEEDS.index(r.weights_seed), BATCH_SEEDS.index(r.batch_seed)] = r.successes
+        im = ax.imshow(y, vmin=0, vmax=50, cmap="viridis")
+        for i in range(3):
+            for j in range(3):
+                if not np.isnan(y[i, j]):
+                    ax.text(j, i, f"{y[i, j]:.0f}", ha="center", va="center",
+                            color="w" if y[i, j] < 30 else "k",
+                            fontweight="bold" if j == i else "normal")
+        ax.set_xticks(range(3), [f"batch {b}" for b in BATCH_SEEDS])
+        ax.set_yticks(range(3), [f"weights {m}" for m in WEIGHT_SEEDS])
+        ax.set_title(f"{paper.MODEL_LABELS[model]}: successes of 50")
+    fig.colorbar(im, ax=axes, shrink=0.8)
+    fig.suptitle("Pick-and-place, development starts: weights seed x batch-order seed "
+                 "(bold: the committed seeds)", fontsize=9)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--run-dir", type=Path, default=Path("results/cpu/pilots/seed_factors"))
+    ap.add_argument("--demos-run-dir", type=Path, default=Path("results/cpu/pilots/demos_seeds"))
+    ap.add_argument("--tables", type=Path, default=Path("results/cpu/tables"))
+    ap.add_argument("--permutations", type=int, default=PERMUTATIONS)
+    args = ap.parse_args(argv)
+    cells, checks = collect(args.run_dir, args.demos_run_dir)
+    if not cells:
+        raise StageError(f"no finished job of {EXPERIMENT} under {args.run_dir} nor of the "
+                         f"diagonal under {args.demos_run_dir} (run scripts/sweep.py {EXPERIMENT})")
+    per_cell, summary = analyse(cells, args.permutations)
+    text = render(per_cell, summary, check_line(cells, checks), args.run_dir, args.permutations)
+    write_csv(args.tables / "seed_factors.csv", per_cell)
+    write_csv(args.tables / "seed_factors_summary.csv", summary)
+    write_text(args.tables / "seed_factors.md", text)
+    figure(per_cell, args.tables / "seed_factors.png")
+    print(text)
+
+
+if __name__ == "__main__":
+    run_stage(main)

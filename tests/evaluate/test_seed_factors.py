@@ -1,0 +1,102 @@
+"""scripts/seed_factors.py: the weights seed x batch seed grid on synthetic job trees: the two-way
+decomposition, the reading fixed first, and the diagonal's check job."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+from common.evaluate.rollout import START_SPLITS, starts_specs  # noqa: E402
+from common.io import StageError, load_script  # noqa: E402
+
+STARTS = [s.seed for s in starts_specs(START_SPLITS["dev"])]
+
+
+def _script():
+    return load_script(ROOT / "scripts" / "seed_factors.py", "seed_factors")
+
+
+def _rollouts(d: Path, ok: list[bool], sha: str = "abc") -> None:
+    d.mkdir(parents=True)
+    pd.DataFrame(dict(kind="starts", init_seed=STARTS, success=ok,
+                      failure_reason=["" if s else "block missed" for s in ok])).to_csv(
+        d / "rollouts.csv", index=False)
+    (d / "info.json").write_text(json.dumps(dict(checkpoint_sha256=sha)))
+
+
+def _tree(tmp_path: Path, successes, check_ok: bool = True) -> tuple[Path, Path]:
+    """successes(model, m, b) -> count; the first `count` starts succeed."""
+    run, demos = tmp_path / "run", tmp_path / "demos"
+    for model in ("act", "cvae_lstm"):
+        for m in (0, 1, 2):
+            for b in (1, 2, 3):
+                ok = [i < successes(model, m, b) for i in range(len(STARTS))]
+                if b == m + 1:
+                    _rollouts(demos / "person" / f"pick_and_place_{model}_seed{m}" / "rollouts"
+                              / "pick_and_place" / model, ok, sha=f"{model}{m}")
+                else:
+                    _rollouts(run / f"pick_and_place_{model}_seed{m}_batch{b}" / "rollouts"
+                              / "pick_and_place" / model, ok)
+    check = [i < successes("act", 0, 1) - (0 if check_ok else 1) for i in range(len(STARTS))]
+    _rollouts(run / "pick_and_place_act_seed0_batch1" / "rollouts" / "pick_and_place" / "act",
+              check, sha="act0")
+    return run, demos
+
+
+def _main(mod, tmp_path, run, demos):
+    mod.main(["--run-dir", str(run), "--demos-run-dir", str(demos), "--tables", str(tmp_path / "t"),
+              "--permutations", "200"])
+    return pd.read_csv(tmp_path / "t" / "seed_factors_summary.csv").set_index("model")
+
+
+def test_decompose_splits_an_additive_table_into_its_factors():
+    mod = _script()
+    rows = mod.decompose(np.array([[10.0, 10, 10], [20, 20, 20], [30, 30, 30]]))
+    assert rows["share_rows"] == pytest.approx(1.0) and rows["ss_cols"] == pytest.approx(0.0)
+    assert rows["p_rows"] == 0.0 and mod.verdict(rows) == "the weights seed carries the spread"
+    y = np.array([[10.0, 30, 12], [31, 11, 29], [12, 28, 33]])
+    d = mod.decompose(y)
+    assert d["ss_rows"] + d["ss_cols"] + d["ss_resid"] == pytest.approx(((y - y.mean()) ** 2).sum())
+    assert mod.verdict(d) == "neither part alone carries the spread"
+
+
+def test_batch_order_effect_is_found_and_the_check_is_read(tmp_path, capsys):
+    mod = _script()
+    # ACT: only the batch order matters (+ a small interaction so the F is finite);
+    # CVAE-LSTM: every cell its own draw
+    draws = {(m, b): v for (m, b), v in zip([(m, b) for m in (0, 1, 2) for b in (1, 2, 3)],
+                                            [5, 30, 12, 28, 8, 33, 11, 35, 4])}
+    run, demos = _tree(tmp_path, lambda model, m, b: (10 * b + (m == b) if model == "act"
+                                                      else draws[m, b]))
+    summary = _main(mod, tmp_path, run, demos)
+    act, cvae = summary.loc["act"], summary.loc["cvae_lstm"]
+    assert act["verdict"] == "the batch order carries the spread" and act["share_cols"] > 0.9
+    assert act["range_within_rows"] > act["range_within_cols"]
+    assert cvae["verdict"] == "neither part alone carries the spread"
+    cells = pd.read_csv(tmp_path / "t" / "seed_factors.csv")
+    assert len(cells) == 18 and cells["diagonal"].sum() == 6
+    text = (tmp_path / "t" / "seed_factors.md").read_text()
+    assert "Check (ACT, weights seed 0 with --batch-seed 1 given" in text and "passed" in text
+    assert "200 shuffles" in text
+    assert (tmp_path / "t" / "seed_factors.png").exists()
+
+
+def test_a_failed_check_and_missing_cells_are_said(tmp_path):
+    mod = _script()
+    run, demos = _tree(tmp_path, lambda model, m, b: 20 + m + b, check_ok=False)
+    for d in run.glob("pick_and_place_cvae_lstm_seed0_batch2"):
+        (d / "rollouts/pick_and_place/cvae_lstm/rollouts.csv").unlink()
+    summary = _main(mod, tmp_path, run, demos)
+    assert summary.loc["cvae_lstm", "cells"] == 8
+    text = (tmp_path / "t" / "seed_factors.md").read_text()
+    assert "FAILED" in text and "8 of 9 cells" in text
+    with pytest.raises(StageError, match="no finished job"):
+        mod.main(["--run-dir", str(tmp_path / "none"), "--demos-run-dir", str(tmp_path / "none"),
+                  "--tables", str(tmp_path / "t2")])
