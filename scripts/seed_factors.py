@@ -19,10 +19,14 @@ between seeds): how often the 9 spread as far as measured (their variance), and 
 factor's sum of squares is as large.
 A check job retrains the diagonal's (0, 1) ACT with --batch-seed 1 given: it must reproduce the
 person case's weights (sha256) and its 50 outcomes.
+Float twins (case twin, their reading fixed with them before they ran): each diagonal training
+again at 2 torch threads, so only the floats' summation order differs; "the arithmetic alone gives
+a new draw" for a model if its twins differ from the 1-thread trainings by TWIN_DRAW or more
+successes on average.
 
 Inputs:  DIR/<task>_<model>_seed<m>_batch<b>/rollouts/<task>/<model>/{rollouts.csv,info.json},
          DEMOS/person/<task>_<model>_seed<m>/rollouts/... (the diagonal)
-Outputs: TABLES/seed_factors.{md,csv}, TABLES/seed_factors_summary.csv, TABLES/seed_factors.png
+Outputs: TABLES/seed_factors.{md,csv}, TABLES/seed_factors_{summary,twins}.csv, TABLES/seed_factors.png
 Usage:   .venv/bin/python scripts/sweep.py seed_factors
          .venv/bin/python scripts/seed_factors.py [--run-dir results/cpu/pilots/seed_factors]
 """
@@ -50,6 +54,7 @@ TASK, MODELS = "pick_and_place", ("act", "cvae_lstm")
 WEIGHT_SEEDS, BATCH_SEEDS = (0, 1, 2), (1, 2, 3)
 CHECK = ("act", 0, 1)  # (model, weights seed, batch seed): the check job on the diagonal
 ALPHA, SHARE = 0.05, 0.5  # the reading's thresholds: p < ALPHA and a share >= SHARE of the total
+TWIN_DRAW = 5  # successes of 50 (10 points, half the issue's criterion): the twins' reading
 PERMUTATIONS, PERM_SEED = 20000, 0
 DEV_STARTS = {s.seed for s in starts_specs(START_SPLITS["dev"])}
 
@@ -73,16 +78,19 @@ def read_job(rollout_dir: Path) -> dict | None:
                 failures="; ".join(f"{k} {v}" for k, v in reasons.items()))
 
 
-def collect(run_dir: Path, demos_dir: Path) -> tuple[dict, dict]:
-    """{(model, m, b): job} over the grid (the diagonal from the demos study), and the check job."""
-    cells, checks = {}, {}
+def collect(run_dir: Path, demos_dir: Path) -> tuple[dict, dict, dict]:
+    """{(model, m, b): job} over the grid (the diagonal from the demos study), the check job and
+    the float twins (2 threads), each keyed alike."""
+    cells, checks, twins = {}, {}, {}
     _, jobs = sweep.load_experiment(EXPERIMENT, {"run_dir": str(run_dir)})
     for job in jobs:
         p = job.params
         got = read_job(job.job_dir / "rollouts" / p["task"] / p["model"])
         key = (p["model"], int(p["seed"]), int(p["batch_seed"]))
-        if got is not None:
-            (checks if key[2] == key[1] + 1 else cells)[key] = dict(got, source=str(job.job_dir))
+        if got is None:
+            continue
+        where = twins if int(p["threads"]) != 1 else checks if key[2] == key[1] + 1 else cells
+        where[key] = dict(got, source=str(job.job_dir))
     _, jobs = sweep.load_experiment(DIAGONAL_EXPERIMENT, {"run_dir": str(demos_dir)})
     for job in jobs:
         p = job.params
@@ -91,7 +99,7 @@ def collect(run_dir: Path, demos_dir: Path) -> tuple[dict, dict]:
         got = read_job(job.job_dir / "rollouts" / p["task"] / p["model"])
         if got is not None:
             cells[(p["model"], int(p["seed"]), int(p["seed"]) + 1)] = dict(got, source=str(job.job_dir))
-    return cells, checks
+    return cells, checks, twins
 
 
 def decompose(y: np.ndarray) -> dict:
@@ -182,6 +190,48 @@ def check_line(cells: dict, checks: dict) -> str:
             f"{int(ref['outcomes'].sum())} successes).")
 
 
+def twins_frame(cells: dict, twins: dict) -> pd.DataFrame:
+    """One row per float twin found: its successes beside its 1-thread training's, and whether the
+    evaluated weights are the same bits."""
+    rows = []
+    for key, twin in sorted(twins.items()):
+        ref = cells.get(key)
+        if ref is None:
+            continue
+        model, m, b = key
+        a, t = int(ref["outcomes"].sum()), int(twin["outcomes"].sum())
+        flips = int((ref["outcomes"].sort_index() != twin["outcomes"].sort_index()).sum())
+        rows.append(dict(task=TASK, model=model, weights_seed=m, batch_seed=b, threads1=a,
+                         threads2=t, diff=t - a, starts_flipped=flips,
+                         same_weights=bool(ref["sha256"]) and ref["sha256"] == twin["sha256"],
+                         failures=twin["failures"]))
+    return pd.DataFrame(rows)
+
+
+def twins_text(tw: pd.DataFrame) -> str:
+    if tw.empty:
+        return "Float twins: not run yet.\n"
+    body = [[paper.MODEL_LABELS[r.model], str(r.weights_seed), str(r.threads1), str(r.threads2),
+             f"{r.diff:+d}", str(r.starts_flipped), "yes" if r.same_weights else "no"]
+            for r in tw.itertuples()]
+    lines = []
+    for model, g in tw.groupby("model", sort=False):
+        mean = float(g["diff"].abs().mean())
+        reading = ("the arithmetic alone gives a new draw" if len(g) == 3 and mean >= TWIN_DRAW
+                   else "the arithmetic alone moves it less than that" if len(g) == 3
+                   else f"{len(g)} of 3 twins: not read yet")
+        lines.append(f"{paper.MODEL_LABELS[model]}: mean |difference| {mean:.1f} successes "
+                     f"(reading, fixed first: {TWIN_DRAW} or more = a new draw): {reading}.")
+    return tables.markdown(
+        "Float twins: the committed seeds' trainings again at 2 torch threads (only the floats' "
+        "summation order differs)",
+        ["model", "weights seed", "successes at 1 thread", "at 2 threads", "difference",
+         "starts whose outcome flips", "same weights"], body,
+        "Each twin trains with the same seeds, data and settings as its 1-thread training (the "
+        "demos study's person case) and is rolled out on the same 50 development starts.") + \
+        "\n" + "\n".join(lines) + "\n"
+
+
 def render(per_cell: pd.DataFrame, summary: pd.DataFrame, check: str, run_dir: Path,
            n_perm: int = PERMUTATIONS) -> str:
     parts = []
@@ -261,13 +311,16 @@ def main(argv=None) -> None:
     ap.add_argument("--tables", type=Path, default=Path("results/cpu/tables"))
     ap.add_argument("--permutations", type=int, default=PERMUTATIONS)
     args = ap.parse_args(argv)
-    cells, checks = collect(args.run_dir, args.demos_run_dir)
+    cells, checks, twins = collect(args.run_dir, args.demos_run_dir)
     if not cells:
         raise StageError(f"no finished job of {EXPERIMENT} under {args.run_dir} nor of the "
                          f"diagonal under {args.demos_run_dir} (run scripts/sweep.py {EXPERIMENT})")
     per_cell, summary = analyse(cells, args.permutations)
-    text = render(per_cell, summary, check_line(cells, checks), args.run_dir, args.permutations)
+    tw = twins_frame(cells, twins)
+    text = (render(per_cell, summary, check_line(cells, checks), args.run_dir, args.permutations)
+            + "\n" + twins_text(tw))
     write_csv(args.tables / "seed_factors.csv", per_cell)
+    write_csv(args.tables / "seed_factors_twins.csv", tw)
     write_csv(args.tables / "seed_factors_summary.csv", summary)
     write_text(args.tables / "seed_factors.md", text)
     figure(per_cell, args.tables / "seed_factors.png")

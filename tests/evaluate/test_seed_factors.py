@@ -86,6 +86,25 @@ def test_batch_order_effect_is_found_and_the_check_is_read(tmp_path, capsys):
     assert "Check (ACT, weights seed 0 with --batch-seed 1 given" in text and "passed" in text
     assert "200 shuffles" in text
     assert (tmp_path / "t" / "seed_factors.png").exists()
+    assert "Float twins: not run yet." in text
+
+
+def test_float_twins_are_read_against_their_one_thread_trainings(tmp_path):
+    mod = _script()
+    run, demos = _tree(tmp_path, lambda model, m, b: 20 + m + b)
+    for model, shift in (("act", 7), ("cvae_lstm", 1)):
+        for m in (0, 1, 2):
+            ok = [i < 20 + 2 * m + 1 + (shift if m != 1 else -shift) for i in range(len(STARTS))]
+            _rollouts(run / f"pick_and_place_{model}_seed{m}_batch{m + 1}_threads2" / "rollouts"
+                      / "pick_and_place" / model, ok, sha="other")
+    _main(mod, tmp_path, run, demos)
+    tw = pd.read_csv(tmp_path / "t" / "seed_factors_twins.csv")
+    act = tw[tw["model"] == "act"]
+    assert list(act["diff"]) == [7, -7, 7] and list(act["starts_flipped"]) == [7, 7, 7]
+    assert not tw["same_weights"].any()
+    text = (tmp_path / "t" / "seed_factors.md").read_text()
+    assert "ACT: mean |difference| 7.0 successes" in text and "gives a new draw" in text
+    assert "CVAE-LSTM: mean |difference| 1.0" in text and "moves it less than that" in text
 
 
 def test_a_failed_check_and_missing_cells_are_said(tmp_path):
