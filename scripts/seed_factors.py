@@ -3,9 +3,9 @@ the seed's two parts set apart, the initial weights (03_train.py --seed) and the
 (--batch-seed), for ACT and CVAE-LSTM on pick-and-place.
 
 Each training is fixed by its pair (weights seed m, batch seed b). The 3 x 3 grid m in {0, 1, 2},
-b in {1, 2, 3}: the diagonal b = m + 1 is the person case of experiments/demos_seeds.toml (the
-committed seeds), the rest this experiment's jobs; each cell is its successes on the same 50
-development starts at neutral z. The reading, fixed in the experiment file before its jobs ran:
+b in {1, 2, 3}, all trained on one machine; the diagonal b = m + 1 is what every committed run
+draws. Each cell is its successes on the same 50 development starts at neutral z. The reading,
+fixed in the experiment file before its jobs ran:
 - a two-way additive decomposition of the 3 x 3 successes (weights seed as rows, batch seed as
   columns): each factor's sum of squares, its share of the total and its F test against the
   residual (2 and 4 degrees of freedom);
@@ -17,15 +17,14 @@ Beyond that reading (said so in the table): what interchangeable trainings would
 starts (each start's 9 outcomes shuffled between the trainings, as scripts/seed_spread.py does
 between seeds): how often the 9 spread as far as measured (their variance), and how often each
 factor's sum of squares is as large.
-A check job retrains the diagonal's (0, 1) ACT with --batch-seed 1 given: it must reproduce the
-person case's weights (sha256) and its 50 outcomes.
-Float twins (case twin, their reading fixed with them before they ran): each diagonal training
-again at 2 torch threads, so only the floats' summation order differs; "the arithmetic alone gives
-a new draw" for a model if its twins differ from the 1-thread trainings by TWIN_DRAW or more
-successes on average.
+Twins of the diagonal, the same training with only the last bits changed (each reading fixed
+before its jobs rolled out): the machine twins are the demos study's person case (the same seeds,
+demos and settings, trained and rolled out on another machine); the thread twins retrain the
+diagonal here at 2 torch threads. "The last bits alone give a new draw" for a model if its 3 twins
+differ from the diagonal by TWIN_DRAW or more successes on average.
 
-Inputs:  DIR/<task>_<model>_seed<m>_batch<b>/rollouts/<task>/<model>/{rollouts.csv,info.json},
-         DEMOS/person/<task>_<model>_seed<m>/rollouts/... (the diagonal)
+Inputs:  DIR/<task>_<model>_seed<m>_batch<b>[_threads2]/rollouts/<task>/<model>/{rollouts.csv,info.json},
+         DEMOS/person/<task>_<model>_seed<m>/rollouts/... (the machine twins)
 Outputs: TABLES/seed_factors.{md,csv}, TABLES/seed_factors_{summary,twins}.csv, TABLES/seed_factors.png
 Usage:   .venv/bin/python scripts/sweep.py seed_factors
          .venv/bin/python scripts/seed_factors.py [--run-dir results/cpu/pilots/seed_factors]
@@ -52,7 +51,6 @@ from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
 EXPERIMENT, DIAGONAL_EXPERIMENT, DIAGONAL_CASE = "seed_factors", "demos_seeds", "person"
 TASK, MODELS = "pick_and_place", ("act", "cvae_lstm")
 WEIGHT_SEEDS, BATCH_SEEDS = (0, 1, 2), (1, 2, 3)
-CHECK = ("act", 0, 1)  # (model, weights seed, batch seed): the check job on the diagonal
 ALPHA, SHARE = 0.05, 0.5  # the reading's thresholds: p < ALPHA and a share >= SHARE of the total
 TWIN_DRAW = 5  # successes of 50 (10 points, half the issue's criterion): the twins' reading
 PERMUTATIONS, PERM_SEED = 20000, 0
@@ -78,10 +76,10 @@ def read_job(rollout_dir: Path) -> dict | None:
                 failures="; ".join(f"{k} {v}" for k, v in reasons.items()))
 
 
-def collect(run_dir: Path, demos_dir: Path) -> tuple[dict, dict, dict]:
-    """{(model, m, b): job} over the grid (the diagonal from the demos study), the check job and
-    the float twins (2 threads), each keyed alike."""
-    cells, checks, twins = {}, {}, {}
+def collect(run_dir: Path, demos_dir: Path) -> tuple[dict, dict]:
+    """{(model, m, b): job} over the 3 x 3 grid, and {(kind, model, m, b): job} of the twins:
+    kind "machine" (the demos study's person case) or "threads" (2 torch threads)."""
+    cells, twins = {}, {}
     _, jobs = sweep.load_experiment(EXPERIMENT, {"run_dir": str(run_dir)})
     for job in jobs:
         p = job.params
@@ -89,8 +87,10 @@ def collect(run_dir: Path, demos_dir: Path) -> tuple[dict, dict, dict]:
         key = (p["model"], int(p["seed"]), int(p["batch_seed"]))
         if got is None:
             continue
-        where = twins if int(p["threads"]) != 1 else checks if key[2] == key[1] + 1 else cells
-        where[key] = dict(got, source=str(job.job_dir))
+        if int(p["threads"]) == 1:
+            cells[key] = dict(got, source=str(job.job_dir))
+        else:
+            twins[("threads", *key)] = dict(got, source=str(job.job_dir))
     _, jobs = sweep.load_experiment(DIAGONAL_EXPERIMENT, {"run_dir": str(demos_dir)})
     for job in jobs:
         p = job.params
@@ -98,8 +98,9 @@ def collect(run_dir: Path, demos_dir: Path) -> tuple[dict, dict, dict]:
             continue
         got = read_job(job.job_dir / "rollouts" / p["task"] / p["model"])
         if got is not None:
-            cells[(p["model"], int(p["seed"]), int(p["seed"]) + 1)] = dict(got, source=str(job.job_dir))
-    return cells, checks, twins
+            key = ("machine", p["model"], int(p["seed"]), int(p["seed"]) + 1)
+            twins[key] = dict(got, source=str(job.job_dir))
+    return cells, twins
 
 
 def decompose(y: np.ndarray) -> dict:
@@ -175,34 +176,25 @@ def analyse(cells: dict, n_perm: int) -> tuple[pd.DataFrame, pd.DataFrame]:
     return pd.DataFrame(rows), pd.DataFrame(summary)
 
 
-def check_line(cells: dict, checks: dict) -> str:
-    model, m, b = CHECK
-    got, ref = checks.get(CHECK), cells.get(CHECK)
-    what = f"{paper.MODEL_LABELS[model]}, weights seed {m} with --batch-seed {b} given"
-    if got is None or ref is None:
-        return f"Check ({what}): not run yet."
-    same_sha = bool(got["sha256"]) and got["sha256"] == ref["sha256"]
-    same_out = got["outcomes"].sort_index().equals(ref["outcomes"].sort_index())
-    ok = "passed" if same_sha and same_out else "FAILED"
-    return (f"Check ({what}, retrained here against the demos study's seed-{m} training): {ok}: "
-            f"weights sha256 {'equal' if same_sha else 'differ'}, the 50 outcomes "
-            f"{'equal' if same_out else 'differ'} ({int(got['outcomes'].sum())} against "
-            f"{int(ref['outcomes'].sum())} successes).")
+TWIN_KINDS = {"machine": "another machine (the demos study's person case)",
+              "threads": "2 torch threads, this machine"}
 
 
 def twins_frame(cells: dict, twins: dict) -> pd.DataFrame:
-    """One row per float twin found: its successes beside its 1-thread training's, and whether the
-    evaluated weights are the same bits."""
+    """One row per twin found: its successes beside the diagonal training's here, the starts whose
+    outcome flips, and whether the evaluated weights are the same bits."""
     rows = []
-    for key, twin in sorted(twins.items()):
-        ref = cells.get(key)
+    for (kind, *key), twin in sorted(twins.items()):
+        ref = cells.get(tuple(key))
         if ref is None:
             continue
         model, m, b = key
         a, t = int(ref["outcomes"].sum()), int(twin["outcomes"].sum())
+        if set(ref["outcomes"].index) != set(twin["outcomes"].index):
+            raise StageError(f"{model} seed {m}: the twin rolled out other starts")
         flips = int((ref["outcomes"].sort_index() != twin["outcomes"].sort_index()).sum())
-        rows.append(dict(task=TASK, model=model, weights_seed=m, batch_seed=b, threads1=a,
-                         threads2=t, diff=t - a, starts_flipped=flips,
+        rows.append(dict(kind=kind, task=TASK, model=model, weights_seed=m, batch_seed=b,
+                         here=a, twin=t, diff=t - a, starts_flipped=flips,
                          same_weights=bool(ref["sha256"]) and ref["sha256"] == twin["sha256"],
                          failures=twin["failures"]))
     return pd.DataFrame(rows)
@@ -210,29 +202,28 @@ def twins_frame(cells: dict, twins: dict) -> pd.DataFrame:
 
 def twins_text(tw: pd.DataFrame) -> str:
     if tw.empty:
-        return "Float twins: not run yet.\n"
-    body = [[paper.MODEL_LABELS[r.model], str(r.weights_seed), str(r.threads1), str(r.threads2),
-             f"{r.diff:+d}", str(r.starts_flipped), "yes" if r.same_weights else "no"]
+        return "Twins: none rolled out yet.\n"
+    body = [[TWIN_KINDS[r.kind], paper.MODEL_LABELS[r.model], str(r.weights_seed), str(r.here),
+             str(r.twin), f"{r.diff:+d}", str(r.starts_flipped), "yes" if r.same_weights else "no"]
             for r in tw.itertuples()]
     lines = []
-    for model, g in tw.groupby("model", sort=False):
+    for (kind, model), g in tw.groupby(["kind", "model"], sort=False):
         mean = float(g["diff"].abs().mean())
-        reading = ("the arithmetic alone gives a new draw" if len(g) == 3 and mean >= TWIN_DRAW
-                   else "the arithmetic alone moves it less than that" if len(g) == 3
+        reading = ("the last bits alone give a new draw" if len(g) == 3 and mean >= TWIN_DRAW
+                   else "the last bits alone move it less than that" if len(g) == 3
                    else f"{len(g)} of 3 twins: not read yet")
-        lines.append(f"{paper.MODEL_LABELS[model]}: mean |difference| {mean:.1f} successes "
-                     f"(reading, fixed first: {TWIN_DRAW} or more = a new draw): {reading}.")
+        lines.append(f"- {TWIN_KINDS[kind]}, {paper.MODEL_LABELS[model]}: mean |difference| "
+                     f"{mean:.1f} successes (reading, fixed first: {TWIN_DRAW} or more = a new "
+                     f"draw): {reading}.")
     return tables.markdown(
-        "Float twins: the committed seeds' trainings again at 2 torch threads (only the floats' "
-        "summation order differs)",
-        ["model", "weights seed", "successes at 1 thread", "at 2 threads", "difference",
-         "starts whose outcome flips", "same weights"], body,
-        "Each twin trains with the same seeds, data and settings as its 1-thread training (the "
-        "demos study's person case) and is rolled out on the same 50 development starts.") + \
-        "\n" + "\n".join(lines) + "\n"
+        "Twins of the diagonal: the same seeds, demos and settings, only the last bits changed",
+        ["twin", "model", "weights seed", "successes here (1 thread)", "twin's successes",
+         "difference", "starts whose outcome flips", "same weights"], body,
+        "Each twin is rolled out on the same 50 development starts as the diagonal training here "
+        "(the cell of batch seed = weights seed + 1).") + "\n" + "\n".join(lines) + "\n"
 
 
-def render(per_cell: pd.DataFrame, summary: pd.DataFrame, check: str, run_dir: Path,
+def render(per_cell: pd.DataFrame, summary: pd.DataFrame, run_dir: Path,
            n_perm: int = PERMUTATIONS) -> str:
     parts = []
     for model in MODELS:
@@ -245,8 +236,8 @@ def render(per_cell: pd.DataFrame, summary: pd.DataFrame, check: str, run_dir: P
             f"{paper.MODEL_LABELS[model]}, pick-and-place: successes on the 50 development starts "
             f"by weights seed (rows) and batch seed (columns)",
             ["", *(f"batch seed {b}" for b in BATCH_SEEDS)], body,
-            "Bold: the diagonal (batch seed = weights seed + 1), the committed seeds' trainings "
-            "(experiments/demos_seeds.toml, case person)."))
+            "Bold: the diagonal (batch seed = weights seed + 1), the pairs every committed run "
+            "draws; all nine trained on this machine."))
     srows = []
     for r in summary.itertuples():
         if r.cells < 9:
@@ -267,14 +258,14 @@ def render(per_cell: pd.DataFrame, summary: pd.DataFrame, check: str, run_dir: P
          "(diagonal)", "beyond the reading: interchangeable trainings, P(variance >= measured)",
          "beyond the reading: P(SS >= measured), weights / batch order", "reading (fixed first)"],
         srows,
-        f"Generated by scripts/seed_factors.py from {run_dir} and the demos study's person case. "
+        f"Generated by scripts/seed_factors.py from {run_dir}. "
         f"Two-way additive decomposition of each model's 3 x 3 successes (F with 2 and 4 df); a "
         f"factor carries the spread if p < {ALPHA} and its share is at least {SHARE:.0%}. Ranges: "
         f"the mean over rows of a row's range (the weights fixed), over columns of a column's "
         f"range, and the diagonal's. Interchangeable trainings: {n_perm} shuffles of each "
         f"start's 9 outcomes between the trainings (seed {PERM_SEED}); sd of the 9 successes "
         f"measured against the shuffles' median."))
-    return "\n".join(parts) + f"\n{check}\n"
+    return "\n".join(parts)
 
 
 def figure(per_cell: pd.DataFrame, path: Path) -> None:
@@ -298,7 +289,7 @@ def figure(per_cell: pd.DataFrame, path: Path) -> None:
         ax.set_title(f"{paper.MODEL_LABELS[model]}: successes of 50")
     fig.colorbar(im, ax=axes, shrink=0.8)
     fig.suptitle("Pick-and-place, development starts: weights seed x batch-order seed "
-                 "(bold: the committed seeds)", fontsize=9)
+                 "(bold: the pairs the committed runs draw)", fontsize=9)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -311,14 +302,13 @@ def main(argv=None) -> None:
     ap.add_argument("--tables", type=Path, default=Path("results/cpu/tables"))
     ap.add_argument("--permutations", type=int, default=PERMUTATIONS)
     args = ap.parse_args(argv)
-    cells, checks, twins = collect(args.run_dir, args.demos_run_dir)
+    cells, twins = collect(args.run_dir, args.demos_run_dir)
     if not cells:
-        raise StageError(f"no finished job of {EXPERIMENT} under {args.run_dir} nor of the "
-                         f"diagonal under {args.demos_run_dir} (run scripts/sweep.py {EXPERIMENT})")
+        raise StageError(f"no finished job of {EXPERIMENT} under {args.run_dir} "
+                         f"(run scripts/sweep.py {EXPERIMENT})")
     per_cell, summary = analyse(cells, args.permutations)
     tw = twins_frame(cells, twins)
-    text = (render(per_cell, summary, check_line(cells, checks), args.run_dir, args.permutations)
-            + "\n" + twins_text(tw))
+    text = render(per_cell, summary, args.run_dir, args.permutations) + "\n" + twins_text(tw)
     write_csv(args.tables / "seed_factors.csv", per_cell)
     write_csv(args.tables / "seed_factors_twins.csv", tw)
     write_csv(args.tables / "seed_factors_summary.csv", summary)

@@ -1,5 +1,5 @@
 """scripts/seed_factors.py: the weights seed x batch seed grid on synthetic job trees: the two-way
-decomposition, the reading fixed first, and the diagonal's check job."""
+decomposition, the reading fixed first, and the twins of the diagonal."""
 
 from __future__ import annotations
 
@@ -23,7 +23,9 @@ def _script():
     return load_script(ROOT / "scripts" / "seed_factors.py", "seed_factors")
 
 
-def _rollouts(d: Path, ok: list[bool], sha: str = "abc") -> None:
+def _rollouts(d: Path, successes: int, sha: str = "abc") -> None:
+    """A job's rollout record: the first `successes` development starts succeed."""
+    ok = [i < successes for i in range(len(STARTS))]
     d.mkdir(parents=True)
     pd.DataFrame(dict(kind="starts", init_seed=STARTS, success=ok,
                       failure_reason=["" if s else "block missed" for s in ok])).to_csv(
@@ -31,22 +33,18 @@ def _rollouts(d: Path, ok: list[bool], sha: str = "abc") -> None:
     (d / "info.json").write_text(json.dumps(dict(checkpoint_sha256=sha)))
 
 
-def _tree(tmp_path: Path, successes, check_ok: bool = True) -> tuple[Path, Path]:
-    """successes(model, m, b) -> count; the first `count` starts succeed."""
+def _job(run: Path, model: str, m: int, b: int, successes: int, suffix: str = "", sha: str = "abc"):
+    _rollouts(run / f"pick_and_place_{model}_seed{m}_batch{b}{suffix}" / "rollouts" / "pick_and_place"
+              / model, successes, sha)
+
+
+def _tree(tmp_path: Path, successes) -> tuple[Path, Path]:
+    """successes(model, m, b) -> count, for the 3 x 3 grid of both models."""
     run, demos = tmp_path / "run", tmp_path / "demos"
     for model in ("act", "cvae_lstm"):
         for m in (0, 1, 2):
             for b in (1, 2, 3):
-                ok = [i < successes(model, m, b) for i in range(len(STARTS))]
-                if b == m + 1:
-                    _rollouts(demos / "person" / f"pick_and_place_{model}_seed{m}" / "rollouts"
-                              / "pick_and_place" / model, ok, sha=f"{model}{m}")
-                else:
-                    _rollouts(run / f"pick_and_place_{model}_seed{m}_batch{b}" / "rollouts"
-                              / "pick_and_place" / model, ok)
-    check = [i < successes("act", 0, 1) - (0 if check_ok else 1) for i in range(len(STARTS))]
-    _rollouts(run / "pick_and_place_act_seed0_batch1" / "rollouts" / "pick_and_place" / "act",
-              check, sha="act0")
+                _job(run, model, m, b, successes(model, m, b), sha=f"{model}{m}{b}")
     return run, demos
 
 
@@ -67,55 +65,51 @@ def test_decompose_splits_an_additive_table_into_its_factors():
     assert mod.verdict(d) == "neither part alone carries the spread"
 
 
-def test_batch_order_effect_is_found_and_the_check_is_read(tmp_path, capsys):
+def test_batch_order_effect_is_found_and_missing_cells_are_said(tmp_path):
     mod = _script()
     # ACT: only the batch order matters (+ a small interaction so the F is finite);
     # CVAE-LSTM: every cell its own draw
-    draws = {(m, b): v for (m, b), v in zip([(m, b) for m in (0, 1, 2) for b in (1, 2, 3)],
-                                            [5, 30, 12, 28, 8, 33, 11, 35, 4])}
+    draws = dict(zip([(m, b) for m in (0, 1, 2) for b in (1, 2, 3)], [5, 30, 12, 28, 8, 33, 11, 35, 4]))
     run, demos = _tree(tmp_path, lambda model, m, b: (10 * b + (m == b) if model == "act"
                                                       else draws[m, b]))
     summary = _main(mod, tmp_path, run, demos)
     act, cvae = summary.loc["act"], summary.loc["cvae_lstm"]
     assert act["verdict"] == "the batch order carries the spread" and act["share_cols"] > 0.9
     assert act["range_within_rows"] > act["range_within_cols"]
+    assert act["range_diagonal"] == 20  # cells (0, 1), (1, 2), (2, 3): 10, 20, 30
     assert cvae["verdict"] == "neither part alone carries the spread"
     cells = pd.read_csv(tmp_path / "t" / "seed_factors.csv")
     assert len(cells) == 18 and cells["diagonal"].sum() == 6
     text = (tmp_path / "t" / "seed_factors.md").read_text()
-    assert "Check (ACT, weights seed 0 with --batch-seed 1 given" in text and "passed" in text
-    assert "200 shuffles" in text
+    assert "200 shuffles" in text and "Twins: none rolled out yet." in text
     assert (tmp_path / "t" / "seed_factors.png").exists()
-    assert "Float twins: not run yet." in text
-
-
-def test_float_twins_are_read_against_their_one_thread_trainings(tmp_path):
-    mod = _script()
-    run, demos = _tree(tmp_path, lambda model, m, b: 20 + m + b)
-    for model, shift in (("act", 7), ("cvae_lstm", 1)):
-        for m in (0, 1, 2):
-            ok = [i < 20 + 2 * m + 1 + (shift if m != 1 else -shift) for i in range(len(STARTS))]
-            _rollouts(run / f"pick_and_place_{model}_seed{m}_batch{m + 1}_threads2" / "rollouts"
-                      / "pick_and_place" / model, ok, sha="other")
-    _main(mod, tmp_path, run, demos)
-    tw = pd.read_csv(tmp_path / "t" / "seed_factors_twins.csv")
-    act = tw[tw["model"] == "act"]
-    assert list(act["diff"]) == [7, -7, 7] and list(act["starts_flipped"]) == [7, 7, 7]
-    assert not tw["same_weights"].any()
-    text = (tmp_path / "t" / "seed_factors.md").read_text()
-    assert "ACT: mean |difference| 7.0 successes" in text and "gives a new draw" in text
-    assert "CVAE-LSTM: mean |difference| 1.0" in text and "moves it less than that" in text
-
-
-def test_a_failed_check_and_missing_cells_are_said(tmp_path):
-    mod = _script()
-    run, demos = _tree(tmp_path, lambda model, m, b: 20 + m + b, check_ok=False)
-    for d in run.glob("pick_and_place_cvae_lstm_seed0_batch2"):
-        (d / "rollouts/pick_and_place/cvae_lstm/rollouts.csv").unlink()
+    (run / "pick_and_place_cvae_lstm_seed0_batch2/rollouts/pick_and_place/cvae_lstm/rollouts.csv").unlink()
     summary = _main(mod, tmp_path, run, demos)
     assert summary.loc["cvae_lstm", "cells"] == 8
-    text = (tmp_path / "t" / "seed_factors.md").read_text()
-    assert "FAILED" in text and "8 of 9 cells" in text
+    assert "8 of 9 cells" in (tmp_path / "t" / "seed_factors.md").read_text()
     with pytest.raises(StageError, match="no finished job"):
         mod.main(["--run-dir", str(tmp_path / "none"), "--demos-run-dir", str(tmp_path / "none"),
                   "--tables", str(tmp_path / "t2")])
+
+
+def test_twins_are_read_against_the_diagonal_trained_here(tmp_path):
+    mod = _script()
+    run, demos = _tree(tmp_path, lambda model, m, b: 20 + m + b)  # the diagonal: 21, 23, 25
+    for model, shift in (("act", 7), ("cvae_lstm", 1)):
+        for m in (0, 1, 2):
+            here = 21 + 2 * m
+            _job(run, model, m, m + 1, here + (shift if m != 1 else -shift), "_threads2", "other")
+            _rollouts(demos / "person" / f"pick_and_place_{model}_seed{m}" / "rollouts"
+                      / "pick_and_place" / model, here, sha=f"{model}{m}{m + 1}")
+    _main(mod, tmp_path, run, demos)
+    tw = pd.read_csv(tmp_path / "t" / "seed_factors_twins.csv")
+    threads = tw[(tw["kind"] == "threads") & (tw["model"] == "act")]
+    assert list(threads["diff"]) == [7, -7, 7] and list(threads["starts_flipped"]) == [7, 7, 7]
+    assert not tw.loc[tw["kind"] == "threads", "same_weights"].any()
+    machine = tw[tw["kind"] == "machine"]
+    assert len(machine) == 6 and (machine["diff"] == 0).all() and machine["same_weights"].all()
+    text = (tmp_path / "t" / "seed_factors.md").read_text()
+    assert "2 torch threads, this machine, ACT: mean |difference| 7.0 successes" in text
+    assert text.count("the last bits alone give a new draw") == 1
+    assert "2 torch threads, this machine, CVAE-LSTM: mean |difference| 1.0" in text
+    assert text.count("the last bits alone move it less than that") == 3
