@@ -6,7 +6,8 @@ weights"; Adam, lr, clip and batch from Table "Training parameters" (all via com
 Inputs:  DIR/datasets/<task>.npz                       (02_label.py; common.learn.dataset.load_dataset)
 Outputs: DIR/checkpoints/<task>/<model>/model.pt       self-describing checkpoint (weights, model
                                                        args, config, mean/std, label names, seed,
-                                                       git revision, step, optimizer + RNG states)
+                                                       git revision, machine, step, optimizer + RNG
+                                                       states)
          DIR/checkpoints/<task>/<model>/log.jsonl      train/val loss terms every log_every steps
          DIR/checkpoints/<task>/<model>/curves.png     learning curves
          DIR/checkpoints/<task>/<model>/weights.pt     the same without optimizer and RNG states
@@ -39,7 +40,8 @@ from tqdm import tqdm
 
 from common import cli, paper
 from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
-                       git_revision, read_jsonl, run_stage, write_atomic, write_json, write_text)
+                       git_revision, machine, read_jsonl, run_stage, write_atomic, write_json,
+                       write_text)
 from common.learn import averaging, models
 from common.learn.dataset import VAL_WINDOWS, WindowDataset, dataset_path, load_dataset, target_rows
 from common.learn.latents import (compare_latents, dead_heads, latent_summary, latents_moved,
@@ -464,13 +466,14 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
     elif net.n_constrained:  # the freshly initialised heads, on the inputs they would read now
         dead_at_init = dead_heads(net, val.get(torch.arange(min(len(val), 256)))[0], cfg.label_input)
 
-    revision = git_revision()  # once per run: it spawns two git processes
+    revision, where = git_revision(), machine()  # once per run: git spawns two processes
 
     def save() -> None:
         ckpt = dict(format=models.CHECKPOINT_FORMAT, model_name=model_name, task=task,
                     model_args=margs, state_dict=net.state_dict(), config=checkpoint_config(cfg),
                     mean=torch.from_numpy(ds.mean.copy()), std=torch.from_numpy(ds.std.copy()),
                     label_names=list(ds.label_names), seed=cfg.seed, git_revision=revision,
+                    machine=where,
                     step=step, budget=budget, loss_weights=list(weights), batch_size=batch,
                     dead_heads_at_init=dead_at_init,
                     dataset_meta=json.dumps(ds.meta, sort_keys=True, default=str),

@@ -48,6 +48,25 @@ def default_run_dir(profile: str) -> Path:
     return Path("results") / profile
 
 
+def machine() -> str:
+    """The CPU and the torch build a training ran on (its weights depend on them in the last bits,
+    and a closed loop can amplify those: RESULTS "What a seed is made of"), e.g.
+    "AMD EPYC 9B14; torch 2.13.0+cpu (AVX512)"."""
+    import platform
+
+    import torch
+    cpu = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return (f"{cpu or platform.processor() or platform.machine()}; torch {torch.__version__} "
+            f"({torch.backends.cpu.get_cpu_capability()})")
+
+
 def git_revision() -> str:
     """The repository's HEAD commit (with '+dirty' for local changes), or 'unknown'."""
     root = Path(__file__).resolve().parent.parent

@@ -188,6 +188,7 @@ def test_batch_seed_sets_the_batch_order_apart_from_the_weights_seed(tmp_path, d
         return torch.load(tmp_path / run / "checkpoints/wiping/act/model.pt", weights_only=True)
     default, same, other = train("default"), train("same", batch_seed=4), train("other", batch_seed=9)
     assert default["config"]["batch_seed"] == 4
+    assert "; torch " in default["machine"]  # the CPU and torch build: they move the last bits
     assert all(torch.equal(default["state_dict"][k], same["state_dict"][k]) for k in default["state_dict"])
     assert not all(torch.equal(default["state_dict"][k], other["state_dict"][k])
                    for k in default["state_dict"])
