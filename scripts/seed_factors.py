@@ -23,9 +23,18 @@ demos and settings, trained and rolled out on another machine); the thread twins
 diagonal here at 2 torch threads. "The last bits alone give a new draw" for a model if its 3 twins
 differ from the diagonal by TWIN_DRAW or more successes on average.
 
+Beyond the reading too, where the weights are on this disk (the experiment's weights.pt are not
+committed, so a fresh clone keeps the committed seed_factors_distances.csv until it retrains):
+how far apart the evaluated weights lie, ||a - b|| / rms(||a||, ||b||) over every float tensor,
+for the twins and for pairs that differ in the batch order, the weights seed, or both; a machine
+twin's weights are the main run's committed weights of that seed (the same training as the demos
+study's person case, on the same machine).
+
 Inputs:  DIR/<task>_<model>_seed<m>_batch<b>[_threads2]/rollouts/<task>/<model>/{rollouts.csv,info.json},
          DEMOS/person/<task>_<model>_seed<m>/rollouts/... (the machine twins)
-Outputs: TABLES/seed_factors.{md,csv}, TABLES/seed_factors_{summary,twins}.csv, TABLES/seed_factors.png
+         MAIN/checkpoints/..., MAIN/seeds/seed<m>/checkpoints/... (the machine twins' weights)
+Outputs: TABLES/seed_factors.{md,csv}, TABLES/seed_factors_{summary,twins,distances}.csv,
+         TABLES/seed_factors.png
 Usage:   .venv/bin/python scripts/sweep.py seed_factors
          .venv/bin/python scripts/seed_factors.py [--run-dir results/cpu/pilots/seed_factors]
 """
@@ -268,6 +277,55 @@ def render(per_cell: pd.DataFrame, summary: pd.DataFrame, run_dir: Path,
     return "\n".join(parts)
 
 
+def relative_distance(a: dict, b: dict) -> float:
+    """||a - b|| / rms(||a||, ||b||) over the float tensors of two state dicts."""
+    keys = [k for k in a if a[k].is_floating_point()]
+    diff = sum(float(((a[k].double() - b[k].double()) ** 2).sum()) for k in keys)
+    norm = sum(float((a[k].double() ** 2).sum() + (b[k].double() ** 2).sum()) for k in keys) / 2
+    return float(np.sqrt(diff / norm))
+
+
+def distances(run_dir: Path, main_run_dir: Path) -> pd.DataFrame | None:
+    """Relative distances between evaluated weights by kind of pair, or None where a weights.pt
+    is missing (a fresh clone: the experiment's weights are not committed)."""
+    import torch
+
+    def load(path: Path) -> dict | None:
+        return torch.load(path, weights_only=True)["state_dict"] if path.exists() else None
+
+    def here(model, m, b, suffix=""):
+        return load(run_dir / f"{TASK}_{model}_seed{m}_batch{b}{suffix}" / "checkpoints" / TASK
+                    / model / "weights.pt")
+
+    rows = []
+    for model in MODELS:
+        grid = {(m, b): here(model, m, b) for m in WEIGHT_SEEDS for b in BATCH_SEEDS}
+        if any(v is None for v in grid.values()):
+            return None
+        pairs = {
+            "batch order alone (same row)": [((m, b), (m, c)) for m in WEIGHT_SEEDS
+                                             for b in BATCH_SEEDS for c in BATCH_SEEDS if b < c],
+            "weights seed alone (same column)": [((m, b), (n, b)) for b in BATCH_SEEDS
+                                                 for m in WEIGHT_SEEDS for n in WEIGHT_SEEDS if m < n],
+            "both (the diagonal)": [((m, m + 1), (n, n + 1)) for m in WEIGHT_SEEDS
+                                    for n in WEIGHT_SEEDS if m < n]}
+        for kind, ps in pairs.items():
+            d = [relative_distance(grid[p], grid[q]) for p, q in ps]
+            rows.append(dict(task=TASK, model=model, pair=kind, n=len(d), mean=float(np.mean(d)),
+                             min=float(np.min(d)), max=float(np.max(d))))
+        for kind, other in (
+                ("machine twin", lambda m: load((main_run_dir if m == 0 else main_run_dir / "seeds"
+                                                 / f"seed{m}") / "checkpoints" / TASK / model
+                                                / "weights.pt")),
+                ("thread twin", lambda m: here(model, m, m + 1, "_threads2"))):
+            d = [relative_distance(grid[m, m + 1], w) for m in WEIGHT_SEEDS
+                 if (w := other(m)) is not None]
+            if d:
+                rows.append(dict(task=TASK, model=model, pair=kind, n=len(d), mean=float(np.mean(d)),
+                                 min=float(np.min(d)), max=float(np.max(d))))
+    return pd.DataFrame(rows)
+
+
 def figure(per_cell: pd.DataFrame, path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
@@ -299,6 +357,8 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--run-dir", type=Path, default=Path("results/cpu/pilots/seed_factors"))
     ap.add_argument("--demos-run-dir", type=Path, default=Path("results/cpu/pilots/demos_seeds"))
+    ap.add_argument("--main-run-dir", type=Path, default=Path("results/cpu"),
+                    help="the main run (its committed weights are the machine twins')")
     ap.add_argument("--tables", type=Path, default=Path("results/cpu/tables"))
     ap.add_argument("--permutations", type=int, default=PERMUTATIONS)
     args = ap.parse_args(argv)
@@ -314,6 +374,12 @@ def main(argv=None) -> None:
     write_csv(args.tables / "seed_factors_summary.csv", summary)
     write_text(args.tables / "seed_factors.md", text)
     figure(per_cell, args.tables / "seed_factors.png")
+    dist = distances(args.run_dir, args.main_run_dir)
+    if dist is None:
+        print(f"seed_factors: a weights.pt of the grid is missing under {args.run_dir}; "
+              f"seed_factors_distances.csv left as it is")
+    else:
+        write_csv(args.tables / "seed_factors_distances.csv", dist)
     print(text)
 
 

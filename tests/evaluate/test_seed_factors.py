@@ -113,3 +113,28 @@ def test_twins_are_read_against_the_diagonal_trained_here(tmp_path):
     assert text.count("the last bits alone give a new draw") == 1
     assert "2 torch threads, this machine, CVAE-LSTM: mean |difference| 1.0" in text
     assert text.count("the last bits alone move it less than that") == 3
+
+
+def test_weight_distances_by_kind_of_pair_and_none_without_weights(tmp_path):
+    import torch
+    mod = _script()
+    a, b = {"w": torch.tensor([3.0, 4.0]), "n": torch.tensor([1])}, {"w": torch.tensor([3.0, 0.0])}
+    assert mod.relative_distance(a, b) == pytest.approx(4.0 / np.sqrt((25 + 9) / 2))
+    run, main = tmp_path / "run", tmp_path / "main"
+    assert mod.distances(run, main) is None
+    for model in ("act", "cvae_lstm"):
+        for m in (0, 1, 2):
+            for c in (1, 2, 3):  # the weights seed moves the weights 10x more than the batch order
+                w = torch.tensor([1.0 + 10 * m + c, 1.0])
+                d = run / f"pick_and_place_{model}_seed{m}_batch{c}" / "checkpoints/pick_and_place" / model
+                d.mkdir(parents=True)
+                torch.save(dict(state_dict={"w": w}), d / "weights.pt")
+            d = (main if m == 0 else main / "seeds" / f"seed{m}") / "checkpoints/pick_and_place" / model
+            d.mkdir(parents=True)
+            torch.save(dict(state_dict={"w": torch.tensor([1.0 + 10 * m + m + 1, 1.0])}), d / "weights.pt")
+    dist = mod.distances(run, main).set_index(["model", "pair"])
+    act = dist.loc["act"]
+    assert act.loc["machine twin", "mean"] == 0.0 and act.loc["machine twin", "n"] == 3
+    assert act.loc["batch order alone (same row)", "n"] == 9
+    assert act.loc["weights seed alone (same column)", "mean"] > 3 * act.loc["batch order alone (same row)", "mean"]
+    assert "thread twin" not in act.index
