@@ -303,25 +303,27 @@ def distances(run_dir: Path, main_run_dir: Path) -> pd.DataFrame | None:
         if any(v is None for v in grid.values()):
             return None
         pairs = {
-            "batch order alone (same row)": [((m, b), (m, c)) for m in WEIGHT_SEEDS
+            ("batch_order", "batch order alone (same row)"): [((m, b), (m, c)) for m in WEIGHT_SEEDS
                                              for b in BATCH_SEEDS for c in BATCH_SEEDS if b < c],
-            "weights seed alone (same column)": [((m, b), (n, b)) for b in BATCH_SEEDS
+            ("weights_seed", "weights seed alone (same column)"): [((m, b), (n, b)) for b in BATCH_SEEDS
                                                  for m in WEIGHT_SEEDS for n in WEIGHT_SEEDS if m < n],
-            "both (the diagonal)": [((m, m + 1), (n, n + 1)) for m in WEIGHT_SEEDS
+            ("both", "both (the diagonal)"): [((m, m + 1), (n, n + 1)) for m in WEIGHT_SEEDS
                                     for n in WEIGHT_SEEDS if m < n]}
-        for kind, ps in pairs.items():
+        for (kind, label), ps in pairs.items():
             d = [relative_distance(grid[p], grid[q]) for p, q in ps]
-            rows.append(dict(task=TASK, model=model, pair=kind, n=len(d), mean=float(np.mean(d)),
+            rows.append(dict(task=TASK, model=model, pair=kind, label=label, n=len(d),
+                             mean=float(np.mean(d)),
                              min=float(np.min(d)), max=float(np.max(d))))
-        for kind, other in (
-                ("machine twin", lambda m: load((main_run_dir if m == 0 else main_run_dir / "seeds"
+        for kind, label, other in (
+                ("machine_twin", "machine twin", lambda m: load((main_run_dir if m == 0 else main_run_dir / "seeds"
                                                  / f"seed{m}") / "checkpoints" / TASK / model
                                                 / "weights.pt")),
-                ("thread twin", lambda m: here(model, m, m + 1, "_threads2"))):
+                ("thread_twin", "thread twin", lambda m: here(model, m, m + 1, "_threads2"))):
             d = [relative_distance(grid[m, m + 1], w) for m in WEIGHT_SEEDS
                  if (w := other(m)) is not None]
             if d:
-                rows.append(dict(task=TASK, model=model, pair=kind, n=len(d), mean=float(np.mean(d)),
+                rows.append(dict(task=TASK, model=model, pair=kind, label=label, n=len(d),
+                                 mean=float(np.mean(d)),
                                  min=float(np.min(d)), max=float(np.max(d))))
     return pd.DataFrame(rows)
 

@@ -134,7 +134,7 @@ def test_weight_distances_by_kind_of_pair_and_none_without_weights(tmp_path):
             torch.save(dict(state_dict={"w": torch.tensor([1.0 + 10 * m + m + 1, 1.0])}), d / "weights.pt")
     dist = mod.distances(run, main).set_index(["model", "pair"])
     act = dist.loc["act"]
-    assert act.loc["machine twin", "mean"] == 0.0 and act.loc["machine twin", "n"] == 3
-    assert act.loc["batch order alone (same row)", "n"] == 9
-    assert act.loc["weights seed alone (same column)", "mean"] > 3 * act.loc["batch order alone (same row)", "mean"]
-    assert "thread twin" not in act.index
+    assert act.loc["machine_twin", "mean"] == 0.0 and act.loc["machine_twin", "n"] == 3
+    assert act.loc["batch_order", "n"] == 9
+    assert act.loc["weights_seed", "mean"] > 3 * act.loc["batch_order", "mean"]
+    assert "thread_twin" not in act.index
