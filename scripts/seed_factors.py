@@ -53,7 +53,7 @@ from scipy import stats
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper, sweep  # noqa: E402
-from common.evaluate import tables  # noqa: E402
+from common.evaluate import results, tables  # noqa: E402
 from common.evaluate.rollout import START_SPLITS, starts_specs  # noqa: E402
 from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
 
@@ -66,21 +66,18 @@ PERMUTATIONS, PERM_SEED = 20000, 0
 DEV_STARTS = {s.seed for s in starts_specs(START_SPLITS["dev"])}
 
 
-def read_job(rollout_dir: Path) -> dict | None:
+def read_job(job_dir: Path, model: str) -> dict | None:
     """A finished job's development-start outcomes (start seed -> success), failures and weights
     sha256, or None where it has not rolled out yet."""
-    csv = rollout_dir / "rollouts.csv"
-    if not csv.exists():
-        return None
-    df = pd.read_csv(csv, keep_default_na=False)
-    df = df[df["kind"] == "starts"]
-    if df.empty:
+    df = results.read_rollouts(job_dir, TASK, model)
+    df = None if df is None else df[df["kind"] == "starts"]
+    if df is None or df.empty:
         return None
     if set(df["init_seed"]) - DEV_STARTS:
-        raise StageError(f"{csv}: starts that are not the development starts")
-    success = df.set_index("init_seed")["success"].astype(str).eq("True")
-    reasons = df.loc[~success.values, "failure_reason"].value_counts()
-    info = json.loads((rollout_dir / "info.json").read_text())
+        raise StageError(f"{job_dir}: starts that are not the development starts")
+    success = df.set_index("init_seed")["success"]
+    reasons = df.loc[~df["success"], "failure_reason"].value_counts()
+    info = json.loads((job_dir / "rollouts" / TASK / model / "info.json").read_text())
     return dict(outcomes=success, sha256=info.get("checkpoint_sha256", ""),
                 failures="; ".join(f"{k} {v}" for k, v in reasons.items()))
 
@@ -92,7 +89,7 @@ def collect(run_dir: Path, demos_dir: Path) -> tuple[dict, dict]:
     _, jobs = sweep.load_experiment(EXPERIMENT, {"run_dir": str(run_dir)})
     for job in jobs:
         p = job.params
-        got = read_job(job.job_dir / "rollouts" / p["task"] / p["model"])
+        got = read_job(job.job_dir, p["model"])
         key = (p["model"], int(p["seed"]), int(p["batch_seed"]))
         if got is None:
             continue
@@ -105,7 +102,7 @@ def collect(run_dir: Path, demos_dir: Path) -> tuple[dict, dict]:
         p = job.params
         if p["case"] != DIAGONAL_CASE or p["model"] not in MODELS or p["task"] != TASK:
             continue
-        got = read_job(job.job_dir / "rollouts" / p["task"] / p["model"])
+        got = read_job(job.job_dir, p["model"])
         if got is not None:
             key = ("machine", p["model"], int(p["seed"]), int(p["seed"]) + 1)
             twins[key] = dict(got, source=str(job.job_dir))

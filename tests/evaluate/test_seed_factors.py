@@ -27,9 +27,9 @@ def _rollouts(d: Path, successes: int, sha: str = "abc") -> None:
     """A job's rollout record: the first `successes` development starts succeed."""
     ok = [i < successes for i in range(len(STARTS))]
     d.mkdir(parents=True)
-    pd.DataFrame(dict(kind="starts", init_seed=STARTS, success=ok,
-                      failure_reason=["" if s else "block missed" for s in ok])).to_csv(
-        d / "rollouts.csv", index=False)
+    pd.DataFrame(dict(kind="starts", z1=0.0, z2=0.0, z3=0.0, weighting="invlog", init_seed=STARTS,
+                      success=ok, failure_reason=["" if s else "block missed" for s in ok],
+                      feature_temporal=1.0, feature_spatial=1.0)).to_csv(d / "rollouts.csv", index=False)
     (d / "info.json").write_text(json.dumps(dict(checkpoint_sha256=sha)))
 
 
