@@ -37,7 +37,7 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper, sweep  # noqa: E402
-from common.evaluate import metrics, tables  # noqa: E402
+from common.evaluate import metrics, results, tables  # noqa: E402
 from common.evaluate.rollout import START_SPLITS, starts_specs  # noqa: E402
 from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
 
@@ -79,15 +79,12 @@ def job_successes(run_dir: Path) -> pd.DataFrame:
     rows = []
     for job in jobs:
         p = job.params
-        csv = job.job_dir / "rollouts" / p["task"] / p["model"] / "rollouts.csv"
-        if not csv.exists():
-            continue
-        df = pd.read_csv(csv)
-        df = df[df["kind"] == "starts"]
-        if df.empty:
+        df = results.read_rollouts(job.job_dir, p["task"], p["model"])
+        df = None if df is None else df[df["kind"] == "starts"]
+        if df is None or df.empty:
             continue
         if set(df["seed"]) - DEV_STARTS:
-            raise StageError(f"{csv}: starts that are not the development starts")
+            raise StageError(f"{job.job_dir}: starts that are not the development starts")
         reasons = df.loc[~df["success"], "failure_reason"].value_counts()
         rows.append(dict(case=p["case"], task=p["task"], model=p["model"], seed=int(p["seed"]),
                          successes=int(df["success"].sum()), n=len(df),

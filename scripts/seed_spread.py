@@ -31,7 +31,7 @@ from scipy import stats
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper  # noqa: E402
-from common.evaluate import tables  # noqa: E402
+from common.evaluate import results, tables  # noqa: E402
 from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
 
 CRITERION = 20.0  # points: issue 34's "the 3 seeds' 50-start TSRs lie within 20 points"
@@ -51,14 +51,11 @@ def outcomes(run_dir: Path, task: str, model: str) -> pd.DataFrame | None:
     rollouts are missing."""
     cols = {}
     for seed, run in seed_runs(run_dir).items():
-        path = run / "rollouts" / task / model / "rollouts.csv"
-        if not path.exists():
+        r = results.read_rollouts(run, task, model)
+        r = None if r is None else r[r["kind"] == "starts"]
+        if r is None or r.empty:
             return None
-        r = pd.read_csv(path, keep_default_na=False)
-        r = r[r["kind"] == "starts"]
-        if r.empty:
-            return None
-        cols[seed] = r.set_index("init_seed")["success"].astype(str).eq("True")
+        cols[seed] = r.set_index("init_seed")["success"]
     frame = pd.DataFrame(cols)
     if frame.isna().any().any():
         raise StageError(f"{task}/{model}: the seeds' runs rolled out different starts")

@@ -27,7 +27,8 @@ def _job(run_dir: Path, case: str, model: str, seed: int, successes: int, seed0:
     d = run_dir / case / f"pick_and_place_{model}_seed{seed}" / "rollouts" / "pick_and_place" / model
     d.mkdir(parents=True)
     ok = [i < successes for i in range(len(seeds))]
-    pd.DataFrame(dict(kind="starts", seed=seeds, success=ok,
+    pd.DataFrame(dict(kind="starts", z1=0.0, z2=0.0, z3=0.0, weighting="invlog", seed=seeds, success=ok,
+                      feature_temporal=1.0, feature_spatial=1.0,
                       failure_reason=["" if s else "block missed" for s in ok])).to_csv(
         d / "rollouts.csv", index=False)
 

@@ -49,7 +49,9 @@ def _run(tmp: Path, successes: dict[int, int], n: int = 50):
         run = tmp if seed == 0 else tmp / "seeds" / f"seed{seed}"
         d = run / "rollouts" / "pick_and_place" / "act"
         d.mkdir(parents=True)
-        pd.DataFrame(dict(kind=["starts"] * n + ["grid"], init_seed=list(range(11000, 11000 + n)) + [1],
+        pd.DataFrame(dict(kind=["starts"] * n + ["grid"], z1=0.0, z2=0.0, z3=0.0, weighting="invlog",
+                          feature_temporal=1.0, feature_spatial=1.0,
+                          init_seed=list(range(11000, 11000 + n)) + [1],
                           success=[i < ok for i in range(n)] + [True])).to_csv(d / "rollouts.csv",
                                                                                 index=False)
 
