@@ -1,0 +1,229 @@
+"""Prediction ensembles of independent trainings (beyond the paper, a diagnostic of issue 34's
+"within 20 points"): does averaging the chunks of three trainings narrow the spread of what a
+training achieves, where no choice of seed did (tables/seed_factors.md)?
+
+The paper evaluates one network. Here K = 3 trained networks of one model run side by side: at
+every 40 ms decision each predicts its chunk from the same state and z_cmd, the chunks are
+averaged in raw state space, and eq. (WAC) and the controller go on as for one network
+(`Ensemble`, a drop-in for common.learn.models.Policy in common.evaluate.rollout). It costs K
+trainings and K decoder calls. Never adopted into the paper's tables.
+
+The trainings are experiments/seed_factors.toml's, ACT and CVAE-LSTM on pick-and-place (the
+person's demos, the cpu protocol, the evaluated weights): the 3 x 3 grid of weights seed m and
+batch seed b trained on this machine, its thread twins (the diagonal again at 2 torch threads) and
+its machine twins (the main run's committed weights of seeds 0-2, trained on another machine).
+
+The reading, fixed in this file's first commit, before any ensemble rolled out:
+- per model, the three ensembles of a Latin square over the grid, each with one training of every
+  weights seed and of every batch seed: E0 = the diagonal {(0, 1), (1, 2), (2, 3)},
+  E1 = {(0, 2), (1, 3), (2, 1)}, E2 = {(0, 3), (1, 1), (2, 2)}; and E0's twins: E0 from the
+  thread twins, and E0 from the machine twins;
+- each rolled out on the 50 development starts at neutral z (04_rollout.py --seed DEV_SEED0, as
+  the seed_factors jobs; never the evaluation starts);
+- "ensembles narrow the spread" for a model if the three Latin ensembles lie within WITHIN
+  successes of one another (the issue's 20 points) and each of E0's twins differs from E0 by less
+  than TWIN_DRAW (the seed_factors twins' reading); otherwise they do not;
+- beyond the reading: the ensembles' mean successes against the mean of the 9 single trainings,
+  and a check that a one-member ensemble repeats its training's committed record.
+
+Inputs:  PILOT/<task>_<model>_seed<m>_batch<b>[_threads2]/checkpoints/<task>/<model>/weights.pt
+         MAIN/checkpoints/..., MAIN/seeds/seed<m>/checkpoints/... (the machine twins)
+Outputs: PILOTS/ensembles/<model>_<ensemble>.csv (each ensemble's outcome per start: what the
+         table reads, committed; a rerun skips the ensembles recorded unless --overwrite),
+         TABLES/ensembles.{md,csv}
+Usage:   .venv/bin/python scripts/ensembles.py [--model act] [--overwrite] [--table-only]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from common import paper  # noqa: E402
+from common.evaluate import tables  # noqa: E402
+from common.evaluate.rollout import DEV_SEED0, run_batch, starts_specs  # noqa: E402
+from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
+
+TASK, MODELS = "pick_and_place", ("act", "cvae_lstm")
+WITHIN, TWIN_DRAW = 10, 5  # successes of 50: the issue's 20 points; the twins' reading
+LATIN = {"E0": ((0, 1), (1, 2), (2, 3)), "E1": ((0, 2), (1, 3), (2, 1)), "E2": ((0, 3), (1, 1), (2, 2))}
+TWINS = {"E0_threads": "the thread twins of E0 (2 torch threads)",
+         "E0_machine": "the machine twins of E0 (the main run's committed weights)"}
+CHECK = "single_seed0_batch1"  # a one-member ensemble: must repeat the (0, 1) job's record
+
+
+class Ensemble:
+    """K policies of one model and task as one: the mean of their raw predicted chunks."""
+
+    def __init__(self, members: list):
+        if not members:
+            raise ValueError("an ensemble needs at least one member")
+        first = members[0]
+        for p in members[1:]:
+            if (p.model_name, p.task, p.window, p.latent_dim) != (
+                    first.model_name, first.task, first.window, first.latent_dim):
+                raise ValueError("ensemble members must share model, task, window and latent size")
+        self.members = members
+        self.model_name, self.task = first.model_name, first.task
+        self.window, self.latent_dim = first.window, first.latent_dim
+
+    def predict(self, states: np.ndarray, z: np.ndarray) -> np.ndarray:
+        if len(self.members) == 1:
+            return self.members[0].predict(states, z)
+        return np.mean([p.predict(states, z) for p in self.members], axis=0)
+
+
+def member_keys(name: str) -> tuple:
+    """The (weights seed, batch seed) pairs of an ensemble (its twins: those of E0)."""
+    return ((0, 1),) if name == CHECK else LATIN[name if name in LATIN else "E0"]
+
+
+def member_paths(pilot_dir: Path, main_dir: Path, model: str, name: str) -> list[Path]:
+    def grid(m, b, suffix=""):
+        return (pilot_dir / f"{TASK}_{model}_seed{m}_batch{b}{suffix}" / "checkpoints" / TASK / model
+                / "weights.pt")
+    if name in LATIN:
+        return [grid(m, b) for m, b in LATIN[name]]
+    if name == "E0_threads":
+        return [grid(m, b, "_threads2") for m, b in LATIN["E0"]]
+    if name == "E0_machine":
+        return [(main_dir if m == 0 else main_dir / "seeds" / f"seed{m}") / "checkpoints" / TASK
+                / model / "weights.pt" for m, _ in LATIN["E0"]]
+    if name == CHECK:
+        return [grid(0, 1)]
+    raise ValueError(f"unknown ensemble {name!r}")
+
+
+def roll_out(paths: list[Path], model: str) -> pd.DataFrame:
+    from common.learn.models import load_policy
+    missing = [str(p) for p in paths if not p.exists()]
+    if missing:
+        raise StageError(f"weights missing (run scripts/sweep.py seed_factors): {', '.join(missing)}")
+    policy = Ensemble([load_policy(p, device="cpu") for p in paths])
+    specs = starts_specs(DEV_SEED0)
+    res = run_batch(TASK, policy, specs)
+    return pd.DataFrame(dict(task=TASK, model=model, init_seed=[r["spec"].seed for r in res],
+                             success=[not r["failure_reason"] for r in res],
+                             failure_reason=[r["failure_reason"] for r in res]))
+
+
+def record_path(pilots: Path, model: str, name: str) -> Path:
+    return pilots / f"{model}_{name}.csv"
+
+
+def read_record(path: Path) -> pd.DataFrame | None:
+    if not path.exists():
+        return None
+    df = pd.read_csv(path, keep_default_na=False)
+    df["success"] = df["success"].astype(str).eq("True")
+    return df
+
+
+def job_successes(pilot_dir: Path, model: str) -> dict[tuple, int]:
+    """The single trainings' successes on the same starts (the seed_factors records)."""
+    out = {}
+    for m in (0, 1, 2):
+        for b in (1, 2, 3):
+            csv = pilot_dir / f"{TASK}_{model}_seed{m}_batch{b}" / "rollouts" / TASK / model / "rollouts.csv"
+            if csv.exists():
+                df = pd.read_csv(csv, keep_default_na=False)
+                out[m, b] = int(df.loc[df["kind"] == "starts", "success"].astype(str).eq("True").sum())
+    return out
+
+
+def table(pilots: Path, pilot_dir: Path) -> tuple[pd.DataFrame, str]:
+    rows, lines = [], []
+    for model in MODELS:
+        singles = job_successes(pilot_dir, model)
+        got = {}
+        for name in (*LATIN, *TWINS, CHECK):
+            df = read_record(record_path(pilots, model, name))
+            if df is None:
+                continue
+            got[name] = int(df["success"].sum())
+            reasons = df.loc[~df["success"], "failure_reason"].value_counts()
+            keys = member_keys(name)
+            rows.append(dict(task=TASK, model=model, ensemble=name,
+                             members=" ".join(f"({m}, {b})" for m, b in keys),
+                             successes=got[name], n=len(df),
+                             singles=(" ".join(str(singles.get(k, "--")) for k in keys)
+                                      if name in LATIN or name == CHECK else "--"),
+                             failures="; ".join(f"{k} {v}" for k, v in reasons.items())))
+        label = paper.MODEL_LABELS[model]
+        if all(n in got for n in (*LATIN, *TWINS)):
+            latin = [got[n] for n in LATIN]
+            twin_gaps = [abs(got[n] - got["E0"]) for n in TWINS]
+            ok = max(latin) - min(latin) <= WITHIN and max(twin_gaps) < TWIN_DRAW
+            lines.append(
+                f"- {label}: the Latin ensembles {' / '.join(map(str, latin))} (range "
+                f"{max(latin) - min(latin)}, needs {WITHIN} or less), E0's twins "
+                f"{' / '.join(str(got[n]) for n in TWINS)} against {got['E0']} (gaps "
+                f"{' / '.join(map(str, twin_gaps))}, each needs under {TWIN_DRAW}): "
+                f"**{'ensembles narrow the spread' if ok else 'ensembles do not narrow the spread'}**."
+                + (f" Beyond the reading: the ensembles' mean {np.mean(latin):.1f} against the "
+                   f"{len(singles)} single trainings' {np.mean(list(singles.values())):.1f} (range "
+                   f"{max(singles.values()) - min(singles.values())})." if singles else ""))
+        else:
+            lines.append(f"- {label}: {sum(n in got for n in (*LATIN, *TWINS))} of 5 ensembles "
+                         f"rolled out: not read yet.")
+        if CHECK in got and (0, 1) in singles:
+            lines.append(f"  - Check, a one-member ensemble of (0, 1): {got[CHECK]} against its "
+                         f"job's {singles[0, 1]}"
+                         f" ({'the same' if got[CHECK] == singles[0, 1] else 'NOT the same'}).")
+    frame = pd.DataFrame(rows)
+    body = [[paper.MODEL_LABELS[r.model], r.ensemble, r.members, r.singles, f"{r.successes}/{r.n}",
+             r.failures or "-"] for r in frame.itertuples()]
+    text = tables.markdown(
+        "Prediction ensembles of three trainings (beyond the paper): pick-and-place, the 50 "
+        "development starts",
+        ["model", "ensemble", "members (weights seed, batch seed)", "members' own successes",
+         "ensemble's successes", "failures"], body,
+        "Generated by scripts/ensembles.py from the trainings of experiments/seed_factors.toml "
+        "(E0_threads: the members' 2-thread twins; E0_machine: the main run's committed weights of "
+        "seeds 0-2; their members' own successes are in tables/seed_factors.md). Each decision averages the members' raw chunks, then eq. (WAC). Reading, "
+        f"fixed first: ensembles narrow the spread if E0-E2 lie within {WITHIN} successes and each "
+        f"twin less than {TWIN_DRAW} from E0.") + "\n" + "\n".join(lines) + "\n"
+    return frame, text
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", action="append", choices=MODELS)
+    ap.add_argument("--pilot-dir", type=Path, default=Path("results/cpu/pilots/seed_factors"))
+    ap.add_argument("--main-run-dir", type=Path, default=Path("results/cpu"))
+    ap.add_argument("--pilots", type=Path, default=Path("results/cpu/pilots/ensembles"))
+    ap.add_argument("--tables", type=Path, default=Path("results/cpu/tables"))
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--overwrite", action="store_true")
+    ap.add_argument("--table-only", action="store_true", help="tabulate the records, roll nothing out")
+    args = ap.parse_args(argv)
+    import torch
+    torch.set_num_threads(args.threads)
+    if not args.table_only:
+        for model in args.model or MODELS:
+            for name in (CHECK, *LATIN, *TWINS):
+                out = record_path(args.pilots, model, name)
+                if out.exists() and not args.overwrite:
+                    continue
+                t0 = time.perf_counter()
+                df = roll_out(member_paths(args.pilot_dir, args.main_run_dir, model, name), model)
+                write_csv(out, df)
+                print(f"ensembles {model} {name}: {int(df['success'].sum())}/{len(df)} in "
+                      f"{time.perf_counter() - t0:.0f} s", flush=True)
+    frame, text = table(args.pilots, args.pilot_dir)
+    if frame.empty:
+        raise StageError(f"no ensemble recorded under {args.pilots}")
+    write_csv(args.tables / "ensembles.csv", frame)
+    write_text(args.tables / "ensembles.md", text)
+    print(text)
+
+
+if __name__ == "__main__":
+    run_stage(main)

@@ -1,0 +1,74 @@
+"""scripts/ensembles.py: the prediction ensemble with real committed weights, and the reading on
+synthetic records."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+from common.evaluate.rollout import DEV_SEED0, starts_specs  # noqa: E402
+from common.io import load_script  # noqa: E402
+
+MAIN = ROOT / "results" / "cpu"
+STARTS = [s.seed for s in starts_specs(DEV_SEED0)]
+
+
+def _script():
+    return load_script(ROOT / "scripts" / "ensembles.py", "ensembles")
+
+
+def test_ensemble_averages_the_members_chunks_of_real_policies():
+    from common.learn.models import load_policy
+    mod = _script()
+    paths = [MAIN / "checkpoints/pick_and_place/act/weights.pt",
+             MAIN / "seeds/seed1/checkpoints/pick_and_place/act/weights.pt"]
+    a, b = (load_policy(p) for p in paths)
+    rng = np.random.default_rng(0)
+    states = a.mean.numpy() + a.std.numpy() * rng.standard_normal((6, a.mean.shape[0])).astype(np.float32)
+    z = np.zeros((6, 3), np.float32)
+    pa, pb = a.predict(states, z), b.predict(states, z)
+    assert not np.allclose(pa, pb)  # two trainings: two functions
+    np.testing.assert_array_equal(mod.Ensemble([a]).predict(states, z), pa)
+    np.testing.assert_allclose(mod.Ensemble([a, b]).predict(states, z), (pa + pb) / 2, rtol=1e-6)
+    assert mod.Ensemble([a, b]).window == a.window
+    lstm = load_policy(MAIN / "checkpoints/pick_and_place/cvae_lstm/weights.pt")
+    with pytest.raises(ValueError, match="share model"):
+        mod.Ensemble([a, lstm])
+    with pytest.raises(ValueError, match="at least one"):
+        mod.Ensemble([])
+
+
+def _record(pilots: Path, model: str, name: str, ok: int):
+    pilots.mkdir(parents=True, exist_ok=True)
+    s = [i < ok for i in range(len(STARTS))]
+    pd.DataFrame(dict(task="pick_and_place", model=model, init_seed=STARTS, success=s,
+                      failure_reason=["" if v else "block missed" for v in s])).to_csv(
+        pilots / f"{model}_{name}.csv", index=False)
+
+
+def test_reading_of_the_ensembles(tmp_path):
+    mod = _script()
+    pilots, grid = tmp_path / "ens", tmp_path / "grid"
+    # ACT: the Latin ensembles within 10 and the twins within 4: narrowed
+    for name, ok in dict(E0=40, E1=45, E2=36, E0_threads=43, E0_machine=37, single_seed0_batch1=8).items():
+        _record(pilots, "act", name, ok)
+    # CVAE-LSTM: a twin 5 away: not narrowed
+    for name, ok in dict(E0=20, E1=22, E2=21, E0_threads=25).items():
+        _record(pilots, "cvae_lstm", name, ok)
+    d = grid / "pick_and_place_act_seed0_batch1/rollouts/pick_and_place/act"
+    d.mkdir(parents=True)
+    pd.DataFrame(dict(kind="starts", success=[i < 8 for i in range(50)])).to_csv(d / "rollouts.csv", index=False)
+    frame, text = mod.table(pilots, grid)
+    assert "**ensembles narrow the spread**" in text and "4 of 5 ensembles rolled out" in text
+    assert "a one-member ensemble of (0, 1): 8 against its job's 8 (the same)" in text
+    _record(pilots, "cvae_lstm", "E0_machine", 16)
+    frame, text = mod.table(pilots, grid)
+    assert "**ensembles do not narrow the spread**" in text
+    assert len(frame) == 11 and frame.loc[frame["ensemble"] == "E1", "successes"].tolist() == [45, 22]
+    assert frame.loc[(frame["model"] == "act") & (frame["ensemble"] == "E0"), "singles"].item() == "8 -- --"
