@@ -53,7 +53,7 @@ from scipy import stats
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper, sweep  # noqa: E402
-from common.evaluate import results, tables  # noqa: E402
+from common.evaluate import metrics, results, tables  # noqa: E402
 from common.evaluate.rollout import START_SPLITS, starts_specs  # noqa: E402
 from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
 
@@ -62,6 +62,7 @@ TASK, MODELS = "pick_and_place", ("act", "cvae_lstm")
 WEIGHT_SEEDS, BATCH_SEEDS = (0, 1, 2), (1, 2, 3)
 ALPHA, SHARE = 0.05, 0.5  # the reading's thresholds: p < ALPHA and a share >= SHARE of the total
 TWIN_DRAW = 5  # successes of 50 (10 points, half the issue's criterion): the twins' reading
+WITHIN = 10  # successes of 50: the issue's "3 seeds within 20 points"
 PERMUTATIONS, PERM_SEED = 20000, 0
 DEV_STARTS = {s.seed for s in starts_specs(START_SPLITS["dev"])}
 
@@ -231,6 +232,39 @@ def twins_text(tw: pd.DataFrame) -> str:
         "(the cell of batch seed = weights seed + 1).") + "\n" + "\n".join(lines) + "\n"
 
 
+def add_chances(summary: pd.DataFrame, cells: dict, tw: pd.DataFrame, twins: dict) -> pd.DataFrame:
+    """Beyond the reading: each model's twins' mean |difference| per kind, and the share of every
+    3 trainings that lie within WITHIN successes, over the grid and over the grid with its twins."""
+    cols: dict[str, list] = {}
+    for model in summary["model"]:
+        row = {}
+        for kind in TWIN_KINDS:
+            g = tw[(tw["kind"] == kind) & (tw["model"] == model)] if not tw.empty else tw
+            row[f"twins_{kind}_n"] = len(g)
+            row[f"twins_{kind}_mean_abs_diff"] = float(g["diff"].abs().mean()) if len(g) else np.nan
+        grid = [int(c["outcomes"].sum()) for (m_, *_), c in cells.items() if m_ == model]
+        every = grid + [int(t["outcomes"].sum()) for (_, m_, *_), t in twins.items() if m_ == model]
+        row.update(n_grid=len(grid), n_all=len(every), within_grid=metrics.chance_within(grid, WITHIN),
+                   within_all=metrics.chance_within(every, WITHIN))
+        for k, v in row.items():
+            cols.setdefault(k, []).append(v)
+    return summary.assign(**cols)
+
+
+def chances_text(summary: pd.DataFrame) -> str:
+    body = [[paper.MODEL_LABELS[r.model], f"{r.within_grid:.0%} of {int(r.n_grid)}",
+             f"{r.within_all:.0%} of {int(r.n_all)}"] for r in summary.itertuples()]
+    return tables.markdown(
+        f"Beyond the reading: how often three of these trainings meet the criterion (successes "
+        f"within {WITHIN} of one another, {2 * WITHIN} points of 50)",
+        ["model", "every 3 of the grid's trainings", "every 3 of the grid's and the twins' trainings"],
+        body,
+        "The share of all 3-subsets of the measured trainings (the same data, protocol and "
+        "development starts; each a training whose seeds or last bits differ) whose successes lie "
+        "within the criterion: the chance that three such draws meet it, with the starts' noise "
+        "included.")
+
+
 def render(per_cell: pd.DataFrame, summary: pd.DataFrame, run_dir: Path,
            n_perm: int = PERMUTATIONS) -> str:
     parts = []
@@ -369,7 +403,9 @@ def main(argv=None) -> None:
                          f"(run scripts/sweep.py {EXPERIMENT})")
     per_cell, summary = analyse(cells, args.permutations)
     tw = twins_frame(cells, twins)
-    text = render(per_cell, summary, args.run_dir, args.permutations) + "\n" + twins_text(tw)
+    summary = add_chances(summary, cells, tw, twins)
+    text = (render(per_cell, summary, args.run_dir, args.permutations) + "\n" + twins_text(tw)
+            + "\n" + chances_text(summary))
     write_csv(args.tables / "seed_factors.csv", per_cell)
     write_csv(args.tables / "seed_factors_twins.csv", tw)
     write_csv(args.tables / "seed_factors_summary.csv", summary)

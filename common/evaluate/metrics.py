@@ -6,6 +6,7 @@ reference line y = a x + b from the reference trials:  MDE = sqrt(((a-c)/a)^2 + 
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import NamedTuple, Sequence
 
@@ -152,6 +153,15 @@ def seed_interval(tsrs) -> tuple[float, float]:
     to [0, 100]; (nan, nan) for fewer than 2 seeds."""
     lo, hi = t_interval(tsrs)
     return (lo, hi) if np.isnan(lo) else (max(0.0, lo), min(100.0, hi))
+
+
+def chance_within(successes, width: float) -> float:
+    """The share of every 3 of these trainings' successes that lie within `width` of one another:
+    how often three draws from them would meet a "within N points" criterion (nan under 3)."""
+    y = np.sort(np.asarray(successes, float))
+    if len(y) < 3:
+        return float("nan")
+    return float(np.mean([y[k] - y[i] <= width for i, _, k in itertools.combinations(range(len(y)), 3)]))
 
 
 def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:

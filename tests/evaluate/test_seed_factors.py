@@ -13,6 +13,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
+from common.evaluate import metrics  # noqa: E402
 from common.evaluate.rollout import START_SPLITS, starts_specs  # noqa: E402
 from common.io import StageError, load_script  # noqa: E402
 
@@ -138,3 +139,21 @@ def test_weight_distances_by_kind_of_pair_and_none_without_weights(tmp_path):
     assert act.loc["batch_order", "n"] == 9
     assert act.loc["weights_seed", "mean"] > 3 * act.loc["batch_order", "mean"]
     assert "thread_twin" not in act.index
+
+
+def test_chance_that_three_trainings_meet_the_criterion(tmp_path):
+    mod = _script()
+    assert metrics.chance_within([10, 15, 20, 40], 10) == pytest.approx(1 / 4)  # only {10, 15, 20}
+    assert metrics.chance_within([5, 5, 5, 5, 5], 10) == 1.0 and metrics.chance_within([0, 11, 22], 10) == 0.0
+    assert np.isnan(metrics.chance_within([3, 4], 10))
+    # the grid 20 + m + b lies within 4 of itself; the ACT thread twins sit 20 above it
+    run, demos = _tree(tmp_path, lambda model, m, b: 20 + m + b)
+    for m in (0, 1, 2):
+        _job(run, "act", m, m + 1, 21 + 2 * m + 20, "_threads2", "other")
+    summary = _main(mod, tmp_path, run, demos)
+    act, cvae = summary.loc["act"], summary.loc["cvae_lstm"]
+    assert act["within_grid"] == 1.0 and act["n_all"] == 12 and act["twins_threads_mean_abs_diff"] == 20
+    # of the 220 triples of 12, those with no twin (84) or only twins (1) meet it
+    assert act["within_all"] == pytest.approx(85 / 220)
+    assert cvae["n_all"] == 9 and cvae["twins_threads_n"] == 0 and np.isnan(cvae["twins_threads_mean_abs_diff"])
+    assert "every 3 of the grid's trainings" in (tmp_path / "t" / "seed_factors.md").read_text()
