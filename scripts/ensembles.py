@@ -25,6 +25,13 @@ The reading, fixed in this file's first commit, before any ensemble rolled out:
   than TWIN_DRAW (the seed_factors twins' reading); otherwise they do not;
 - beyond the reading: the ensembles' mean successes against the mean of the 9 single trainings,
   and a check that a one-member ensemble repeats its training's committed record.
+An extension, declared after ACT's E0-E2 and twins had rolled out (ACT did not meet the reading:
+49 / 31 / 44, twins 48 and 50) and before any of its own rollouts: the orthogonal Latin square
+F0 = {(0, 1), (1, 3), (2, 2)}, F1 = {(0, 2), (1, 1), (2, 3)}, F2 = {(0, 3), (1, 2), (2, 1)}, so that six
+ensembles, no two alike, sample what an ensemble of three trainings gives. Read beside the single
+trainings as tables/seed_factors.md reads them: the share of every 3 of the six ensembles whose
+successes lie within WITHIN (the chance that three ensembles meet the issue's criterion), against
+the same share over the 9 single trainings. It does not change the reading above.
 
 Inputs:  PILOT/<task>_<model>_seed<m>_batch<b>[_threads2]/checkpoints/<task>/<model>/weights.pt
          MAIN/checkpoints/..., MAIN/seeds/seed<m>/checkpoints/... (the machine twins)
@@ -47,13 +54,15 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper  # noqa: E402
-from common.evaluate import tables  # noqa: E402
+from common.evaluate import metrics, tables  # noqa: E402
 from common.evaluate.rollout import DEV_SEED0, run_batch, starts_specs  # noqa: E402
 from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
 
 TASK, MODELS = "pick_and_place", ("act", "cvae_lstm")
 WITHIN, TWIN_DRAW = 10, 5  # successes of 50: the issue's 20 points; the twins' reading
 LATIN = {"E0": ((0, 1), (1, 2), (2, 3)), "E1": ((0, 2), (1, 3), (2, 1)), "E2": ((0, 3), (1, 1), (2, 2))}
+ORTHOGONAL = {"F0": ((0, 1), (1, 3), (2, 2)), "F1": ((0, 2), (1, 1), (2, 3)),
+              "F2": ((0, 3), (1, 2), (2, 1))}  # the extension (docstring)
 TWINS = {"E0_threads": "the thread twins of E0 (2 torch threads)",
          "E0_machine": "the machine twins of E0 (the main run's committed weights)"}
 CHECK = "single_seed0_batch1"  # a one-member ensemble: must repeat the (0, 1) job's record
@@ -82,15 +91,17 @@ class Ensemble:
 
 def member_keys(name: str) -> tuple:
     """The (weights seed, batch seed) pairs of an ensemble (its twins: those of E0)."""
-    return ((0, 1),) if name == CHECK else LATIN[name if name in LATIN else "E0"]
+    if name == CHECK:
+        return ((0, 1),)
+    return ORTHOGONAL[name] if name in ORTHOGONAL else LATIN[name if name in LATIN else "E0"]
 
 
 def member_paths(pilot_dir: Path, main_dir: Path, model: str, name: str) -> list[Path]:
     def grid(m, b, suffix=""):
         return (pilot_dir / f"{TASK}_{model}_seed{m}_batch{b}{suffix}" / "checkpoints" / TASK / model
                 / "weights.pt")
-    if name in LATIN:
-        return [grid(m, b) for m, b in LATIN[name]]
+    if name in LATIN or name in ORTHOGONAL:
+        return [grid(m, b) for m, b in member_keys(name)]
     if name == "E0_threads":
         return [grid(m, b, "_threads2") for m, b in LATIN["E0"]]
     if name == "E0_machine":
@@ -143,7 +154,7 @@ def table(pilots: Path, pilot_dir: Path) -> tuple[pd.DataFrame, str]:
     for model in MODELS:
         singles = job_successes(pilot_dir, model)
         got = {}
-        for name in (*LATIN, *TWINS, CHECK):
+        for name in (*LATIN, *TWINS, *ORTHOGONAL, CHECK):
             df = read_record(record_path(pilots, model, name))
             if df is None:
                 continue
@@ -154,7 +165,7 @@ def table(pilots: Path, pilot_dir: Path) -> tuple[pd.DataFrame, str]:
                              members=" ".join(f"({m}, {b})" for m, b in keys),
                              successes=got[name], n=len(df),
                              singles=(" ".join(str(singles.get(k, "--")) for k in keys)
-                                      if name in LATIN or name == CHECK else "--"),
+                                      if name not in TWINS else "--"),
                              failures="; ".join(f"{k} {v}" for k, v in reasons.items())))
         label = paper.MODEL_LABELS[model]
         if all(n in got for n in (*LATIN, *TWINS)):
@@ -173,6 +184,13 @@ def table(pilots: Path, pilot_dir: Path) -> tuple[pd.DataFrame, str]:
         else:
             lines.append(f"- {label}: {sum(n in got for n in (*LATIN, *TWINS))} of 5 ensembles "
                          f"rolled out: not read yet.")
+        six = [got[n] for n in (*LATIN, *ORTHOGONAL) if n in got]
+        if len(six) == 6:
+            lines.append(f"  - The extension (declared after the first reading, before its own "
+                         f"rollouts): the six ensembles E0-E2, F0-F2 succeed "
+                         f"{' / '.join(map(str, six))}; every 3 of them lie within {WITHIN} in "
+                         f"{metrics.chance_within(six, WITHIN):.0%} of the triples, every 3 of the single trainings"
+                         f" in {metrics.chance_within(list(singles.values()), WITHIN):.0%}.")
         if CHECK in got and (0, 1) in singles:
             lines.append(f"  - Check, a one-member ensemble of (0, 1): {got[CHECK]} against its "
                          f"job's {singles[0, 1]}"
@@ -208,7 +226,7 @@ def main(argv=None) -> None:
     torch.set_num_threads(args.threads)
     if not args.table_only:
         for model in args.model or MODELS:
-            for name in (CHECK, *LATIN, *TWINS):
+            for name in (CHECK, *LATIN, *TWINS, *ORTHOGONAL):
                 out = record_path(args.pilots, model, name)
                 if out.exists() and not args.overwrite:
                     continue

@@ -72,3 +72,11 @@ def test_reading_of_the_ensembles(tmp_path):
     assert "**ensembles do not narrow the spread**" in text
     assert len(frame) == 11 and frame.loc[frame["ensemble"] == "E1", "successes"].tolist() == [45, 22]
     assert frame.loc[(frame["model"] == "act") & (frame["ensemble"] == "E0"), "singles"].item() == "8 -- --"
+    assert "The extension" not in text
+    for name, ok in dict(F0=41, F1=20, F2=44).items():  # six: 40 45 36 41 20 44
+        _record(pilots, "act", name, ok)
+    frame, text = mod.table(pilots, grid)
+    # of the 20 triples of the six, those without the 20 (10 of them) lie within 10
+    assert "succeed 40 / 45 / 36 / 41 / 20 / 44; every 3 of them lie within 10 in 50% of the triples" in text
+    assert "**ensembles do not narrow the spread**" in text and "**ensembles narrow the spread**" in text
+    assert frame.loc[frame["ensemble"] == "F1", "members"].item() == "(0, 2) (1, 1) (2, 3)"
