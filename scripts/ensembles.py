@@ -114,9 +114,6 @@ def member_paths(pilot_dir: Path, main_dir: Path, model: str, name: str) -> list
 
 def roll_out(paths: list[Path], model: str) -> pd.DataFrame:
     from common.learn.models import load_policy
-    missing = [str(p) for p in paths if not p.exists()]
-    if missing:
-        raise StageError(f"weights missing (run scripts/sweep.py seed_factors): {', '.join(missing)}")
     policy = Ensemble([load_policy(p, device="cpu") for p in paths])
     specs = starts_specs(DEV_SEED0)
     res = run_batch(TASK, policy, specs)
@@ -230,8 +227,14 @@ def main(argv=None) -> None:
                 out = record_path(args.pilots, model, name)
                 if out.exists() and not args.overwrite:
                     continue
+                paths = member_paths(args.pilot_dir, args.main_run_dir, model, name)
+                missing = [str(p) for p in paths if not p.exists()]
+                if missing:  # the others go on; the table says what is not read yet
+                    print(f"ensembles {model} {name}: skipped, weights missing (run scripts/sweep.py "
+                          f"seed_factors): {', '.join(missing)}", flush=True)
+                    continue
                 t0 = time.perf_counter()
-                df = roll_out(member_paths(args.pilot_dir, args.main_run_dir, model, name), model)
+                df = roll_out(paths, model)
                 write_csv(out, df)
                 print(f"ensembles {model} {name}: {int(df['success'].sum())}/{len(df)} in "
                       f"{time.perf_counter() - t0:.0f} s", flush=True)

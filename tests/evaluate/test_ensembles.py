@@ -80,3 +80,13 @@ def test_reading_of_the_ensembles(tmp_path):
     assert "succeed 40 / 45 / 36 / 41 / 20 / 44; every 3 of them lie within 10 in 50% of the triples" in text
     assert "**ensembles do not narrow the spread**" in text and "**ensembles narrow the spread**" in text
     assert frame.loc[frame["ensemble"] == "F1", "members"].item() == "(0, 2) (1, 1) (2, 3)"
+
+
+def test_missing_weights_are_skipped_and_said(tmp_path, capsys):
+    from common.io import StageError
+    mod = _script()
+    with pytest.raises(StageError, match="no ensemble recorded"):
+        mod.main(["--model", "act", "--pilot-dir", str(tmp_path / "none"), "--main-run-dir",
+                  str(tmp_path / "none"), "--pilots", str(tmp_path / "ens"), "--tables", str(tmp_path / "t")])
+    out = capsys.readouterr().out
+    assert out.count("skipped, weights missing") == 9  # the check, E0-E2, two twins, F0-F2
