@@ -37,7 +37,8 @@ Inputs:  PILOT/<task>_<model>_seed<m>_batch<b>[_threads2]/checkpoints/<task>/<mo
          MAIN/checkpoints/..., MAIN/seeds/seed<m>/checkpoints/... (the machine twins)
 Outputs: PILOTS/ensembles/<model>_<ensemble>.csv (each ensemble's outcome per start: what the
          table reads, committed; a rerun skips the ensembles recorded unless --overwrite),
-         TABLES/ensembles.{md,csv}
+         TABLES/ensembles.{md,csv}, TABLES/ensembles_summary.csv (per model: the reading's and the
+         extension's figures)
 Usage:   .venv/bin/python scripts/ensembles.py [--model act] [--overwrite] [--table-only]
 """
 
@@ -146,8 +147,8 @@ def job_successes(pilot_dir: Path, model: str) -> dict[tuple, int]:
     return out
 
 
-def table(pilots: Path, pilot_dir: Path) -> tuple[pd.DataFrame, str]:
-    rows, lines = [], []
+def table(pilots: Path, pilot_dir: Path) -> tuple[pd.DataFrame, pd.DataFrame, str]:
+    rows, lines, summary = [], [], []
     for model in MODELS:
         singles = job_successes(pilot_dir, model)
         got = {}
@@ -165,33 +166,44 @@ def table(pilots: Path, pilot_dir: Path) -> tuple[pd.DataFrame, str]:
                                       if name not in TWINS else "--"),
                              failures="; ".join(f"{k} {v}" for k, v in reasons.items())))
         label = paper.MODEL_LABELS[model]
+        summ = dict(task=TASK, model=model, singles_n=len(singles),
+                    singles_mean=float(np.mean(list(singles.values()))) if singles else np.nan,
+                    singles_range=float(np.ptp(list(singles.values()))) if singles else np.nan,
+                    within_singles=metrics.chance_within(list(singles.values()), WITHIN))
         if all(n in got for n in (*LATIN, *TWINS)):
             latin = [got[n] for n in LATIN]
             twin_gaps = [abs(got[n] - got["E0"]) for n in TWINS]
             ok = max(latin) - min(latin) <= WITHIN and max(twin_gaps) < TWIN_DRAW
+            summ.update(latin_range=max(latin) - min(latin), latin_mean=float(np.mean(latin)),
+                        twin_gap_max=max(twin_gaps),
+                        verdict="ensembles narrow the spread" if ok else "ensembles do not narrow the spread")
             lines.append(
                 f"- {label}: the Latin ensembles {' / '.join(map(str, latin))} (range "
                 f"{max(latin) - min(latin)}, needs {WITHIN} or less), E0's twins "
                 f"{' / '.join(str(got[n]) for n in TWINS)} against {got['E0']} (gaps "
                 f"{' / '.join(map(str, twin_gaps))}, each needs under {TWIN_DRAW}): "
-                f"**{'ensembles narrow the spread' if ok else 'ensembles do not narrow the spread'}**."
+                f"**{summ['verdict']}**."
                 + (f" Beyond the reading: the ensembles' mean {np.mean(latin):.1f} against the "
-                   f"{len(singles)} single trainings' {np.mean(list(singles.values())):.1f} (range "
-                   f"{max(singles.values()) - min(singles.values())})." if singles else ""))
+                   f"{len(singles)} single trainings' {summ['singles_mean']:.1f} (range "
+                   f"{summ['singles_range']:.0f})." if singles else ""))
         else:
             lines.append(f"- {label}: {sum(n in got for n in (*LATIN, *TWINS))} of 5 ensembles "
                          f"rolled out: not read yet.")
         six = [got[n] for n in (*LATIN, *ORTHOGONAL) if n in got]
         if len(six) == 6:
+            summ.update(six_mean=float(np.mean(six)), six_range=max(six) - min(six),
+                        within_six=metrics.chance_within(six, WITHIN))
             lines.append(f"  - The extension (declared after the first reading, before its own "
                          f"rollouts): the six ensembles E0-E2, F0-F2 succeed "
-                         f"{' / '.join(map(str, six))}; every 3 of them lie within {WITHIN} in "
-                         f"{metrics.chance_within(six, WITHIN):.0%} of the triples, every 3 of the single trainings"
-                         f" in {metrics.chance_within(list(singles.values()), WITHIN):.0%}.")
+                         f"{' / '.join(map(str, six))} (mean {summ['six_mean']:.1f}); every 3 of "
+                         f"them lie within {WITHIN} in {summ['within_six']:.0%} of the triples, "
+                         f"every 3 of the single trainings in {summ['within_singles']:.0%}.")
         if CHECK in got and (0, 1) in singles:
+            summ["check_same"] = got[CHECK] == singles[0, 1]
             lines.append(f"  - Check, a one-member ensemble of (0, 1): {got[CHECK]} against its "
                          f"job's {singles[0, 1]}"
-                         f" ({'the same' if got[CHECK] == singles[0, 1] else 'NOT the same'}).")
+                         f" ({'the same' if summ['check_same'] else 'NOT the same'}).")
+        summary.append(summ)
     frame = pd.DataFrame(rows)
     body = [[paper.MODEL_LABELS[r.model], r.ensemble, r.members, r.singles, f"{r.successes}/{r.n}",
              r.failures or "-"] for r in frame.itertuples()]
@@ -205,7 +217,7 @@ def table(pilots: Path, pilot_dir: Path) -> tuple[pd.DataFrame, str]:
         "seeds 0-2; their members' own successes are in tables/seed_factors.md). Each decision averages the members' raw chunks, then eq. (WAC). Reading, "
         f"fixed first: ensembles narrow the spread if E0-E2 lie within {WITHIN} successes and each "
         f"twin less than {TWIN_DRAW} from E0.") + "\n" + "\n".join(lines) + "\n"
-    return frame, text
+    return frame, pd.DataFrame(summary), text
 
 
 def main(argv=None) -> None:
@@ -238,10 +250,11 @@ def main(argv=None) -> None:
                 write_csv(out, df)
                 print(f"ensembles {model} {name}: {int(df['success'].sum())}/{len(df)} in "
                       f"{time.perf_counter() - t0:.0f} s", flush=True)
-    frame, text = table(args.pilots, args.pilot_dir)
+    frame, summary, text = table(args.pilots, args.pilot_dir)
     if frame.empty:
         raise StageError(f"no ensemble recorded under {args.pilots}")
     write_csv(args.tables / "ensembles.csv", frame)
+    write_csv(args.tables / "ensembles_summary.csv", summary)
     write_text(args.tables / "ensembles.md", text)
     print(text)
 

@@ -64,22 +64,25 @@ def test_reading_of_the_ensembles(tmp_path):
     d = grid / "pick_and_place_act_seed0_batch1/rollouts/pick_and_place/act"
     d.mkdir(parents=True)
     pd.DataFrame(dict(kind="starts", success=[i < 8 for i in range(50)])).to_csv(d / "rollouts.csv", index=False)
-    frame, text = mod.table(pilots, grid)
+    frame, summary, text = mod.table(pilots, grid)
     assert "**ensembles narrow the spread**" in text and "4 of 5 ensembles rolled out" in text
     assert "a one-member ensemble of (0, 1): 8 against its job's 8 (the same)" in text
     _record(pilots, "cvae_lstm", "E0_machine", 16)
-    frame, text = mod.table(pilots, grid)
+    frame, summary, text = mod.table(pilots, grid)
     assert "**ensembles do not narrow the spread**" in text
     assert len(frame) == 11 and frame.loc[frame["ensemble"] == "E1", "successes"].tolist() == [45, 22]
     assert frame.loc[(frame["model"] == "act") & (frame["ensemble"] == "E0"), "singles"].item() == "8 -- --"
     assert "The extension" not in text
     for name, ok in dict(F0=41, F1=20, F2=44).items():  # six: 40 45 36 41 20 44
         _record(pilots, "act", name, ok)
-    frame, text = mod.table(pilots, grid)
+    frame, summary, text = mod.table(pilots, grid)
     # of the 20 triples of the six, those without the 20 (10 of them) lie within 10
-    assert "succeed 40 / 45 / 36 / 41 / 20 / 44; every 3 of them lie within 10 in 50% of the triples" in text
+    assert "succeed 40 / 45 / 36 / 41 / 20 / 44 (mean 37.7); every 3 of them lie within 10 in 50% of the triples" in text
     assert "**ensembles do not narrow the spread**" in text and "**ensembles narrow the spread**" in text
     assert frame.loc[frame["ensemble"] == "F1", "members"].item() == "(0, 2) (1, 1) (2, 3)"
+    act = summary.set_index("model").loc["act"]
+    assert act["within_six"] == 0.5 and act["latin_range"] == 9 and act["twin_gap_max"] == 3
+    assert act["check_same"] and act["singles_n"] == 1
 
 
 def test_missing_weights_are_skipped_and_said(tmp_path, capsys):
