@@ -117,10 +117,18 @@ def roll_out(paths: list[Path], model: str) -> pd.DataFrame:
     from common.learn.models import load_policy
     policy = Ensemble([load_policy(p, device="cpu") for p in paths])
     specs = starts_specs(DEV_SEED0)
-    res = run_batch(TASK, policy, specs)
-    return pd.DataFrame(dict(task=TASK, model=model, init_seed=[r["spec"].seed for r in res],
-                             success=[not r["failure_reason"] for r in res],
-                             failure_reason=[r["failure_reason"] for r in res]))
+    from common.sim import tasks
+    rows = []
+    for r in run_batch(TASK, policy, specs):
+        first = tasks.first_grasp_attempt(r["episode"])  # as 04_rollout.py's grasp_* columns
+        rows.append(dict(task=TASK, model=model, init_seed=r["spec"].seed,
+                         success=not r["failure_reason"], failure_reason=r["failure_reason"],
+                         duration_s=round(r["duration_s"], 3),
+                         **{f"grasp_{name}": round(float(first[k]), 3) for k, name in (
+                             ("t_s", "close_t_s"), ("jaw_mm", "jaw_mm"), ("across_mm", "across_mm"),
+                             ("along_hand_mm", "along_hand_mm"))},
+                         grasp_taken=bool(first["taken"])))
+    return pd.DataFrame(rows)
 
 
 def record_path(pilots: Path, model: str, name: str) -> Path:
@@ -135,28 +143,40 @@ def read_record(path: Path) -> pd.DataFrame | None:
     return df
 
 
-def job_successes(pilot_dir: Path, model: str) -> dict[tuple, int]:
-    """The single trainings' successes on the same starts (the seed_factors records)."""
+def job_records(pilot_dir: Path, model: str) -> dict[tuple, pd.DataFrame]:
+    """The single trainings' development-start records (the seed_factors jobs' rollouts.csv)."""
+    from common.evaluate import results
     out = {}
     for m in (0, 1, 2):
         for b in (1, 2, 3):
-            csv = pilot_dir / f"{TASK}_{model}_seed{m}_batch{b}" / "rollouts" / TASK / model / "rollouts.csv"
-            if csv.exists():
-                df = pd.read_csv(csv, keep_default_na=False)
-                out[m, b] = int(df.loc[df["kind"] == "starts", "success"].astype(str).eq("True").sum())
+            df = results.read_rollouts(pilot_dir / f"{TASK}_{model}_seed{m}_batch{b}", TASK, model)
+            if df is not None:
+                out[m, b] = df[df["kind"] == "starts"]
     return out
+
+
+def grasp_figures(frames: list[pd.DataFrame], prefix: str) -> dict:
+    """Over these rollouts: how many, the "block missed" share and the median depth of the object
+    out of the palm at the first closing (grasp_along_hand_mm; higher = the hand closed higher)."""
+    if not frames or any("grasp_along_hand_mm" not in f.columns for f in frames):
+        return {}
+    df = pd.concat(frames)
+    return {f"{prefix}_rollouts": len(df),
+            f"{prefix}_missed_share": float((df["failure_reason"] == "block missed").mean()),
+            f"{prefix}_along_hand_mm": float(df["grasp_along_hand_mm"].median())}
 
 
 def table(pilots: Path, pilot_dir: Path) -> tuple[pd.DataFrame, pd.DataFrame, str]:
     rows, lines, summary = [], [], []
     for model in MODELS:
-        singles = job_successes(pilot_dir, model)
-        got = {}
+        records = job_records(pilot_dir, model)
+        singles = {k: int(v["success"].sum()) for k, v in records.items()}
+        got, frames = {}, {}
         for name in (*LATIN, *TWINS, *ORTHOGONAL, CHECK):
             df = read_record(record_path(pilots, model, name))
             if df is None:
                 continue
-            got[name] = int(df["success"].sum())
+            got[name], frames[name] = int(df["success"].sum()), df
             reasons = df.loc[~df["success"], "failure_reason"].value_counts()
             keys = member_keys(name)
             rows.append(dict(task=TASK, model=model, ensemble=name,
@@ -198,6 +218,15 @@ def table(pilots: Path, pilot_dir: Path) -> tuple[pd.DataFrame, pd.DataFrame, st
                          f"{' / '.join(map(str, six))} (mean {summ['six_mean']:.1f}); every 3 of "
                          f"them lie within {WITHIN} in {summ['within_six']:.0%} of the triples, "
                          f"every 3 of the single trainings in {summ['within_singles']:.0%}.")
+        summ.update(grasp_figures(list(records.values()), "singles"))
+        summ.update(grasp_figures([frames[n] for n in (*LATIN, *ORTHOGONAL) if n in frames], "ensembles"))
+        if "singles_along_hand_mm" in summ and "ensembles_along_hand_mm" in summ:
+            lines.append(f"  - The first closing: \"block missed\" in "
+                         f"{summ['singles_missed_share']:.0%} of the single trainings' "
+                         f"{summ['singles_rollouts']} rollouts and {summ['ensembles_missed_share']:.0%} "
+                         f"of the ensembles' {summ['ensembles_rollouts']}; the object sits "
+                         f"{summ['singles_along_hand_mm']:.1f} and {summ['ensembles_along_hand_mm']:.1f}"
+                         f" mm out of the palm there (medians; higher = the hand closed higher).")
         if CHECK in got and (0, 1) in singles:
             summ["check_same"] = got[CHECK] == singles[0, 1]
             lines.append(f"  - Check, a one-member ensemble of (0, 1): {got[CHECK]} against its "

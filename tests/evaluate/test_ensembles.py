@@ -48,7 +48,8 @@ def _record(pilots: Path, model: str, name: str, ok: int):
     pilots.mkdir(parents=True, exist_ok=True)
     s = [i < ok for i in range(len(STARTS))]
     pd.DataFrame(dict(task="pick_and_place", model=model, init_seed=STARTS, success=s,
-                      failure_reason=["" if v else "block missed" for v in s])).to_csv(
+                      failure_reason=["" if v else "block missed" for v in s],
+                      grasp_along_hand_mm=[5.0 if v else 20.0 for v in s])).to_csv(
         pilots / f"{model}_{name}.csv", index=False)
 
 
@@ -63,7 +64,10 @@ def test_reading_of_the_ensembles(tmp_path):
         _record(pilots, "cvae_lstm", name, ok)
     d = grid / "pick_and_place_act_seed0_batch1/rollouts/pick_and_place/act"
     d.mkdir(parents=True)
-    pd.DataFrame(dict(kind="starts", success=[i < 8 for i in range(50)])).to_csv(d / "rollouts.csv", index=False)
+    ok = [i < 8 for i in range(50)]
+    pd.DataFrame(dict(kind="starts", z1=0.0, z2=0.0, z3=0.0, weighting="invlog", feature_temporal=1.0,
+                      feature_spatial=1.0, success=ok, failure_reason=["" if v else "block missed" for v in ok],
+                      grasp_along_hand_mm=[9.0 if v else 16.0 for v in ok])).to_csv(d / "rollouts.csv", index=False)
     frame, summary, text = mod.table(pilots, grid)
     assert "**ensembles narrow the spread**" in text and "4 of 5 ensembles rolled out" in text
     assert "a one-member ensemble of (0, 1): 8 against its job's 8 (the same)" in text
@@ -83,6 +87,11 @@ def test_reading_of_the_ensembles(tmp_path):
     act = summary.set_index("model").loc["act"]
     assert act["within_six"] == 0.5 and act["latin_range"] == 9 and act["twin_gap_max"] == 3
     assert act["check_same"] and act["singles_n"] == 1
+    # singles: 42 of 50 missed at 16 mm; ensembles (six): 10 + 5 + 14 + 9 + 30 + 6 of 300 missed
+    assert act["singles_missed_share"] == pytest.approx(0.84) and act["singles_along_hand_mm"] == 16.0
+    assert act["ensembles_rollouts"] == 300 and act["ensembles_missed_share"] == pytest.approx(74 / 300)
+    assert act["ensembles_along_hand_mm"] == 5.0
+    assert '"block missed" in 84% of the single trainings\' 50 rollouts and 25% of the ensembles\' 300' in text
 
 
 def test_missing_weights_are_skipped_and_said(tmp_path, capsys):
