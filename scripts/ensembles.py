@@ -138,8 +138,10 @@ def record_path(pilots: Path, model: str, name: str) -> Path:
 def read_record(path: Path) -> pd.DataFrame | None:
     if not path.exists():
         return None
-    df = pd.read_csv(path, keep_default_na=False)
-    df["success"] = df["success"].astype(str).eq("True")
+    from common.evaluate.results import as_bool
+    df = pd.read_csv(path, dtype={"failure_reason": str})
+    df["success"] = as_bool(df["success"])
+    df["failure_reason"] = df["failure_reason"].fillna("")
     return df
 
 
