@@ -37,6 +37,8 @@ Inputs:  PILOT/<task>_<model>_seed<m>_batch<b>[_threads2]/checkpoints/<task>/<mo
          MAIN/checkpoints/..., MAIN/seeds/seed<m>/checkpoints/... (the machine twins)
 Outputs: PILOTS/ensembles/<model>_<ensemble>.csv (each ensemble's outcome per start: what the
          table reads, committed; a rerun skips the ensembles recorded unless --overwrite),
+         PILOTS/ensembles/<model>_singles.csv (the single trainings' rollouts measured the same way
+         from their traces, which are not committed),
          TABLES/ensembles.{md,csv}, TABLES/ensembles_summary.csv (per model: the reading's and the
          extension's figures)
 Usage:   .venv/bin/python scripts/ensembles.py [--model act] [--overwrite] [--table-only]
@@ -57,7 +59,7 @@ sys.path.insert(0, str(ROOT))
 from common import paper  # noqa: E402
 from common.evaluate import metrics, tables  # noqa: E402
 from common.evaluate.rollout import DEV_SEED0, run_batch, starts_specs  # noqa: E402
-from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
+from common.io import StageError, load_script, run_stage, write_csv, write_text  # noqa: E402
 
 TASK, MODELS = "pick_and_place", ("act", "cvae_lstm")
 WITHIN, TWIN_DRAW = 10, 5  # successes of 50: the issue's 20 points; the twins' reading
@@ -67,6 +69,7 @@ ORTHOGONAL = {"F0": ((0, 1), (1, 3), (2, 2)), "F1": ((0, 2), (1, 1), (2, 3)),
 TWINS = {"E0_threads": "the thread twins of E0 (2 torch threads)",
          "E0_machine": "the machine twins of E0 (the main run's committed weights)"}
 CHECK = "single_seed0_batch1"  # a one-member ensemble: must repeat the (0, 1) job's record
+SINGLES = "singles"  # the nine single trainings' rollouts measured as the ensembles' (their traces)
 
 
 class Ensemble:
@@ -113,22 +116,59 @@ def member_paths(pilot_dir: Path, main_dir: Path, model: str, name: str) -> list
     raise ValueError(f"unknown ensemble {name!r}")
 
 
+def closing(ep: dict) -> dict:
+    """The first closing as scripts/grasp_mechanism.py and scripts/leader_target.py measure it: the
+    hand's height above the block there (mm) and the finger command's 10-90% fall (ms); NaN where
+    the hand never closed. ep: a rollout's episode (run_batch's, or its trace)."""
+    mech = load_script(ROOT / "scripts" / "grasp_mechanism.py", "grasp_mechanism")
+    lt = load_script(ROOT / "scripts" / "leader_target.py", "leader_target")
+    t, cmd = np.asarray(ep["time_s"], float), np.asarray(ep["command"], float)
+    n = min(len(t), len(cmd))  # the command of step i is what the follower tracks after t_i
+    ep = {k: (v[:n] if np.ndim(v) and len(v) == len(t) else v) for k, v in ep.items()}
+    c = mech.around_closing(t[:n], ep, cmd[:n, 7])
+    if c is None:
+        return dict(height_at_close_mm=np.nan, command_close_ms=np.nan)
+    return dict(height_at_close_mm=round(float(c["height_at_close_mm"]), 3),
+                command_close_ms=round(float(lt.close_ms(c["t"], c["q8_cmd"])), 1))
+
+
+def grasp_row(ep: dict) -> dict:
+    """The first grasp attempt (as 04_rollout.py's grasp_* columns) and closing(ep)."""
+    from common.sim import tasks
+    first = tasks.first_grasp_attempt(ep)
+    return {**{f"grasp_{name}": round(float(first[k]), 3) for k, name in (
+        ("t_s", "close_t_s"), ("jaw_mm", "jaw_mm"), ("across_mm", "across_mm"),
+        ("along_hand_mm", "along_hand_mm"))}, "grasp_taken": bool(first["taken"]), **closing(ep)}
+
+
 def roll_out(paths: list[Path], model: str) -> pd.DataFrame:
     from common.learn.models import load_policy
     policy = Ensemble([load_policy(p, device="cpu") for p in paths])
-    specs = starts_specs(DEV_SEED0)
-    from common.sim import tasks
     rows = []
-    for r in run_batch(TASK, policy, specs):
-        first = tasks.first_grasp_attempt(r["episode"])  # as 04_rollout.py's grasp_* columns
+    for r in run_batch(TASK, policy, starts_specs(DEV_SEED0)):
         rows.append(dict(task=TASK, model=model, init_seed=r["spec"].seed,
                          success=not r["failure_reason"], failure_reason=r["failure_reason"],
-                         duration_s=round(r["duration_s"], 3),
-                         **{f"grasp_{name}": round(float(first[k]), 3) for k, name in (
-                             ("t_s", "close_t_s"), ("jaw_mm", "jaw_mm"), ("across_mm", "across_mm"),
-                             ("along_hand_mm", "along_hand_mm"))},
-                         grasp_taken=bool(first["taken"])))
+                         duration_s=round(r["duration_s"], 3), **grasp_row(r["episode"])))
     return pd.DataFrame(rows)
+
+
+def singles_record(pilot_dir: Path, model: str) -> pd.DataFrame | None:
+    """The single trainings' rollouts measured as the ensembles' (from their traces, which only the
+    machine that rolled them out has), or None where a trace is missing."""
+    rows = []
+    for (m, b), df in job_records(pilot_dir, model).items():
+        folder = pilot_dir / f"{TASK}_{model}_seed{m}_batch{b}" / "rollouts" / TASK / model
+        for r in df.itertuples():
+            path = folder / r.trace
+            if not path.exists():
+                return None
+            with np.load(path) as d:
+                ep = {k: d[k] for k in d.files}
+            rows.append(dict(task=TASK, model=model, weights_seed=m, batch_seed=b,
+                             init_seed=r.init_seed, success=bool(r.success),
+                             failure_reason=r.failure_reason if isinstance(r.failure_reason, str) else "",
+                             **grasp_row(ep)))
+    return pd.DataFrame(rows) if rows else None
 
 
 def record_path(pilots: Path, model: str, name: str) -> Path:
@@ -158,14 +198,19 @@ def job_records(pilot_dir: Path, model: str) -> dict[tuple, pd.DataFrame]:
 
 
 def grasp_figures(frames: list[pd.DataFrame], prefix: str) -> dict:
-    """Over these rollouts: how many, the "block missed" share and the median depth of the object
-    out of the palm at the first closing (grasp_along_hand_mm; higher = the hand closed higher)."""
+    """Over these rollouts: how many, the "block missed" share, and medians at the first closing:
+    the object's depth out of the palm (grasp_along_hand_mm; higher = the hand closed higher) and,
+    where recorded, the hand's height above the block and the finger command's 10-90% fall."""
     if not frames or any("grasp_along_hand_mm" not in f.columns for f in frames):
         return {}
     df = pd.concat(frames)
-    return {f"{prefix}_rollouts": len(df),
-            f"{prefix}_missed_share": float((df["failure_reason"] == "block missed").mean()),
-            f"{prefix}_along_hand_mm": float(df["grasp_along_hand_mm"].median())}
+    out = {f"{prefix}_rollouts": len(df),
+           f"{prefix}_missed_share": float((df["failure_reason"] == "block missed").mean()),
+           f"{prefix}_along_hand_mm": float(df["grasp_along_hand_mm"].median())}
+    for col in ("height_at_close_mm", "command_close_ms"):
+        if col in df.columns:
+            out[f"{prefix}_{col}"] = float(df[col].median())
+    return out
 
 
 def table(pilots: Path, pilot_dir: Path) -> tuple[pd.DataFrame, pd.DataFrame, str]:
@@ -220,7 +265,8 @@ def table(pilots: Path, pilot_dir: Path) -> tuple[pd.DataFrame, pd.DataFrame, st
                          f"{' / '.join(map(str, six))} (mean {summ['six_mean']:.1f}); every 3 of "
                          f"them lie within {WITHIN} in {summ['within_six']:.0%} of the triples, "
                          f"every 3 of the single trainings in {summ['within_singles']:.0%}.")
-        summ.update(grasp_figures(list(records.values()), "singles"))
+        single = read_record(record_path(pilots, model, SINGLES))
+        summ.update(grasp_figures(list(records.values()) if single is None else [single], "singles"))
         summ.update(grasp_figures([frames[n] for n in (*LATIN, *ORTHOGONAL) if n in frames], "ensembles"))
         if "singles_along_hand_mm" in summ and "ensembles_along_hand_mm" in summ:
             lines.append(f"  - The first closing: \"block missed\" in "
@@ -229,6 +275,13 @@ def table(pilots: Path, pilot_dir: Path) -> tuple[pd.DataFrame, pd.DataFrame, st
                          f"of the ensembles' {summ['ensembles_rollouts']}; the object sits "
                          f"{summ['singles_along_hand_mm']:.1f} and {summ['ensembles_along_hand_mm']:.1f}"
                          f" mm out of the palm there (medians; higher = the hand closed higher).")
+        if "singles_command_close_ms" in summ and "ensembles_command_close_ms" in summ:
+            lines.append(f"  - The hand is {summ['singles_height_at_close_mm']:.1f} and "
+                         f"{summ['ensembles_height_at_close_mm']:.1f} mm above the block at the first"
+                         f" closing, and the finger's command falls from 10% to 90% in "
+                         f"{summ['singles_command_close_ms']:.0f} and "
+                         f"{summ['ensembles_command_close_ms']:.0f} ms (medians, single trainings "
+                         f"and ensembles; as tables/leader_target.md measures it).")
         if CHECK in got and (0, 1) in singles:
             summ["check_same"] = got[CHECK] == singles[0, 1]
             lines.append(f"  - Check, a one-member ensemble of (0, 1): {got[CHECK]} against its "
@@ -266,6 +319,13 @@ def main(argv=None) -> None:
     torch.set_num_threads(args.threads)
     if not args.table_only:
         for model in args.model or MODELS:
+            out = record_path(args.pilots, model, SINGLES)
+            if args.overwrite or not out.exists():
+                df = singles_record(args.pilot_dir, model)
+                if df is None:
+                    print(f"ensembles {model} singles: the single trainings' traces are not all here, not measured", flush=True)
+                else:
+                    write_csv(out, df)
             for name in (CHECK, *LATIN, *TWINS, *ORTHOGONAL):
                 out = record_path(args.pilots, model, name)
                 if out.exists() and not args.overwrite:

@@ -49,7 +49,8 @@ def _record(pilots: Path, model: str, name: str, ok: int):
     s = [i < ok for i in range(len(STARTS))]
     pd.DataFrame(dict(task="pick_and_place", model=model, init_seed=STARTS, success=s,
                       failure_reason=["" if v else "block missed" for v in s],
-                      grasp_along_hand_mm=[5.0 if v else 20.0 for v in s])).to_csv(
+                      grasp_along_hand_mm=[5.0 if v else 20.0 for v in s],
+                      height_at_close_mm=[6.0 if v else 25.0 for v in s], command_close_ms=700.0)).to_csv(
         pilots / f"{model}_{name}.csv", index=False)
 
 
@@ -92,6 +93,12 @@ def test_reading_of_the_ensembles(tmp_path):
     assert act["ensembles_rollouts"] == 300 and act["ensembles_missed_share"] == pytest.approx(74 / 300)
     assert act["ensembles_along_hand_mm"] == 5.0
     assert '"block missed" in 84% of the single trainings\' 50 rollouts and 25% of the ensembles\' 300' in text
+    assert "finger's command falls" not in text  # no singles record measured from traces yet
+    _record(pilots, "act", "singles", 10)  # 10 of 50 succeed: the median closes at 25 mm
+    frame, summary, text = mod.table(pilots, grid)
+    assert "The hand is 25.0 and 6.0 mm above the block" in text and "in 700 and 700 ms" in text
+    assert summary.set_index("model").loc["act", "singles_missed_share"] == pytest.approx(0.8)
+    assert "singles" not in set(frame["ensemble"])
 
 
 def test_missing_weights_are_skipped_and_said(tmp_path, capsys):
@@ -102,3 +109,28 @@ def test_missing_weights_are_skipped_and_said(tmp_path, capsys):
                   str(tmp_path / "none"), "--pilots", str(tmp_path / "ens"), "--tables", str(tmp_path / "t")])
     out = capsys.readouterr().out
     assert out.count("skipped, weights missing") == 9  # the check, E0-E2, two twins, F0-F2
+
+
+def test_closing_measures_height_and_the_commands_fall_on_a_synthetic_episode():
+    mod = _script()
+    t = np.arange(0.0, 4.0, 0.004)
+    fall = np.clip((t - 2.0) / 0.5, 0.0, 1.0)  # the finger falls linearly over 2.0-2.5 s
+    q8 = 1.0 - 0.95 * fall
+    state = np.zeros((len(t), 24))
+    state[:, 7] = q8
+    command = np.zeros((len(t), 24))
+    command[:, 7] = q8
+    hand = np.zeros((len(t), 3))
+    hand[:, 2] = 0.03 + 0.012  # 12 mm above the object's centre
+    obj = np.zeros((len(t), 3))
+    obj[:, 2] = 0.03
+    ep = dict(time_s=t, state=state, command=command, hand_pos=hand, object_pos=obj,
+              held=np.zeros(len(t), bool), grasp_gap=np.tile([0.001, 0.002, 0.009], (len(t), 1)))
+    c = mod.closing(ep)
+    assert c["height_at_close_mm"] == pytest.approx(12.0)
+    assert c["command_close_ms"] == pytest.approx(400.0, abs=8)  # 10-90% of a 500 ms fall
+    row = mod.grasp_row(ep)
+    assert row["grasp_along_hand_mm"] == pytest.approx(9.0) and not row["grasp_taken"]
+    assert row["grasp_close_t_s"] == pytest.approx(2.0 + 0.5 * 0.4 / 0.95, abs=0.005)  # q8 < 0.6
+    ep["state"][:, 7] = 1.0  # never closes
+    assert np.isnan(mod.closing(ep)["height_at_close_mm"])
