@@ -33,6 +33,11 @@ trainings as tables/seed_factors.md reads them: the share of every 3 of the six 
 successes lie within WITHIN (the chance that three ensembles meet the issue's criterion), against
 the same share over the 9 single trainings. It does not change the reading above.
 
+A second extension, descriptive (no reading, no verdict), declared after the results above and
+before its own rollouts: the main run's committed weights of seeds 0-2 of each of the four models,
+rolled out on the same development starts one by one and as one ensemble (for ACT and CVAE-LSTM
+that ensemble is E0_machine): does the average lift the proposed models as it lifts ACT?
+
 Inputs:  PILOT/<task>_<model>_seed<m>_batch<b>[_threads2]/checkpoints/<task>/<model>/weights.pt
          MAIN/checkpoints/..., MAIN/seeds/seed<m>/checkpoints/... (the machine twins)
 Outputs: PILOTS/ensembles/<model>_<ensemble>.csv (each ensemble's outcome per start: what the
@@ -40,7 +45,7 @@ Outputs: PILOTS/ensembles/<model>_<ensemble>.csv (each ensemble's outcome per st
          PILOTS/ensembles/<model>_singles.csv (the single trainings' rollouts measured the same way
          from their traces, which are not committed),
          TABLES/ensembles.{md,csv}, TABLES/ensembles_summary.csv (per model: the reading's and the
-         extension's figures)
+         extension's figures), TABLES/ensembles_committed.csv (the second extension)
 Usage:   .venv/bin/python scripts/ensembles.py [--model act] [--overwrite] [--table-only]
 """
 
@@ -69,6 +74,7 @@ ORTHOGONAL = {"F0": ((0, 1), (1, 3), (2, 2)), "F1": ((0, 2), (1, 1), (2, 3)),
 TWINS = {"E0_threads": "the thread twins of E0 (2 torch threads)",
          "E0_machine": "the machine twins of E0 (the main run's committed weights)"}
 CHECK = "single_seed0_batch1"  # a one-member ensemble: must repeat the (0, 1) job's record
+COMMITTED = ("committed_seed0", "committed_seed1", "committed_seed2", "committed")  # 2nd extension
 SINGLES = "singles"  # the nine single trainings' rollouts measured as the ensembles' (their traces)
 
 
@@ -113,6 +119,10 @@ def member_paths(pilot_dir: Path, main_dir: Path, model: str, name: str) -> list
                 / model / "weights.pt" for m, _ in LATIN["E0"]]
     if name == CHECK:
         return [grid(0, 1)]
+    if name in COMMITTED:
+        seeds = (0, 1, 2) if name == "committed" else (int(name[-1]),)
+        return [(main_dir if m == 0 else main_dir / "seeds" / f"seed{m}") / "checkpoints" / TASK
+                / model / "weights.pt" for m in seeds]
     raise ValueError(f"unknown ensemble {name!r}")
 
 
@@ -304,9 +314,43 @@ def table(pilots: Path, pilot_dir: Path) -> tuple[pd.DataFrame, pd.DataFrame, st
     return frame, pd.DataFrame(summary), text
 
 
+def committed_table(pilots: Path) -> tuple[pd.DataFrame, str]:
+    """The second extension: each model's committed seeds alone and as one ensemble."""
+    rows = []
+    for model in paper.MODELS:
+        recs = {n: read_record(record_path(pilots, model, n)) for n in COMMITTED}
+        if any(v is None for v in recs.values()):
+            continue
+        singles = [int(recs[f"committed_seed{m}"]["success"].sum()) for m in (0, 1, 2)]
+        ens = recs["committed"]
+        single_frames = pd.concat([recs[f"committed_seed{m}"] for m in (0, 1, 2)])
+        reasons = ens.loc[~ens["success"], "failure_reason"].value_counts()
+        rows.append(dict(task=TASK, model=model, seeds=" ".join(map(str, singles)),
+                         seeds_mean=float(np.mean(singles)), ensemble=int(ens["success"].sum()),
+                         n=len(ens),
+                         seeds_missed_share=float((single_frames["failure_reason"] == "block missed").mean()),
+                         ensemble_missed_share=float((ens["failure_reason"] == "block missed").mean()),
+                         failures="; ".join(f"{k} {v}" for k, v in reasons.items())))
+    frame = pd.DataFrame(rows)
+    if frame.empty:
+        return frame, ""
+    body = [[paper.MODEL_LABELS[r.model], r.seeds.replace(" ", " / "), f"{r.seeds_mean:.1f}",
+             f"{r.ensemble}/{r.n}", f"{r.seeds_missed_share:.0%} / {r.ensemble_missed_share:.0%}",
+             r.failures or "-"] for r in frame.itertuples()]
+    return frame, tables.markdown(
+        "The main run's committed weights of seeds 0-2, alone and as one ensemble (beyond the "
+        "paper; descriptive): pick-and-place, the 50 development starts",
+        ["model", "seeds 0 / 1 / 2 alone", "their mean", "the three as one ensemble",
+         "\"block missed\": alone / ensemble", "the ensemble's failures"], body,
+        "The second extension of scripts/ensembles.py, declared after the results above and before "
+        "its own rollouts; no reading. For ACT and CVAE-LSTM the ensemble is E0_machine.")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--model", action="append", choices=MODELS)
+    ap.add_argument("--model", action="append", choices=paper.MODELS,
+                    help="models to roll out (default: all; the grid's ensembles only for "
+                         f"{', '.join(MODELS)})")
     ap.add_argument("--pilot-dir", type=Path, default=Path("results/cpu/pilots/seed_factors"))
     ap.add_argument("--main-run-dir", type=Path, default=Path("results/cpu"))
     ap.add_argument("--pilots", type=Path, default=Path("results/cpu/pilots/ensembles"))
@@ -318,7 +362,21 @@ def main(argv=None) -> None:
     import torch
     torch.set_num_threads(args.threads)
     if not args.table_only:
-        for model in args.model or MODELS:
+        for model in args.model or paper.MODELS:
+            for name in COMMITTED:
+                out = record_path(args.pilots, model, name)
+                if out.exists() and not args.overwrite:
+                    continue
+                paths = member_paths(args.pilot_dir, args.main_run_dir, model, name)
+                if any(not p.exists() for p in paths):
+                    print(f"ensembles {model} {name}: skipped, the main run's weights missing", flush=True)
+                    continue
+                t0 = time.perf_counter()
+                df = roll_out(paths, model)
+                write_csv(out, df)
+                print(f"ensembles {model} {name}: {int(df['success'].sum())}/{len(df)} in "
+                      f"{time.perf_counter() - t0:.0f} s", flush=True)
+        for model in [m for m in (args.model or MODELS) if m in MODELS]:
             out = record_path(args.pilots, model, SINGLES)
             if args.overwrite or not out.exists():
                 df = singles_record(args.pilot_dir, model)
@@ -346,6 +404,10 @@ def main(argv=None) -> None:
         raise StageError(f"no ensemble recorded under {args.pilots}")
     write_csv(args.tables / "ensembles.csv", frame)
     write_csv(args.tables / "ensembles_summary.csv", summary)
+    committed, committed_text = committed_table(args.pilots)
+    if not committed.empty:
+        write_csv(args.tables / "ensembles_committed.csv", committed)
+        text += "\n" + committed_text
     write_text(args.tables / "ensembles.md", text)
     print(text)
 

@@ -134,3 +134,17 @@ def test_closing_measures_height_and_the_commands_fall_on_a_synthetic_episode():
     assert row["grasp_close_t_s"] == pytest.approx(2.0 + 0.5 * 0.4 / 0.95, abs=0.005)  # q8 < 0.6
     ep["state"][:, 7] = 1.0  # never closes
     assert np.isnan(mod.closing(ep)["height_at_close_mm"])
+
+
+def test_committed_seeds_alone_and_as_one(tmp_path):
+    mod = _script()
+    pilots = tmp_path / "ens"
+    for name, ok in dict(committed_seed0=30, committed_seed1=20, committed_seed2=10, committed=45).items():
+        _record(pilots, "act_proposed", name, ok)
+    _record(pilots, "act", "committed_seed0", 5)  # incomplete: left out
+    frame, text = mod.committed_table(pilots)
+    row = frame.set_index("model").loc["act_proposed"]
+    assert len(frame) == 1 and row["seeds"] == "30 20 10" and row["seeds_mean"] == 20.0
+    assert row["ensemble"] == 45 and row["seeds_missed_share"] == pytest.approx(90 / 150)
+    assert "| ACT (Proposed) | 30 / 20 / 10 | 20.0 | 45/50 | 60% / 10% |" in text
+    assert mod.committed_table(tmp_path / "none")[0].empty
