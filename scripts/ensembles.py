@@ -114,15 +114,15 @@ def member_paths(pilot_dir: Path, main_dir: Path, model: str, name: str) -> list
         return [grid(m, b) for m, b in member_keys(name)]
     if name == "E0_threads":
         return [grid(m, b, "_threads2") for m, b in LATIN["E0"]]
+    def main_run(m):  # the main run's committed weights of seed m
+        run = main_dir if m == 0 else main_dir / "seeds" / f"seed{m}"
+        return run / "checkpoints" / TASK / model / "weights.pt"
     if name == "E0_machine":
-        return [(main_dir if m == 0 else main_dir / "seeds" / f"seed{m}") / "checkpoints" / TASK
-                / model / "weights.pt" for m, _ in LATIN["E0"]]
+        return [main_run(m) for m, _ in LATIN["E0"]]
     if name == CHECK:
         return [grid(0, 1)]
     if name in COMMITTED:
-        seeds = (0, 1, 2) if name == "committed" else (int(name[-1]),)
-        return [(main_dir if m == 0 else main_dir / "seeds" / f"seed{m}") / "checkpoints" / TASK
-                / model / "weights.pt" for m in seeds]
+        return [main_run(m) for m in ((0, 1, 2) if name == "committed" else (int(name[-1]),))]
     raise ValueError(f"unknown ensemble {name!r}")
 
 
@@ -346,6 +346,25 @@ def committed_table(pilots: Path) -> tuple[pd.DataFrame, str]:
         "its own rollouts; no reading. For ACT and CVAE-LSTM the ensemble is E0_machine.")
 
 
+def record(args, model: str, name: str, missing_hint: str) -> None:
+    """Roll one ensemble out and write its record, unless it is recorded (and not --overwrite) or
+    a member's weights are missing (then it is skipped with a message; the others go on, and the
+    table says what is not read yet)."""
+    out = record_path(args.pilots, model, name)
+    if out.exists() and not args.overwrite:
+        return
+    paths = member_paths(args.pilot_dir, args.main_run_dir, model, name)
+    missing = [str(p) for p in paths if not p.exists()]
+    if missing:
+        print(f"ensembles {model} {name}: skipped, {missing_hint}: {', '.join(missing)}", flush=True)
+        return
+    t0 = time.perf_counter()
+    df = roll_out(paths, model)
+    write_csv(out, df)
+    print(f"ensembles {model} {name}: {int(df['success'].sum())}/{len(df)} in "
+          f"{time.perf_counter() - t0:.0f} s", flush=True)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", action="append", choices=paper.MODELS,
@@ -364,18 +383,7 @@ def main(argv=None) -> None:
     if not args.table_only:
         for model in args.model or paper.MODELS:
             for name in COMMITTED:
-                out = record_path(args.pilots, model, name)
-                if out.exists() and not args.overwrite:
-                    continue
-                paths = member_paths(args.pilot_dir, args.main_run_dir, model, name)
-                if any(not p.exists() for p in paths):
-                    print(f"ensembles {model} {name}: skipped, the main run's weights missing", flush=True)
-                    continue
-                t0 = time.perf_counter()
-                df = roll_out(paths, model)
-                write_csv(out, df)
-                print(f"ensembles {model} {name}: {int(df['success'].sum())}/{len(df)} in "
-                      f"{time.perf_counter() - t0:.0f} s", flush=True)
+                record(args, model, name, "the main run's weights missing")
         for model in [m for m in (args.model or MODELS) if m in MODELS]:
             out = record_path(args.pilots, model, SINGLES)
             if args.overwrite or not out.exists():
@@ -385,20 +393,7 @@ def main(argv=None) -> None:
                 else:
                     write_csv(out, df)
             for name in (CHECK, *LATIN, *TWINS, *ORTHOGONAL):
-                out = record_path(args.pilots, model, name)
-                if out.exists() and not args.overwrite:
-                    continue
-                paths = member_paths(args.pilot_dir, args.main_run_dir, model, name)
-                missing = [str(p) for p in paths if not p.exists()]
-                if missing:  # the others go on; the table says what is not read yet
-                    print(f"ensembles {model} {name}: skipped, weights missing (run scripts/sweep.py "
-                          f"seed_factors): {', '.join(missing)}", flush=True)
-                    continue
-                t0 = time.perf_counter()
-                df = roll_out(paths, model)
-                write_csv(out, df)
-                print(f"ensembles {model} {name}: {int(df['success'].sum())}/{len(df)} in "
-                      f"{time.perf_counter() - t0:.0f} s", flush=True)
+                record(args, model, name, "weights missing (run scripts/sweep.py seed_factors)")
     frame, summary, text = table(args.pilots, args.pilot_dir)
     if frame.empty:
         raise StageError(f"no ensemble recorded under {args.pilots}")
