@@ -38,6 +38,13 @@ before its own rollouts: the main run's committed weights of seeds 0-2 of each o
 rolled out on the same development starts one by one and as one ensemble (for ACT and CVAE-LSTM
 that ensemble is E0_machine): does the average lift the proposed models as it lifts ACT?
 
+A third extension, descriptive as the second (no reading, no verdict), declared after the
+second's results (committed 7b88c2c and after) and before any of its own rollouts: the same on
+wiping. The main run's committed wiping weights of seeds 0-2 of each of the four models, rolled out
+on the 50 development starts one by one and as one ensemble (records `<model>_wiping_committed*`):
+does the average lift wiping too, where CVAE-LSTM (Proposed)'s seeds spread the most
+(tables/starts.md), and does it cut "eraser not grasped" as it cuts "block missed"?
+
 Inputs:  PILOT/<task>_<model>_seed<m>_batch<b>[_threads2]/checkpoints/<task>/<model>/weights.pt
          MAIN/checkpoints/..., MAIN/seeds/seed<m>/checkpoints/... (the machine twins)
 Outputs: PILOTS/ensembles/<model>_<ensemble>.csv (each ensemble's outcome per start: what the
