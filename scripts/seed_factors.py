@@ -63,6 +63,7 @@ WEIGHT_SEEDS, BATCH_SEEDS = (0, 1, 2), (1, 2, 3)
 ALPHA, SHARE = 0.05, 0.5  # the reading's thresholds: p < ALPHA and a share >= SHARE of the total
 TWIN_DRAW = 5  # successes of 50 (10 points, half the issue's criterion): the twins' reading
 WITHIN = 10  # successes of 50: the issue's "3 seeds within 20 points"
+HALF_WIDTH_POINTS = 10.0  # beyond the reading: a pooled TSR known to +-10 points (95%)
 PERMUTATIONS, PERM_SEED = 20000, 0
 DEV_STARTS = {s.seed for s in starts_specs(START_SPLITS["dev"])}
 
@@ -236,7 +237,7 @@ def add_chances(summary: pd.DataFrame, cells: dict, tw: pd.DataFrame, twins: dic
     """Beyond the reading: each model's twins' mean |difference| per kind, and the share of every
     3 trainings that lie within WITHIN successes, over the grid and over the grid with its twins."""
     cols: dict[str, list] = {}
-    for model in summary["model"]:
+    for model, n_starts in zip(summary["model"], summary["n_starts"]):
         row = {}
         for kind in TWIN_KINDS:
             g = tw[(tw["kind"] == kind) & (tw["model"] == model)] if not tw.empty else tw
@@ -246,6 +247,12 @@ def add_chances(summary: pd.DataFrame, cells: dict, tw: pd.DataFrame, twins: dic
         every = grid + [int(t["outcomes"].sum()) for (_, m_, *_), t in twins.items() if m_ == model]
         row.update(n_grid=len(grid), n_all=len(every), within_grid=metrics.chance_within(grid, WITHIN),
                    within_all=metrics.chance_within(every, WITHIN))
+        # what the spread implies: the trainings a pooled TSR needs for a 95% interval of +-WITHIN
+        # points (half the criterion's 20), every measured training counted as one draw
+        sd_points = 100.0 * float(np.std(every, ddof=1)) / n_starts if len(every) > 1 else np.nan
+        row.update(sd_all_points=sd_points, trainings_for_half_width=(
+            metrics.trainings_for_halfwidth(sd_points, HALF_WIDTH_POINTS) if np.isfinite(sd_points)
+            else np.nan))
         for k, v in row.items():
             cols.setdefault(k, []).append(v)
     return summary.assign(**cols)
@@ -253,16 +260,23 @@ def add_chances(summary: pd.DataFrame, cells: dict, tw: pd.DataFrame, twins: dic
 
 def chances_text(summary: pd.DataFrame) -> str:
     body = [[paper.MODEL_LABELS[r.model], f"{r.within_grid:.0%} of {int(r.n_grid)}",
-             f"{r.within_all:.0%} of {int(r.n_all)}"] for r in summary.itertuples()]
+             f"{r.within_all:.0%} of {int(r.n_all)}",
+             f"{r.sd_all_points:.1f}" if np.isfinite(r.sd_all_points) else "--",
+             f"{r.trainings_for_half_width:.0f}" if np.isfinite(r.trainings_for_half_width) else "--"]
+            for r in summary.itertuples()]
     return tables.markdown(
         f"Beyond the reading: how often three of these trainings meet the criterion (successes "
         f"within {WITHIN} of one another, {2 * WITHIN} points of 50)",
-        ["model", "every 3 of the grid's trainings", "every 3 of the grid's and the twins' trainings"],
+        ["model", "every 3 of the grid's trainings", "every 3 of the grid's and the twins' trainings",
+         "sd of TSR over all of them (points)",
+         f"trainings for a 95% interval of +-{HALF_WIDTH_POINTS:.0f} points"],
         body,
         "The share of all 3-subsets of the measured trainings (the same data, protocol and "
         "development starts; each a training whose seeds or last bits differ) whose successes lie "
         "within the criterion: the chance that three such draws meet it, with the starts' noise "
-        "included.")
+        "included. The last two columns: the sd of the TSR over every measured training, and the "
+        "fewest trainings whose pooled TSR would have a Student t 95% interval of "
+        f"+-{HALF_WIDTH_POINTS:.0f} points at that sd (metrics.trainings_for_halfwidth).")
 
 
 def render(per_cell: pd.DataFrame, summary: pd.DataFrame, run_dir: Path,
@@ -311,10 +325,13 @@ def render(per_cell: pd.DataFrame, summary: pd.DataFrame, run_dir: Path,
 
 
 def relative_distance(a: dict, b: dict) -> float:
-    """||a - b|| / rms(||a||, ||b||) over the float tensors of two state dicts."""
+    """||a - b|| / rms(||a||, ||b||) over the float tensors of two state dicts (summed by numpy in
+    float64, whose order does not depend on torch's thread count, as torch's sum's does)."""
     keys = [k for k in a if a[k].is_floating_point()]
-    diff = sum(float(((a[k].double() - b[k].double()) ** 2).sum()) for k in keys)
-    norm = sum(float((a[k].double() ** 2).sum() + (b[k].double() ** 2).sum()) for k in keys) / 2
+    x = {k: a[k].double().numpy() for k in keys}
+    y = {k: b[k].double().numpy() for k in keys}
+    diff = sum(float(np.sum((x[k] - y[k]) ** 2)) for k in keys)
+    norm = sum(float(np.sum(x[k] ** 2) + np.sum(y[k] ** 2)) for k in keys) / 2
     return float(np.sqrt(diff / norm))
 
 

@@ -164,6 +164,19 @@ def chance_within(successes, width: float) -> float:
     return float(np.mean([y[k] - y[i] <= width for i, _, k in itertools.combinations(range(len(y)), 3)]))
 
 
+def trainings_for_halfwidth(sd: float, half: float, n_max: int = 10_000) -> int:
+    """The fewest trainings n (>= 2) whose pooled mean has a 95% Student t interval of at most
+    +-half when their values spread with standard deviation sd: t(0.975, n-1) sd / sqrt n <= half
+    (the interval of t_interval and seed_interval). 2 when sd is 0; ValueError above n_max."""
+    from scipy.stats import t as student_t
+    if not (sd >= 0 and half > 0):
+        raise ValueError(f"trainings_for_halfwidth: sd {sd} must be >= 0 and half {half} > 0")
+    for n in range(2, n_max + 1):
+        if student_t.ppf(0.975, n - 1) * sd / math.sqrt(n) <= half:
+            return n
+    raise ValueError(f"trainings_for_halfwidth: more than {n_max} trainings")
+
+
 def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
     """Wilson score interval of a success rate k/n, in percent; (nan, nan) for n = 0."""
     if n <= 0:

@@ -141,6 +141,20 @@ def test_weight_distances_by_kind_of_pair_and_none_without_weights(tmp_path):
     assert "thread_twin" not in act.index
 
 
+def test_trainings_for_a_pooled_interval_of_given_half_width():
+    from scipy.stats import t as student_t
+    assert metrics.trainings_for_halfwidth(0.0, 10) == 2
+    assert metrics.trainings_for_halfwidth(10.0, 10) == 7  # t(6) = 2.447 <= sqrt 7; t(5) = 2.571 > sqrt 6
+    for sd in (5.0, 26.0, 40.0):
+        n = metrics.trainings_for_halfwidth(sd, 10)
+        assert student_t.ppf(0.975, n - 1) * sd / np.sqrt(n) <= 10 < student_t.ppf(0.975, n - 2) * sd / np.sqrt(n - 1)
+    # at n = 3 it agrees with the interval every pooled table uses
+    lo, hi = metrics.t_interval([40.0, 50.0, 60.0])
+    assert metrics.trainings_for_halfwidth(10.0, (hi - lo) / 2 + 1e-9) == 3
+    with pytest.raises(ValueError):
+        metrics.trainings_for_halfwidth(10.0, 0)
+
+
 def test_chance_that_three_trainings_meet_the_criterion(tmp_path):
     mod = _script()
     assert metrics.chance_within([10, 15, 20, 40], 10) == pytest.approx(1 / 4)  # only {10, 15, 20}
