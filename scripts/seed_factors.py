@@ -365,9 +365,8 @@ def distances(run_dir: Path, main_run_dir: Path) -> pd.DataFrame | None:
                              mean=float(np.mean(d)),
                              min=float(np.min(d)), max=float(np.max(d))))
         for kind, label, other in (
-                ("machine_twin", "machine twin", lambda m: load((main_run_dir if m == 0 else main_run_dir / "seeds"
-                                                 / f"seed{m}") / "checkpoints" / TASK / model
-                                                / "weights.pt")),
+                ("machine_twin", "machine twin", lambda m: load(results.weights_path(
+                    results.seed_run_dir(main_run_dir, m), TASK, model))),
                 ("thread_twin", "thread twin", lambda m: here(model, m, m + 1, "_threads2"))):
             d = [relative_distance(grid[m, m + 1], w) for m in WEIGHT_SEEDS
                  if (w := other(m)) is not None]

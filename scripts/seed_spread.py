@@ -38,19 +38,11 @@ CRITERION = 20.0  # points: issue 34's "the 3 seeds' 50-start TSRs lie within 20
 PERM_SEED = 0
 
 
-def seed_runs(run_dir: Path) -> dict[int, Path]:
-    runs = {0: run_dir}
-    for d in sorted((run_dir / "seeds").glob("seed*")):
-        if d.name[4:].isdigit():
-            runs[int(d.name[4:])] = d
-    return runs
-
-
 def outcomes(run_dir: Path, task: str, model: str) -> pd.DataFrame | None:
     """(start seed x training seed) success matrix on the evaluation starts, or None if a seed's
     rollouts are missing."""
     cols = {}
-    for seed, run in seed_runs(run_dir).items():
+    for seed, run in results.seed_run_dirs(run_dir).items():
         r = results.read_rollouts(run, task, model)
         r = None if r is None else r[r["kind"] == "starts"]
         if r is None or r.empty:

@@ -47,6 +47,11 @@ def test_declared_experiment_expands_into_jobs(tmp_path):
     # the committed experiments expand
     _, seeds = sweep.load_experiment("seeds", grid={"seed": [1, 2]})
     assert [j.job_dir for j in seeds] == [Path(f"results/cpu/seeds/seed{k}") for k in (1, 1, 2, 2)]
+    # the readers find the seeds where the experiment puts them
+    from common.evaluate import results
+    assert [results.seed_run_dir(Path("results/cpu"), j.params["seed"]) for j in seeds] == [
+        j.job_dir for j in seeds]
+    assert results.seed_run_dir(Path("results/cpu"), 0) == Path("results/cpu")
     assert seeds[0].commands[0][0] == "03_train.py" and "--seed" in seeds[0].commands[0]
 
 

@@ -39,6 +39,26 @@ PROPOSED = paper.PROPOSED_MODELS
 VARIANTS = ("raw", "oriented")
 
 
+def seed_run_dir(run_dir: Path, seed: int) -> Path:
+    """Where training seed `seed` of a run lives: the run itself for seed 0, RUN/seeds/seed<k>
+    for the others (reproduce_all.sh --seeds, experiments/seeds.toml)."""
+    return Path(run_dir) if seed == 0 else Path(run_dir) / "seeds" / f"seed{seed}"
+
+
+def seed_run_dirs(run_dir: Path) -> dict[int, Path]:
+    """Every training seed a run holds: {0: the run} and each RUN/seeds/seed<k> there."""
+    runs = {0: Path(run_dir)}
+    for d in sorted((Path(run_dir) / "seeds").glob("seed*")):
+        if d.name[4:].isdigit():
+            runs[int(d.name[4:])] = d
+    return runs
+
+
+def weights_path(run_dir: Path, task: str, model: str) -> Path:
+    """The evaluated weights 03_train.py writes for (task, model) under a run."""
+    return Path(run_dir) / "checkpoints" / task / model / "weights.pt"
+
+
 def warn(cfg, message: str) -> None:
     """Record a warning once in cfg.warnings (05's manifest) and print it; cfg None: print only
     (a tool with no manifest, e.g. scripts/steer.py)."""
