@@ -52,8 +52,9 @@ Outputs: PILOTS/ensembles/<model>_<ensemble>.csv (each ensemble's outcome per st
          PILOTS/ensembles/<model>_singles.csv (the single trainings' rollouts measured the same way
          from their traces, which are not committed),
          TABLES/ensembles.{md,csv}, TABLES/ensembles_summary.csv (per model: the reading's and the
-         extension's figures), TABLES/ensembles_committed.csv (the second extension)
-Usage:   .venv/bin/python scripts/ensembles.py [--model act] [--overwrite] [--table-only]
+         extension's figures), TABLES/ensembles_committed.csv (the second and third extensions)
+Usage:   .venv/bin/python scripts/ensembles.py [--model act] [--task wiping] [--overwrite]
+             [--table-only]
 """
 
 from __future__ import annotations
@@ -70,7 +71,7 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper  # noqa: E402
-from common.evaluate import metrics, tables  # noqa: E402
+from common.evaluate import metrics, results, tables  # noqa: E402
 from common.evaluate.rollout import DEV_SEED0, run_batch, starts_specs  # noqa: E402
 from common.io import StageError, load_script, run_stage, write_csv, write_text  # noqa: E402
 
@@ -83,6 +84,8 @@ TWINS = {"E0_threads": "the thread twins of E0 (2 torch threads)",
          "E0_machine": "the machine twins of E0 (the main run's committed weights)"}
 CHECK = "single_seed0_batch1"  # a one-member ensemble: must repeat the (0, 1) job's record
 COMMITTED = ("committed_seed0", "committed_seed1", "committed_seed2", "committed")  # 2nd extension
+COMMITTED_TASKS = {"pick_and_place": "", "wiping": "wiping_"}  # the 3rd: its records' name prefix
+MISSED = {"pick_and_place": "block missed", "wiping": "eraser not grasped"}  # a grasp that missed
 SINGLES = "singles"  # the nine single trainings' rollouts measured as the ensembles' (their traces)
 
 
@@ -107,6 +110,16 @@ class Ensemble:
         return np.mean([p.predict(states, z) for p in self.members], axis=0)
 
 
+def committed_names(task: str) -> tuple[str, ...]:
+    """The committed-seeds records of a task: seeds 0-2 alone, then the three as one."""
+    return tuple(COMMITTED_TASKS[task] + n for n in COMMITTED)
+
+
+def task_of(name: str) -> str:
+    """The task an ensemble's name rolls out on (only the committed seeds' names carry one)."""
+    return next((t for t, pre in COMMITTED_TASKS.items() if pre and name.startswith(pre)), TASK)
+
+
 def member_keys(name: str) -> tuple:
     """The (weights seed, batch seed) pairs of an ensemble (its twins: those of E0)."""
     if name == CHECK:
@@ -115,6 +128,9 @@ def member_keys(name: str) -> tuple:
 
 
 def member_paths(pilot_dir: Path, main_dir: Path, model: str, name: str) -> list[Path]:
+    task = task_of(name)
+    name = name.removeprefix(COMMITTED_TASKS[task])
+
     def grid(m, b, suffix=""):
         return (pilot_dir / f"{TASK}_{model}_seed{m}_batch{b}{suffix}" / "checkpoints" / TASK / model
                 / "weights.pt")
@@ -123,8 +139,7 @@ def member_paths(pilot_dir: Path, main_dir: Path, model: str, name: str) -> list
     if name == "E0_threads":
         return [grid(m, b, "_threads2") for m, b in LATIN["E0"]]
     def main_run(m):  # the main run's committed weights of seed m
-        run = main_dir if m == 0 else main_dir / "seeds" / f"seed{m}"
-        return run / "checkpoints" / TASK / model / "weights.pt"
+        return results.weights_path(results.seed_run_dir(main_dir, m), task, model)
     if name == "E0_machine":
         return [main_run(m) for m, _ in LATIN["E0"]]
     if name == CHECK:
@@ -166,12 +181,14 @@ def grasp_row(ep: dict) -> dict:
         ("along_hand_mm", "along_hand_mm"))}, "grasp_taken": bool(first["taken"]), **closing(ep)}
 
 
-def roll_out(paths: list[Path], model: str) -> pd.DataFrame:
+def roll_out(paths: list[Path], model: str, task: str = TASK) -> pd.DataFrame:
     from common.learn.models import load_policy
     policy = Ensemble([load_policy(p, device="cpu") for p in paths])
+    if policy.task != task:
+        raise StageError(f"{paths[0]} holds a {policy.task} policy, not {task}")
     rows = []
-    for r in run_batch(TASK, policy, starts_specs(DEV_SEED0)):
-        rows.append(dict(task=TASK, model=model, init_seed=r["spec"].seed,
+    for r in run_batch(task, policy, starts_specs(DEV_SEED0)):
+        rows.append(dict(task=task, model=model, init_seed=r["spec"].seed,
                          success=not r["failure_reason"], failure_reason=r["failure_reason"],
                          duration_s=round(r["duration_s"], 3), **grasp_row(r["episode"])))
     return pd.DataFrame(rows)
@@ -203,16 +220,14 @@ def record_path(pilots: Path, model: str, name: str) -> Path:
 def read_record(path: Path) -> pd.DataFrame | None:
     if not path.exists():
         return None
-    from common.evaluate.results import as_bool
     df = pd.read_csv(path, dtype={"failure_reason": str})
-    df["success"] = as_bool(df["success"])
+    df["success"] = results.as_bool(df["success"])
     df["failure_reason"] = df["failure_reason"].fillna("")
     return df
 
 
 def job_records(pilot_dir: Path, model: str) -> dict[tuple, pd.DataFrame]:
     """The single trainings' development-start records (the seed_factors jobs' rollouts.csv)."""
-    from common.evaluate import results
     out = {}
     for m in (0, 1, 2):
         for b in (1, 2, 3):
@@ -331,35 +346,40 @@ def table(pilots: Path, pilot_dir: Path) -> tuple[pd.DataFrame, pd.DataFrame, st
 
 
 def committed_table(pilots: Path) -> tuple[pd.DataFrame, str]:
-    """The second extension: each model's committed seeds alone and as one ensemble."""
+    """The second and third extensions: each model's committed seeds alone and as one ensemble, on
+    each task."""
     rows = []
-    for model in paper.MODELS:
-        recs = {n: read_record(record_path(pilots, model, n)) for n in COMMITTED}
-        if any(v is None for v in recs.values()):
-            continue
-        singles = [int(recs[f"committed_seed{m}"]["success"].sum()) for m in (0, 1, 2)]
-        ens = recs["committed"]
-        single_frames = pd.concat([recs[f"committed_seed{m}"] for m in (0, 1, 2)])
-        reasons = ens.loc[~ens["success"], "failure_reason"].value_counts()
-        rows.append(dict(task=TASK, model=model, seeds=" ".join(map(str, singles)),
-                         seeds_mean=float(np.mean(singles)), ensemble=int(ens["success"].sum()),
-                         n=len(ens),
-                         seeds_missed_share=float((single_frames["failure_reason"] == "block missed").mean()),
-                         ensemble_missed_share=float((ens["failure_reason"] == "block missed").mean()),
-                         failures="; ".join(f"{k} {v}" for k, v in reasons.items())))
+    for task in COMMITTED_TASKS:
+        for model in paper.MODELS:
+            names = committed_names(task)
+            recs = [read_record(record_path(pilots, model, n)) for n in names]
+            if any(v is None for v in recs):
+                continue
+            *alone, ens = recs
+            singles = [int(r["success"].sum()) for r in alone]
+            single_frames = pd.concat(alone)
+            reasons = ens.loc[~ens["success"], "failure_reason"].value_counts()
+            rows.append(dict(task=task, model=model, seeds=" ".join(map(str, singles)),
+                             seeds_mean=float(np.mean(singles)), ensemble=int(ens["success"].sum()),
+                             n=len(ens),
+                             seeds_missed_share=float((single_frames["failure_reason"] == MISSED[task]).mean()),
+                             ensemble_missed_share=float((ens["failure_reason"] == MISSED[task]).mean()),
+                             failures="; ".join(f"{k} {v}" for k, v in reasons.items())))
     frame = pd.DataFrame(rows)
     if frame.empty:
         return frame, ""
-    body = [[paper.MODEL_LABELS[r.model], r.seeds.replace(" ", " / "), f"{r.seeds_mean:.1f}",
+    body = [[r.task, paper.MODEL_LABELS[r.model], r.seeds.replace(" ", " / "), f"{r.seeds_mean:.1f}",
              f"{r.ensemble}/{r.n}", f"{r.seeds_missed_share:.0%} / {r.ensemble_missed_share:.0%}",
              r.failures or "-"] for r in frame.itertuples()]
     return frame, tables.markdown(
         "The main run's committed weights of seeds 0-2, alone and as one ensemble (beyond the "
-        "paper; descriptive): pick-and-place, the 50 development starts",
-        ["model", "seeds 0 / 1 / 2 alone", "their mean", "the three as one ensemble",
-         "\"block missed\": alone / ensemble", "the ensemble's failures"], body,
-        "The second extension of scripts/ensembles.py, declared after the results above and before "
-        "its own rollouts; no reading. For ACT and CVAE-LSTM the ensemble is E0_machine.")
+        "paper; descriptive): the 50 development starts",
+        ["task", "model", "seeds 0 / 1 / 2 alone", "their mean", "the three as one ensemble",
+         "the grasp missed: alone / ensemble", "the ensemble's failures"], body,
+        "The second (pick-and-place) and third (wiping) extensions of scripts/ensembles.py, each "
+        "declared before its own rollouts; no reading. The grasp missed: \"block missed\" "
+        "(pick-and-place), \"eraser not grasped\" (wiping). On pick-and-place the ensemble of ACT "
+        "and of CVAE-LSTM is E0_machine.")
 
 
 def record(args, model: str, name: str, missing_hint: str) -> None:
@@ -375,7 +395,7 @@ def record(args, model: str, name: str, missing_hint: str) -> None:
         print(f"ensembles {model} {name}: skipped, {missing_hint}: {', '.join(missing)}", flush=True)
         return
     t0 = time.perf_counter()
-    df = roll_out(paths, model)
+    df = roll_out(paths, model, task_of(name))
     write_csv(out, df)
     print(f"ensembles {model} {name}: {int(df['success'].sum())}/{len(df)} in "
           f"{time.perf_counter() - t0:.0f} s", flush=True)
@@ -386,6 +406,9 @@ def main(argv=None) -> None:
     ap.add_argument("--model", action="append", choices=paper.MODELS,
                     help="models to roll out (default: all; the grid's ensembles only for "
                          f"{', '.join(MODELS)})")
+    ap.add_argument("--task", action="append", choices=list(COMMITTED_TASKS),
+                    help="tasks of the committed seeds' ensembles (default: both; the grid's are "
+                         f"{TASK} only)")
     ap.add_argument("--pilot-dir", type=Path, default=Path("results/cpu/pilots/seed_factors"))
     ap.add_argument("--main-run-dir", type=Path, default=Path("results/cpu"))
     ap.add_argument("--pilots", type=Path, default=Path("results/cpu/pilots/ensembles"))
@@ -397,10 +420,11 @@ def main(argv=None) -> None:
     import torch
     torch.set_num_threads(args.threads)
     if not args.table_only:
-        for model in args.model or paper.MODELS:
-            for name in COMMITTED:
-                record(args, model, name, "the main run's weights missing")
-        for model in [m for m in (args.model or MODELS) if m in MODELS]:
+        for task in args.task or COMMITTED_TASKS:
+            for model in args.model or paper.MODELS:
+                for name in committed_names(task):
+                    record(args, model, name, "the main run's weights missing")
+        for model in [m for m in (args.model or MODELS) if m in MODELS and TASK in (args.task or [TASK])]:
             out = record_path(args.pilots, model, SINGLES)
             if args.overwrite or not out.exists():
                 df = singles_record(args.pilot_dir, model)
