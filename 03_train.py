@@ -64,8 +64,10 @@ CPU_STEPS = {"act": 3200, "cvae_lstm": 3200}
 CPU_BATCH = 64
 CPU_LSTM_HIDDEN = 128
 # Choice: the paper gives no dropout for ACT; the `paper` profile keeps the original ACT's 0.1.
-# The `cpu` and `smoke` profiles train far too few epochs to overfit, and dropout's random masks
-# cost 40% of an ACT step on this CPU, so they train ACT without dropout.
+# The `cpu` and `smoke` profiles train ACT without dropout: dropout's random masks cost 40% of an
+# ACT step on this CPU, and their few epochs were thought too few to overfit. The validation loss
+# says otherwise (lowest at 20-40% of the cpu budget), so --act-dropout tests the original's 0.1 as
+# a lever on the seed spread, by a rule fixed first (paper.CHOICES["act_dropout"]).
 CPU_ACT_DROPOUT = 0.0
 SMOKE_STEPS = 2
 SMOKE_BATCH = 16  # the smoke profile checks plumbing only; a paper-size batch would cost minutes
@@ -116,6 +118,9 @@ class TrainConfig:
     """windows per gradient step (0 = profile default: paper 256 (Table "Training parameters"), cpu 64, smoke 16)"""
     lstm_hidden: int = 0
     """CVAE-LSTM hidden size (0 = profile default: paper 256, cpu 128, smoke 256)"""
+    act_dropout: float = -1.0
+    """ACT's transformer dropout (-1 = profile default: paper 0.1, the original ACT's; cpu and smoke
+    0; paper.CHOICES["act_dropout"])"""
     label_input: str = paper.LABEL_INPUT
     """what the weak-label MLPs read in training: sample (the paper) or mu"""
     rec_reduction: str = paper.REC_REDUCTION
@@ -190,6 +195,8 @@ class TrainConfig:
         if self.weights == "mean" and self.snapshots != averaging.SNAPSHOTS:
             raise StageError(f"--weights mean averages the last {averaging.MEAN_LAST} of "
                              f"{averaging.SNAPSHOTS} snapshots: pass --snapshots {averaging.SNAPSHOTS}")
+        if self.act_dropout != -1.0 and not 0.0 <= self.act_dropout < 1.0:
+            raise StageError(f"--act-dropout must be in [0, 1) (or -1 = the profile's), got {self.act_dropout}")
         if self.batch_seed < -1:
             raise StageError(f"--batch-seed must be >= 0 (or -1 = seed + 1), got {self.batch_seed}")
         if self.batch_seed == -1:
@@ -232,8 +239,11 @@ def model_args(cfg: TrainConfig, model_name: str) -> dict:
     """Constructor arguments: the paper's sizes with the profile's CPU trades (CPU_*)."""
     margs = models.default_model_args(model_name)
     margs["output"] = cfg.decoder_output
-    if cfg.profile != "paper" and "dropout" in margs:
-        margs["dropout"] = CPU_ACT_DROPOUT
+    if "dropout" in margs:
+        if cfg.act_dropout >= 0:
+            margs["dropout"] = cfg.act_dropout
+        elif cfg.profile != "paper":
+            margs["dropout"] = CPU_ACT_DROPOUT
     if "hidden" in margs:
         if cfg.lstm_hidden > 0:
             margs["hidden"] = cfg.lstm_hidden

@@ -52,12 +52,14 @@ CONTRASTS = [(f"person - base, {paper.MODEL_LABELS[m]}", m, "person", "base")
     for m in ("act", "cvae_lstm")] + [
     (f"{c} - person, {paper.MODEL_LABELS[m]}", m, c, "person")
     for c in ("person_demos8", "person_demos8_6400") for m in ("act", "cvae_lstm")] + [
-    ("person_batch256 - person, ACT", "act", "person_batch256", "person")]
+    ("person_batch256 - person, ACT", "act", "person_batch256", "person"),
+    ("person_dropout01 - person, ACT", "act", "person_dropout01", "person")]
 # The rules of the levers these jobs measure, each fixed before its jobs ran, each against the
 # committed setting (case person: 36 demos, batch 64, 3200 steps) by the step budget's test
 # (metrics.lever_test) at seeds 0-2: twice the demos at the same steps (N8) or at the same epochs
 # (N8E; paper.CHOICES "demos_per_combination", ACT and CVAE-LSTM), and the paper's batch of 256
-# (P256; paper.CHOICES "step_budget", ACT only, the gain halved with the rollouts).
+# (P256; paper.CHOICES "step_budget", ACT only, the gain halved with the rollouts), and the original
+# ACT's dropout of 0.1 (D01; paper.CHOICES "act_dropout", ACT only, the same test as P256's).
 # name -> (case, what it is, CHOICES key, what stays, models, gain)
 RULE_BASE, RULE_SEEDS = "person", (0, 1, 2)
 RULE_CANDIDATES = {
@@ -69,6 +71,8 @@ RULE_CANDIDATES = {
             metrics.LEVER_GAIN),
     "P256": ("person_batch256", "batch 256, 3200 steps", "step_budget",
              "B1 (batch 64, the committed protocol)", ("act",), metrics.LEVER_GAIN // 2),
+    "D01": ("person_dropout01", "ACT's dropout 0.1", "act_dropout",
+            "B1 (ACT without dropout, the committed cpu setting)", ("act",), metrics.LEVER_GAIN // 2),
 }
 DEV_STARTS = {s.seed for s in starts_specs(START_SPLITS["dev"])}
 

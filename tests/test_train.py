@@ -203,6 +203,28 @@ def test_batch_seed_sets_the_batch_order_apart_from_the_weights_seed(tmp_path, d
         config(tmp_path, batch_seed=-2)
 
 
+def test_act_dropout_flag_reaches_the_model_and_its_checkpoint(tmp_path, ds, capsys):
+    """--act-dropout sets ACT's transformer dropout (the profile's 0 by default, the paper
+    profile's 0.1), trains another net, and a checkpoint of the other dropout is retrained."""
+    assert train_stage.model_args(config(tmp_path), "act")["dropout"] == 0.0
+    assert train_stage.model_args(config(tmp_path, act_dropout=0.1), "act")["dropout"] == 0.1
+    assert train_stage.model_args(config(tmp_path, profile="paper"), "act")["dropout"] == paper.ACT_DROPOUT
+    assert "dropout" not in train_stage.model_args(config(tmp_path, act_dropout=0.1), "cvae_lstm")
+
+    def train(run, **kw):
+        save_dataset(dataset_path(tmp_path / run, "wiping"), ds)
+        train_stage.main(config(tmp_path / run, model="act", steps=3, **kw))
+        return torch.load(tmp_path / run / "checkpoints/wiping/act/model.pt", weights_only=True)
+    off, on = train("off"), train("on", act_dropout=0.1)
+    assert on["model_args"]["dropout"] == 0.1 and off["model_args"]["dropout"] == 0.0
+    assert not all(torch.equal(off["state_dict"][k], on["state_dict"][k]) for k in off["state_dict"])
+    capsys.readouterr()
+    train_stage.main(config(tmp_path / "off", model="act", steps=3, resume=True, act_dropout=0.1))
+    assert "skipping" not in capsys.readouterr().out
+    with pytest.raises(StageError, match="act-dropout"):
+        config(tmp_path, act_dropout=1.0)
+
+
 def test_cli_smoke_and_missing_dataset(tmp_path, ds):
     save_dataset(dataset_path(tmp_path, "pick_and_place"), synthetic_dataset("pick_and_place"))
     run = subprocess.run([sys.executable, str(ROOT / "03_train.py"), "--profile", "smoke",
