@@ -676,5 +676,11 @@ CHOICES = {
                    "pick-and-place is then measured the same way first, and adopting D01 means "
                    "dropout 0.1 for both ACT models on both tasks and every seed, and regenerating "
                    "every table. Beyond the rule, reported and not used to choose: whether D01's "
-                   "three seeds lie within 10 successes (20 points, the criterion the seed spread is judged by).",
+                   "three seeds lie within 10 successes (20 points, the criterion the seed spread is judged by). "
+                   "Outcome (2026-12-19/20, tables/demos_seeds.md): D01 passes for ACT, 43 / 44 / 49 "
+                   "of 50 against 42 / 40 / 31 (136 against 113 of 150; seed range 11 -> 6, so its "
+                   "seeds lie within 10). The second step, ACT (Proposed) against its committed "
+                   "weights (B1, 15 / 15 / 20): 40 / 33 / 50, 123 against 50 of 150, (a) met, (b) not "
+                   "met (seed range 5 -> 17). By the rule as fixed, B1 stays: dropout is not adopted, "
+                   "and the tables stay at dropout 0.",
 }

@@ -53,7 +53,8 @@ CONTRASTS = [(f"person - base, {paper.MODEL_LABELS[m]}", m, "person", "base")
     (f"{c} - person, {paper.MODEL_LABELS[m]}", m, c, "person")
     for c in ("person_demos8", "person_demos8_6400") for m in ("act", "cvae_lstm")] + [
     ("person_batch256 - person, ACT", "act", "person_batch256", "person"),
-    ("person_dropout01 - person, ACT", "act", "person_dropout01", "person")]
+    ("person_dropout01 - person, ACT", "act", "person_dropout01", "person"),
+    ("person_dropout01 - person, ACT (Proposed)", "act_proposed", "person_dropout01", "person")]
 # The rules of the levers these jobs measure, each fixed before its jobs ran, each against the
 # committed setting (case person: 36 demos, batch 64, 3200 steps) by the step budget's test
 # (metrics.lever_test) at seeds 0-2: twice the demos at the same steps (N8) or at the same epochs
@@ -73,6 +74,10 @@ RULE_CANDIDATES = {
              "B1 (batch 64, the committed protocol)", ("act",), metrics.LEVER_GAIN // 2),
     "D01": ("person_dropout01", "ACT's dropout 0.1", "act_dropout",
             "B1 (ACT without dropout, the committed cpu setting)", ("act",), metrics.LEVER_GAIN // 2),
+    # the rule's declared second step once D01 passed: ACT (Proposed), measured the same way
+    "D01P": ("person_dropout01", "ACT (Proposed)'s dropout 0.1", "act_dropout",
+             "B1 (ACT (Proposed) without dropout, the committed cpu setting)", ("act_proposed",),
+             metrics.LEVER_GAIN // 2),
 }
 DEV_STARTS = {s.seed for s in starts_specs(START_SPLITS["dev"])}
 
