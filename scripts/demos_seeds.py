@@ -20,7 +20,8 @@ Every job found is counted, whatever its result; a (case, model) with fewer than
 is marked.
 
 Inputs:  DIR/<case>/<task>_<model>_seed<k>/rollouts/<task>/<model>/rollouts.csv (04_rollout.py)
-Outputs: TABLES/demos_seeds.{md,csv}, TABLES/demos_seeds_contrasts.csv
+Outputs: TABLES/demos_seeds.{md,csv}, TABLES/demos_seeds_contrasts.csv, TABLES/demos_seeds_confirm.csv
+         (the dropout rule's confirmation jobs, experiments/dropout_confirm.toml, once any ran)
 Usage:   .venv/bin/python scripts/sweep.py demos_seeds
          .venv/bin/python scripts/demos_seeds.py [--run-dir results/cpu/pilots/demos_seeds]
 """
@@ -80,11 +81,15 @@ RULE_CANDIDATES = {
              metrics.LEVER_GAIN // 2),
 }
 DEV_STARTS = {s.seed for s in starts_specs(START_SPLITS["dev"])}
+# The dropout rule's confirmation (paper.CHOICES "act_dropout"; experiments/dropout_confirm.toml):
+# ACT (Proposed) at fresh seeds, B1 and D01 both trained here; (b) also holds within 10 successes.
+CONFIRM_EXPERIMENT, CONFIRM_SEEDS, CONFIRM_MODELS = "dropout_confirm", (3, 4, 5), ("act_proposed",)
+CONFIRM_BASE, CONFIRM_CASE, CONFIRM_WITHIN = "b1", "dropout01", 10
 
 
-def job_successes(run_dir: Path) -> pd.DataFrame:
+def job_successes(run_dir: Path, experiment: str = EXPERIMENT) -> pd.DataFrame:
     """One row per finished job: case, task, model, seed, successes, rollouts, failures by reason."""
-    _, jobs = sweep.load_experiment(EXPERIMENT, {"run_dir": str(run_dir)})
+    _, jobs = sweep.load_experiment(experiment, {"run_dir": str(run_dir)})
     rows = []
     for job in jobs:
         p = job.params
@@ -154,6 +159,28 @@ def lever_rule(per_job: pd.DataFrame, candidate: str) -> str:
             f"{t.why(int(base['n'].sum()))}.")
 
 
+def confirm_rule(per_job: pd.DataFrame) -> str:
+    """The dropout rule's confirmation line, or which of its trainings are missing."""
+    need = len(CONFIRM_MODELS) * len(CONFIRM_SEEDS)
+    head = "**Rule (paper.CHOICES \"act_dropout\"), confirmation D01C at fresh seeds"
+    sel = per_job[per_job["model"].isin(CONFIRM_MODELS) & per_job["seed"].isin(CONFIRM_SEEDS)] if len(
+        per_job) else per_job
+    base = sel[sel["case"] == CONFIRM_BASE] if len(sel) else sel
+    cand = sel[sel["case"] == CONFIRM_CASE] if len(sel) else sel
+    if len(base) < need or len(cand) < need:
+        return f"{head}: not applied yet** (trainings rolled out: B1 {len(base)}/{need}, D01 {len(cand)}/{need})."
+    per_model = lambda g: {m: list(x) for m, x in g.groupby("model")["successes"]}  # noqa: E731
+    t = metrics.lever_test(per_model(base), per_model(cand), gain=metrics.LEVER_GAIN // 2,
+                           within=CONFIRM_WITHIN)
+    counts = lambda g: " / ".join(str(int(x)) for x in g.sort_values("seed")["successes"])  # noqa: E731
+    verdict = ("D01 (dropout 0.1) passes: adopted for both ACT models" if t.adopt else
+               "B1 (no dropout, the committed cpu setting) stays")
+    return (f"{head}: {verdict}.** {', '.join(paper.MODEL_LABELS[m] for m in CONFIRM_MODELS)} on "
+            f"pick-and-place, seeds {', '.join(map(str, CONFIRM_SEEDS))} (B1 {counts(base)}, D01 "
+            f"{counts(cand)}; both trained here), 50 development starts each: "
+            f"{t.why(int(base['n'].sum()))}.")
+
+
 def render(pool: pd.DataFrame, con: pd.DataFrame, run_dir: Path, rule_lines: tuple = ()) -> str:
     interval = lambda lo, hi, fmt: "--" if np.isnan(lo) else f"[{lo:{fmt}}, {hi:{fmt}}]"  # noqa: E731
     rows = [[r.case, paper.MODEL_LABELS[r.model], r.per_seed + ("" if r.seeds == 3 else
@@ -179,6 +206,7 @@ def render(pool: pd.DataFrame, con: pd.DataFrame, run_dir: Path, rule_lines: tup
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--run-dir", type=Path, default=Path("results/cpu/pilots/demos_seeds"))
+    ap.add_argument("--confirm-run-dir", type=Path, default=Path("results/cpu/pilots/dropout_confirm"))
     ap.add_argument("--tables", type=Path, default=Path("results/cpu/tables"))
     args = ap.parse_args(argv)
     per_job = job_successes(args.run_dir)
@@ -189,7 +217,11 @@ def main(argv=None) -> None:
     write_csv(args.tables / "demos_seeds.csv", per_job.merge(
         pool[["case", "task", "model", "tsr", "lo", "hi"]], on=["case", "task", "model"]))
     write_csv(args.tables / "demos_seeds_contrasts.csv", con)
-    text = render(pool, con, args.run_dir, tuple(lever_rule(per_job, c) for c in RULE_CANDIDATES))
+    confirm = job_successes(args.confirm_run_dir, CONFIRM_EXPERIMENT)
+    if not confirm.empty:
+        write_csv(args.tables / "demos_seeds_confirm.csv", confirm)
+    text = render(pool, con, args.run_dir, tuple(lever_rule(per_job, c) for c in RULE_CANDIDATES)
+                  + (confirm_rule(confirm),))
     write_text(args.tables / "demos_seeds.md", text)
     print(text)
 

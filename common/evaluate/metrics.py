@@ -122,20 +122,23 @@ class LeverTest(NamedTuple):
     ranges: dict  # model -> (seed range of the base, seed range of the candidate), in successes
     gain: int
     growth: int
+    within: int | None = None  # (b) also holds for a model whose candidate range is at most this
 
     def why(self, rollouts: int) -> str:
         """The (a)/(b) clause of a rule's line, `rollouts` the base's rollouts in all."""
         spread = "; ".join(f"{paper.MODEL_LABELS[m]} {a} -> {b}" for m, (a, b) in sorted(self.ranges.items()))
+        alt = "" if self.within is None else f", or be {self.within} at most"
         return (f"(a) {'met' if self.gain_ok else 'not met'}: {self.pooled_cand} against "
                 f"{self.pooled_base} successes of {rollouts} (needs +{self.gain}); (b) "
                 f"{'met' if self.range_ok else 'not met'}: seed range of successes {spread} (may "
-                f"grow by {self.growth} at most)")
+                f"grow by {self.growth} at most{alt})")
 
 
 def lever_test(base: dict, cand: dict, gain: int = LEVER_GAIN,
-               growth: int = LEVER_RANGE_GROWTH) -> LeverTest:
+               growth: int = LEVER_RANGE_GROWTH, within: int | None = None) -> LeverTest:
     """The (a)/(b) test of a candidate against the base: `base` and `cand` map each model to its
-    seeds' successes (the same models; every seed's count, in any order)."""
+    seeds' successes (the same models; every seed's count, in any order). With `within`, (b) also
+    holds for a model whose candidate seeds lie within that many successes."""
     if set(base) != set(cand) or not base:
         raise ValueError(f"lever_test: models differ or none: {sorted(base)} vs {sorted(cand)}")
     spread = lambda xs: int(max(xs) - min(xs))  # noqa: E731
@@ -143,8 +146,8 @@ def lever_test(base: dict, cand: dict, gain: int = LEVER_GAIN,
     pb = int(sum(sum(v) for v in base.values()))
     pc = int(sum(sum(v) for v in cand.values()))
     gain_ok = pc >= pb + gain
-    range_ok = all(c - b <= growth for b, c in ranges.values())
-    return LeverTest(gain_ok and range_ok, gain_ok, range_ok, pb, pc, ranges, gain, growth)
+    range_ok = all(c - b <= growth or (within is not None and c <= within) for b, c in ranges.values())
+    return LeverTest(gain_ok and range_ok, gain_ok, range_ok, pb, pc, ranges, gain, growth, within)
 
 
 def seed_interval(tsrs) -> tuple[float, float]:

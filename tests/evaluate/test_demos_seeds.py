@@ -90,6 +90,14 @@ def test_lever_test_needs_the_gain_and_no_wider_spread():
     assert t.gain_ok and not t.range_ok and not t.adopt and t.ranges["a"] == (0, 6)
     with pytest.raises(ValueError, match="models differ"):
         metrics.lever_test({"a": [1]}, {"b": [1]})
+    # with `within`, a range that grows by more than 5 still passes when it is within 10 ...
+    t = metrics.lever_test({"act_proposed": [15, 15, 20]}, {"act_proposed": [40, 33, 43]}, gain=5, within=10)
+    assert t.ranges["act_proposed"] == (5, 10) and t.range_ok and t.adopt
+    assert "or be 10 at most" in t.why(150)
+    # ... and fails when it is not (the dropout rule's second step: 5 -> 17)
+    t = metrics.lever_test({"a": [15, 15, 20]}, {"a": [40, 33, 50]}, gain=5, within=10)
+    assert t.gain_ok and not t.range_ok
+    assert not metrics.lever_test({"a": [15, 15, 20]}, {"a": [40, 33, 50]}, gain=5).range_ok
 
 
 def test_demos_rule_waits_for_its_trainings_then_applies_the_lever_test(tmp_path):
@@ -125,3 +133,26 @@ def test_batch_rule_reads_act_alone_with_half_the_gain(tmp_path):
             "pick-and-place") in md
     assert "(a) met: 110 against 105 successes of 150 (needs +5)" in md and "ACT 10 -> 11" in md
     assert "N8: not applied yet** (trainings rolled out: N4 3/6, N8 0/6)" in md  # CVAE-LSTM missing
+
+
+def test_dropout_confirmation_reads_its_own_experiment_and_its_looser_range_clause(tmp_path):
+    """experiments/dropout_confirm.toml's jobs (ACT (Proposed), seeds 3-5, cases b1 and dropout01)
+    are read apart from the demos study's, and the confirmation's (b) passes a range within 10."""
+    mod = _script()
+    run = tmp_path / "confirm"
+    assert "not applied yet" in mod.confirm_rule(mod.job_successes(run, mod.CONFIRM_EXPERIMENT))
+    for seed, (b1, d01) in zip((3, 4, 5), [(15, 40), (15, 33), (20, 43)]):
+        _job(run, "b1", "act_proposed", seed, b1)
+        _job(run, "dropout01", "act_proposed", seed, d01)
+    jobs = mod.job_successes(run, mod.CONFIRM_EXPERIMENT)
+    assert len(jobs) == 6 and set(jobs["seed"]) == {3, 4, 5}
+    line = mod.confirm_rule(jobs)
+    assert "D01 (dropout 0.1) passes" in line and "B1 15 / 15 / 20, D01 40 / 33 / 43" in line
+    # a range of 17 fails (b) however large the gain
+    _job(tmp_path / "wide", "b1", "act_proposed", 3, 15)
+    for seed, (b1, d01) in zip((4, 5), [(15, 33), (20, 50)]):
+        _job(tmp_path / "wide", "b1", "act_proposed", seed, b1)
+    for seed, d01 in zip((3, 4, 5), (40, 33, 50)):
+        _job(tmp_path / "wide", "dropout01", "act_proposed", seed, d01)
+    line = mod.confirm_rule(mod.job_successes(tmp_path / "wide", mod.CONFIRM_EXPERIMENT))
+    assert "B1 (no dropout, the committed cpu setting) stays" in line and "(b) not met" in line
