@@ -695,5 +695,10 @@ CHOICES = {
                    "its seed range grows by no more than 5 or is at most 10 successes (the "
                    "criterion's 20 points; metrics.lever_test within=10: the clause added after "
                    "seeing the range grow from a floor). Otherwise B1 stays for good. The fresh "
-                   "seeds decide, not the results above.",
+                   "seeds decide, not the results above. Outcome (2026-12-20, tables/demos_seeds.md, "
+                   "demos_seeds_confirm.csv): B1 25 / 31 / 15, D01 47 / 41 / 14; (a) met (102 "
+                   "against 71 of 150), (b) not met (seed range 16 -> 33). B1 stays for good: the "
+                   "cpu profile keeps ACT without dropout. Dropout raises ACT (Proposed) on average "
+                   "at all six seeds but one, and does not make its trainings agree (one of six "
+                   "fails 35 of 50 starts by 'block missed').",
 }
