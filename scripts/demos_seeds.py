@@ -181,6 +181,25 @@ def confirm_rule(per_job: pd.DataFrame) -> str:
             f"{t.why(int(base['n'].sum()))}.")
 
 
+def confirm_outside(per_job: pd.DataFrame) -> tuple[str, ...]:
+    """One descriptive line per other model of the confirmation's experiment (outside its rule):
+    each case's successes per seed, once every seed of both cases is in."""
+    lines = []
+    for model in sorted(set(per_job["model"]) - set(CONFIRM_MODELS)) if len(per_job) else ():
+        g = per_job[per_job["model"] == model]
+        got = {c: g[g["case"] == c].sort_values("seed") for c in (CONFIRM_BASE, CONFIRM_CASE)}
+        if any(len(v) < len(CONFIRM_SEEDS) for v in got.values()):
+            continue
+        counts = {c: [int(x) for x in v["successes"]] for c, v in got.items()}
+        lines.append(f"Beyond the confirmation's rule (descriptive, declared before its jobs): "
+                     f"{paper.MODEL_LABELS[model]} at seeds {', '.join(map(str, CONFIRM_SEEDS))}, "
+                     f"B1 {' / '.join(map(str, counts[CONFIRM_BASE]))} (range "
+                     f"{max(counts[CONFIRM_BASE]) - min(counts[CONFIRM_BASE])}), D01 "
+                     f"{' / '.join(map(str, counts[CONFIRM_CASE]))} (range "
+                     f"{max(counts[CONFIRM_CASE]) - min(counts[CONFIRM_CASE])}), both trained here.")
+    return tuple(lines)
+
+
 def render(pool: pd.DataFrame, con: pd.DataFrame, run_dir: Path, rule_lines: tuple = ()) -> str:
     interval = lambda lo, hi, fmt: "--" if np.isnan(lo) else f"[{lo:{fmt}}, {hi:{fmt}}]"  # noqa: E731
     rows = [[r.case, paper.MODEL_LABELS[r.model], r.per_seed + ("" if r.seeds == 3 else
@@ -221,7 +240,7 @@ def main(argv=None) -> None:
     if not confirm.empty:
         write_csv(args.tables / "demos_seeds_confirm.csv", confirm)
     text = render(pool, con, args.run_dir, tuple(lever_rule(per_job, c) for c in RULE_CANDIDATES)
-                  + (confirm_rule(confirm),))
+                  + (confirm_rule(confirm),) + confirm_outside(confirm))
     write_text(args.tables / "demos_seeds.md", text)
     print(text)
 

@@ -156,3 +156,14 @@ def test_dropout_confirmation_reads_its_own_experiment_and_its_looser_range_clau
         _job(tmp_path / "wide", "dropout01", "act_proposed", seed, d01)
     line = mod.confirm_rule(mod.job_successes(tmp_path / "wide", mod.CONFIRM_EXPERIMENT))
     assert "B1 (no dropout, the committed cpu setting) stays" in line and "(b) not met" in line
+    # ACT's jobs there are outside the rule: a descriptive line once both cases have every seed
+    assert mod.confirm_outside(jobs) == ()
+    for seed, (b1, d01) in zip((3, 4, 5), [(8, 45), (46, 44), (32, 40)]):
+        _job(run, "b1", "act", seed, b1)
+        if seed < 5:
+            _job(run, "dropout01", "act", seed, d01)
+    jobs = mod.job_successes(run, mod.CONFIRM_EXPERIMENT)
+    assert mod.confirm_outside(jobs) == () and "D01 (dropout 0.1) passes" in mod.confirm_rule(jobs)
+    _job(run, "dropout01", "act", 5, 40)
+    (line,) = mod.confirm_outside(mod.job_successes(run, mod.CONFIRM_EXPERIMENT))
+    assert "ACT at seeds 3, 4, 5, B1 8 / 46 / 32 (range 38), D01 45 / 44 / 40 (range 5)" in line
