@@ -68,7 +68,8 @@ CPU_LSTM_HIDDEN = 128
 # ACT step on this CPU, and their few epochs were thought too few to overfit. The validation loss
 # says otherwise (lowest at 20-40% of the cpu budget), so --act-dropout tested the original's 0.1 as
 # a lever on the seed spread, by a rule fixed first (paper.CHOICES["act_dropout"]): it narrowed
-# ACT's seeds and raised both ACT models, but ACT (Proposed)'s seeds still spread, so 0 stays.
+# ACT's seeds 0-2 (not 3-5) and raised both ACT models on average, but the trainings still
+# spread, so 0 stays.
 CPU_ACT_DROPOUT = 0.0
 SMOKE_STEPS = 2
 SMOKE_BATCH = 16  # the smoke profile checks plumbing only; a paper-size batch would cost minutes

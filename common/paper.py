@@ -700,5 +700,7 @@ CHOICES = {
                    "against 71 of 150), (b) not met (seed range 16 -> 33). B1 stays for good: the "
                    "cpu profile keeps ACT without dropout. Dropout raises ACT (Proposed) on average "
                    "at all six seeds but one, and does not make its trainings agree (one of six "
-                   "fails 35 of 50 starts by 'block missed').",
+                   "fails 35 of 50 starts by 'block missed'). Beyond the rule (descriptive, declared "
+                   "before its jobs): ACT at the same fresh seeds, B1 46 / 20 / 35, D01 42 / 4 / 45, "
+                   "so ACT's narrow dropout seeds 0-2 were a draw.",
 }
