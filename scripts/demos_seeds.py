@@ -103,7 +103,7 @@ def job_successes(run_dir: Path, experiment: str = EXPERIMENT) -> pd.DataFrame:
         rows.append(dict(case=p["case"], task=p["task"], model=p["model"], seed=int(p["seed"]),
                          successes=int(df["success"].sum()), n=len(df),
                          failures="; ".join(f"{k} {v}" for k, v in reasons.items())))
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows, columns=["case", "task", "model", "seed", "successes", "n", "failures"])
 
 
 def pooled(per_job: pd.DataFrame) -> pd.DataFrame:
@@ -140,17 +140,30 @@ def contrasts(per_job: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def lever_inputs(per_job: pd.DataFrame, base_case: str, case: str, models, seeds) -> tuple:
+    """A lever rule's rows: (the base's, the candidate's, how many each needs)."""
+    sel = per_job[per_job["model"].isin(models) & per_job["seed"].isin(seeds)]
+    return sel[sel["case"] == base_case], sel[sel["case"] == case], len(models) * len(seeds)
+
+
+def per_model(rows: pd.DataFrame) -> dict:
+    """{model: its seeds' successes}, what metrics.lever_test reads."""
+    return {m: list(x) for m, x in rows.groupby("model")["successes"]}
+
+
+def seed_counts(rows: pd.DataFrame) -> list[int]:
+    """One model's successes, seed by seed."""
+    return [int(x) for x in rows.sort_values("seed")["successes"]]
+
+
 def lever_rule(per_job: pd.DataFrame, candidate: str) -> str:
     """The line that applies one lever's rule, or says which of its trainings are missing."""
     case, label, key, stays, models, gain = RULE_CANDIDATES[candidate]
-    sel = per_job[per_job["model"].isin(models) & per_job["seed"].isin(RULE_SEEDS)]
-    base, cand = sel[sel["case"] == RULE_BASE], sel[sel["case"] == case]
-    need = len(models) * len(RULE_SEEDS)
+    base, cand, need = lever_inputs(per_job, RULE_BASE, case, models, RULE_SEEDS)
     head = f"**Rule (paper.CHOICES \"{key}\"), {candidate}"
     if len(base) < need or len(cand) < need:
         return (f"{head}: not applied yet** (trainings rolled out: {stays.split(' ')[0]} "
                 f"{len(base)}/{need}, {candidate} {len(cand)}/{need}).")
-    per_model = lambda g: {m: list(x) for m, x in g.groupby("model")["successes"]}  # noqa: E731
     t = metrics.lever_test(per_model(base), per_model(cand), gain=gain)
     verdict = (f"{candidate} ({label}) passes" if t.adopt else f"{stays} stays against {candidate} ({label})")
     return (f"{head}: {verdict}.** "
@@ -161,18 +174,13 @@ def lever_rule(per_job: pd.DataFrame, candidate: str) -> str:
 
 def confirm_rule(per_job: pd.DataFrame) -> str:
     """The dropout rule's confirmation line, or which of its trainings are missing."""
-    need = len(CONFIRM_MODELS) * len(CONFIRM_SEEDS)
+    base, cand, need = lever_inputs(per_job, CONFIRM_BASE, CONFIRM_CASE, CONFIRM_MODELS, CONFIRM_SEEDS)
     head = "**Rule (paper.CHOICES \"act_dropout\"), confirmation D01C at fresh seeds"
-    sel = per_job[per_job["model"].isin(CONFIRM_MODELS) & per_job["seed"].isin(CONFIRM_SEEDS)] if len(
-        per_job) else per_job
-    base = sel[sel["case"] == CONFIRM_BASE] if len(sel) else sel
-    cand = sel[sel["case"] == CONFIRM_CASE] if len(sel) else sel
     if len(base) < need or len(cand) < need:
         return f"{head}: not applied yet** (trainings rolled out: B1 {len(base)}/{need}, D01 {len(cand)}/{need})."
-    per_model = lambda g: {m: list(x) for m, x in g.groupby("model")["successes"]}  # noqa: E731
     t = metrics.lever_test(per_model(base), per_model(cand), gain=metrics.LEVER_GAIN // 2,
                            within=CONFIRM_WITHIN)
-    counts = lambda g: " / ".join(str(int(x)) for x in g.sort_values("seed")["successes"])  # noqa: E731
+    counts = lambda g: " / ".join(map(str, seed_counts(g)))  # noqa: E731
     verdict = ("D01 (dropout 0.1) passes: adopted for both ACT models" if t.adopt else
                "B1 (no dropout, the committed cpu setting) stays")
     return (f"{head}: {verdict}.** {', '.join(paper.MODEL_LABELS[m] for m in CONFIRM_MODELS)} on "
@@ -185,12 +193,11 @@ def confirm_outside(per_job: pd.DataFrame) -> tuple[str, ...]:
     """One descriptive line per other model of the confirmation's experiment (outside its rule):
     each case's successes per seed, once every seed of both cases is in."""
     lines = []
-    for model in sorted(set(per_job["model"]) - set(CONFIRM_MODELS)) if len(per_job) else ():
-        g = per_job[per_job["model"] == model]
-        got = {c: g[g["case"] == c].sort_values("seed") for c in (CONFIRM_BASE, CONFIRM_CASE)}
-        if any(len(v) < len(CONFIRM_SEEDS) for v in got.values()):
+    for model in sorted(set(per_job["model"]) - set(CONFIRM_MODELS)):
+        base, cand, need = lever_inputs(per_job, CONFIRM_BASE, CONFIRM_CASE, (model,), CONFIRM_SEEDS)
+        if len(base) < need or len(cand) < need:
             continue
-        counts = {c: [int(x) for x in v["successes"]] for c, v in got.items()}
+        counts = {CONFIRM_BASE: seed_counts(base), CONFIRM_CASE: seed_counts(cand)}
         lines.append(f"Beyond the confirmation's rule (descriptive, declared before its jobs): "
                      f"{paper.MODEL_LABELS[model]} at seeds {', '.join(map(str, CONFIRM_SEEDS))}, "
                      f"B1 {' / '.join(map(str, counts[CONFIRM_BASE]))} (range "
