@@ -119,9 +119,18 @@ def write_latents(out_dir: Path, net, val: dict, labels: np.ndarray, names, dead
     return summary
 
 
+# The Spearman coefficients are rank statistics over the validation windows: last-bit float
+# differences between CPUs reorder near-tied mu and move them by steps, not by rounding. Measured:
+# the committed weights' Spearmans recomputed on another host of the same kind (AMD EPYC, AVX512)
+# differ by up to 3.4e-5 (wiping and pick-and-place, all eight models), every other number within
+# rtol 1e-5 / atol 1e-6. A stale latents.json moves them by hundredths.
+SPEARMAN_ATOL = 1e-4
+
+
 def compare_latents(old: dict, new: dict, path: Path, rtol: float = 1e-5, atol: float = 1e-6) -> float:
     """Largest absolute difference between two latents.json trees; StageError if any number
-    differs beyond rtol/atol (float noise across CPUs) or the keys differ."""
+    differs beyond rtol/atol (float noise across CPUs; a Spearman beyond SPEARMAN_ATOL) or the
+    keys differ."""
     worst = 0.0
 
     def walk(a, b, where):
@@ -134,7 +143,8 @@ def compare_latents(old: dict, new: dict, path: Path, rtol: float = 1e-5, atol: 
         elif isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
             if not (np.isnan(a) and np.isnan(b)):
                 worst = max(worst, abs(a - b))
-                if not np.isclose(a, b, rtol=rtol, atol=atol):
+                tol = max(atol, SPEARMAN_ATOL) if "spearman" in where.split(".") else atol
+                if not np.isclose(a, b, rtol=rtol, atol=tol):
                     raise StageError(f"{path}: {where} is {a} in the file, {b} from the model")
         elif a != b:
             raise StageError(f"{path}: {where} is {a!r} in the file, {b!r} from the model")

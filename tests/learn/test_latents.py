@@ -60,5 +60,15 @@ def test_compare_latents_allows_float_noise_and_names_what_differs():
         compare_latents(old, new, "latents.json")
     with pytest.raises(StageError, match="keys differ"):
         compare_latents(old, {"per_dim": {}}, "latents.json")
+    # a Spearman is a rank statistic: another CPU's last bits move it by steps of ~1e-5
+    rho = {"per_dim": {"z1": {"kl": 0.5, "spearman": {"physical": 0.2}}}, "z1": {"directive": "physical"}}
+    moved = {"per_dim": {"z1": {"kl": 0.5, "spearman": {"physical": 0.2 + 5e-5}}}, "z1": {"directive": "physical"}}
+    assert compare_latents(rho, moved, "latents.json") == pytest.approx(5e-5)
+    moved["per_dim"]["z1"]["spearman"]["physical"] = 0.2 + 1e-3
+    with pytest.raises(StageError, match="spearman.physical"):
+        compare_latents(rho, moved, "latents.json")
+    moved["per_dim"]["z1"] = {"kl": 0.5 + 5e-5, "spearman": {"physical": 0.2}}  # not a Spearman
+    with pytest.raises(StageError, match="per_dim.z1.kl"):
+        compare_latents(rho, moved, "latents.json")
     with pytest.raises(StageError, match="z1.directive"):
         compare_latents(old, {**old, "z1": {"directive": "temporal"}}, "latents.json")
