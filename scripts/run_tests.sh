@@ -4,5 +4,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup_venv.sh
+# OMP_WAIT_POLICY=PASSIVE: a stage that sets 2 torch threads beside the other worker would otherwise
+# spin for its cores (no number changes: the policy decides how idle threads wait, not what they do).
 export MUJOCO_GL=${MUJOCO_GL:-egl} PYTHONPATH=. OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
-exec .venv/bin/python -m pytest -q tests "$@"
+export OMP_WAIT_POLICY=${OMP_WAIT_POLICY:-PASSIVE}
+# Two worker processes (pytest-xdist; TEST_WORKERS=0 runs in this one), each module on one worker
+# so that its fixtures are built once; --durations lists the slowest tests at the end.
+exec .venv/bin/python -m pytest -q -n "${TEST_WORKERS:-2}" --dist loadfile --durations=10 tests "$@"
