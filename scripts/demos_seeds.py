@@ -156,6 +156,11 @@ def seed_counts(rows: pd.DataFrame) -> list[int]:
     return [int(x) for x in rows.sort_values("seed")["successes"]]
 
 
+def counts_text(counts: list[int]) -> str:
+    """Seed-by-seed successes as the rule lines print them, "15 / 15 / 20"."""
+    return " / ".join(map(str, counts))
+
+
 def lever_rule(per_job: pd.DataFrame, candidate: str) -> str:
     """The line that applies one lever's rule, or says which of its trainings are missing."""
     case, label, key, stays, models, gain = RULE_CANDIDATES[candidate]
@@ -180,12 +185,11 @@ def confirm_rule(per_job: pd.DataFrame) -> str:
         return f"{head}: not applied yet** (trainings rolled out: B1 {len(base)}/{need}, D01 {len(cand)}/{need})."
     t = metrics.lever_test(per_model(base), per_model(cand), gain=metrics.LEVER_GAIN // 2,
                            within=CONFIRM_WITHIN)
-    counts = lambda g: " / ".join(map(str, seed_counts(g)))  # noqa: E731
     verdict = ("D01 (dropout 0.1) passes: adopted for both ACT models" if t.adopt else
                "B1 (no dropout, the committed cpu setting) stays")
     return (f"{head}: {verdict}.** {', '.join(paper.MODEL_LABELS[m] for m in CONFIRM_MODELS)} on "
-            f"pick-and-place, seeds {', '.join(map(str, CONFIRM_SEEDS))} (B1 {counts(base)}, D01 "
-            f"{counts(cand)}; both trained here), 50 development starts each: "
+            f"pick-and-place, seeds {', '.join(map(str, CONFIRM_SEEDS))} (B1 {counts_text(seed_counts(base))}, "
+            f"D01 {counts_text(seed_counts(cand))}; both trained here), 50 development starts each: "
             f"{t.why(int(base['n'].sum()))}.")
 
 
@@ -197,13 +201,11 @@ def confirm_outside(per_job: pd.DataFrame) -> tuple[str, ...]:
         base, cand, need = lever_inputs(per_job, CONFIRM_BASE, CONFIRM_CASE, (model,), CONFIRM_SEEDS)
         if len(base) < need or len(cand) < need:
             continue
-        counts = {CONFIRM_BASE: seed_counts(base), CONFIRM_CASE: seed_counts(cand)}
+        b1, d01 = seed_counts(base), seed_counts(cand)
         lines.append(f"Beyond the confirmation's rule (descriptive, declared before its jobs): "
                      f"{paper.MODEL_LABELS[model]} at seeds {', '.join(map(str, CONFIRM_SEEDS))}, "
-                     f"B1 {' / '.join(map(str, counts[CONFIRM_BASE]))} (range "
-                     f"{max(counts[CONFIRM_BASE]) - min(counts[CONFIRM_BASE])}), D01 "
-                     f"{' / '.join(map(str, counts[CONFIRM_CASE]))} (range "
-                     f"{max(counts[CONFIRM_CASE]) - min(counts[CONFIRM_CASE])}), both trained here.")
+                     f"B1 {counts_text(b1)} (range {max(b1) - min(b1)}), D01 {counts_text(d01)} "
+                     f"(range {max(d01) - min(d01)}), both trained here.")
     return tuple(lines)
 
 

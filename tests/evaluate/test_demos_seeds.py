@@ -149,10 +149,8 @@ def test_dropout_confirmation_reads_its_own_experiment_and_its_looser_range_clau
     line = mod.confirm_rule(jobs)
     assert "D01 (dropout 0.1) passes" in line and "B1 15 / 15 / 20, D01 40 / 33 / 43" in line
     # a range of 17 fails (b) however large the gain
-    _job(tmp_path / "wide", "b1", "act_proposed", 3, 15)
-    for seed, (b1, d01) in zip((4, 5), [(15, 33), (20, 50)]):
+    for seed, (b1, d01) in zip((3, 4, 5), [(15, 40), (15, 33), (20, 50)]):
         _job(tmp_path / "wide", "b1", "act_proposed", seed, b1)
-    for seed, d01 in zip((3, 4, 5), (40, 33, 50)):
         _job(tmp_path / "wide", "dropout01", "act_proposed", seed, d01)
     line = mod.confirm_rule(mod.job_successes(tmp_path / "wide", mod.CONFIRM_EXPERIMENT))
     assert "B1 (no dropout, the committed cpu setting) stays" in line and "(b) not met" in line
