@@ -513,6 +513,21 @@ CHOICES = {
                "('stopped before three wiping cycles'), one that is merely slow runs out of horizon.",
     "command_hold": "the ensembled command s_{t+1} is held for the 20 control steps until the next "
                     "model query ('command values ... updated every 20 steps', Appendix).",
+    "eval_numerics": "the paper does not say in what precision its policies run. Here they train "
+                     "in float32, and at evaluation the decoder runs in float64 "
+                     "(common/learn/models.py EVAL_DTYPE) and the ensembled command goes to the "
+                     "controller on a 1e-5 grid of raw units (common/evaluate/rollout.py "
+                     "COMMAND_QUANTUM; the Dynamixels resolve 1.5e-3 rad). Reason: in float32 "
+                     "another CPU's kernels change ACT's outputs by about 1e-6, and a closed loop "
+                     "amplifies that: the committed weights, evaluated on a second host, changed "
+                     "1538 of ACT's 2000 rollouts and 2 outcomes (the CVAE-LSTM's were the same "
+                     "bits). In float64 the change is about 1e-15, the grid rounds it to the same "
+                     "command, and what follows the decoder (numpy, MuJoCo) computes the same on "
+                     "either host. Measured on one host under torch's scalar and AVX2 / AVX-512 "
+                     "kernels (ATEN_CPU_CAPABILITY): ACT's 50 development starts of both tasks the "
+                     "same bits, where float32 moved up to 1.5% of a feature "
+                     "(tests/evaluate/test_numerics.py). Cost: rollouts take about 40% longer. "
+                     "The pilots committed before this change were evaluated in float32.",
     "finger_friction": "the gripper joint's friction is the maker's 0.8 N m (crane_x7_description; "
                        "common/sim/robot.py FINGER_FRICTION), in the MJCF and in the controller's friction "
                        "model; it was 0.1 (FINGER_FRICTION / 8, unexplained). Mechanism of the old "

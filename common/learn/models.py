@@ -321,6 +321,12 @@ def load_checkpoint(path: Path, model_name: str | None = None, task: str | None 
     return ckpt, net.to(device)
 
 
+# The decoder runs in float64 at evaluation (paper.CHOICES["eval_numerics"]): the float32 weights,
+# widened, compute the same function to about 1e-7, and what another CPU's kernels change in its
+# last bits (about 1e-15 here, against 1e-6 in float32) is then below the command's quantum
+# (common/evaluate/rollout.py COMMAND_QUANTUM), so the rollouts do not depend on the CPU.
+EVAL_DTYPE = torch.float64
+
 # A rollout's outcome must not depend on the other rollouts in its batch. On this CPU a row of a
 # batched decoder call is bit for bit the same in every batch of 5 rows or more, whatever the other
 # rows hold, at 1 or 2 threads, for both decoders (ACT from 5, CVAE-LSTM from 2); batches of 1 to 4
@@ -337,7 +343,8 @@ class Policy:
     with the given z, denormalise.
     """
 
-    def __init__(self, ckpt: dict, net: CVAEPolicyNet, device: str = "cpu", trace: bool = True):
+    def __init__(self, ckpt: dict, net: CVAEPolicyNet, device: str = "cpu", trace: bool = True,
+                 dtype: torch.dtype = EVAL_DTYPE):
         self.model_name: str = ckpt["model_name"]
         self.task: str = ckpt["task"]
         self.window: int = int(ckpt["model_args"]["window"])
@@ -345,9 +352,10 @@ class Policy:
         self.label_names = tuple(ckpt["label_names"])
         self.step = int(ckpt["step"])
         self.device = torch.device(device)
-        self.net = net.to(self.device).eval()
-        self.mean = ckpt["mean"].to(self.device, torch.float32)
-        self.std = ckpt["std"].to(self.device, torch.float32)
+        self.dtype = dtype
+        self.net = net.to(self.device, dtype).eval()
+        self.mean = ckpt["mean"].to(self.device, dtype)
+        self.std = ckpt["std"].to(self.device, dtype)
         self.trace = trace
         self._traced: dict[int, Any] = {}  # batch size -> traced decoder
 
@@ -357,8 +365,8 @@ class Policy:
         if not self.trace:
             return self.net.decode
         if batch not in self._traced:
-            z0 = torch.zeros(batch, self.latent_dim, device=self.device)
-            s0 = torch.zeros(batch, self.mean.shape[0], device=self.device)
+            z0 = torch.zeros(batch, self.latent_dim, device=self.device, dtype=self.dtype)
+            s0 = torch.zeros(batch, self.mean.shape[0], device=self.device, dtype=self.dtype)
             with torch.inference_mode(False), torch.no_grad(), warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # LSTM shape-check and jit.freeze notices
                 self._traced[batch] = torch.jit.freeze(torch.jit.trace(self.net.decode_module(),
@@ -367,8 +375,9 @@ class Policy:
 
     def predict(self, states: np.ndarray, z: np.ndarray) -> np.ndarray:
         """states (B, 24) raw, z (B, 3) -> (B, W, 24) raw predicted action sequence A_hat_t."""
-        states = np.asarray(states, dtype=np.float32)
-        z = np.asarray(z, dtype=np.float32)
+        np_dtype = torch.empty(0, dtype=self.dtype).numpy().dtype
+        states = np.asarray(states, dtype=np_dtype)
+        z = np.asarray(z, dtype=np_dtype)
         if states.ndim != 2 or states.shape[1] != self.mean.shape[0]:
             raise ValueError(f"states must be (B, {self.mean.shape[0]}), got {states.shape}")
         if z.shape != (states.shape[0], self.latent_dim):
@@ -395,7 +404,8 @@ class _Decode(nn.Module):
         return self.net.decode(z, s_t)
 
 
-def load_policy(path: Path, device: str = "cpu", trace: bool = True) -> Policy:
+def load_policy(path: Path, device: str = "cpu", trace: bool = True,
+                dtype: torch.dtype = EVAL_DTYPE) -> Policy:
     """Load a checkpoint written by 03_train.py as an inference Policy (StageError if bad)."""
     ckpt, net = load_checkpoint(path, device=device)
-    return Policy(ckpt, net, device=device, trace=trace)
+    return Policy(ckpt, net, device=device, trace=trace, dtype=dtype)

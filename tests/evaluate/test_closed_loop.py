@@ -56,10 +56,13 @@ def test_policy_gets_the_measured_state_and_a_t1_is_held_for_20_steps(monkeypatc
         # the policy saw the state recorded at learning step t (the measured follower state;
         # the record keeps float32)
         np.testing.assert_allclose(policy.seen[t][0], ep["state"][t], atol=1e-6)
-        # "none": the command is the newest chunk's entry 1, i.e. s_t's q1 + tag(t, 1); the tags
-        # of neighbouring entries (j = 0, 2) or calls differ by at least 1e-4
+        # "none": the command is the newest chunk's entry 1, i.e. s_t's q1 + tag(t, 1), on the
+        # command grid; the tags of neighbouring entries (j = 0, 2) or calls differ by 1e-4 or more
         block = np.asarray(tracked[t * paper.DOWNSAMPLE:(t + 1) * paper.DOWNSAMPLE])
-        assert block[0, 0] == pytest.approx(policy.seen[t][0, 0] + policy.tag(t, 1), abs=1e-9)
+        q = rollout.COMMAND_QUANTUM
+        assert block[0, 0] == pytest.approx(policy.seen[t][0, 0] + policy.tag(t, 1),
+                                            abs=q / 2 + 1e-12)
+        np.testing.assert_allclose(block[0] / q, np.round(block[0] / q), rtol=0, atol=1e-6)
         # ... and the follower tracks that one command for the 20 control steps that follow
         assert len(block) == paper.DOWNSAMPLE and (block == block[0]).all()
         np.testing.assert_allclose(block[0], ep["command"][t], atol=1e-6)
@@ -134,8 +137,9 @@ COMMITTED = {m: ROOT / "results" / "cpu" / "checkpoints" / "pick_and_place" / m 
 
 @pytest.mark.parametrize("name", sorted(COMMITTED))
 def test_the_real_policies_are_batch_invariant(name):
-    """A committed model's rows are the same bits in every batch (models.MIN_BATCH), and a
-    closed-loop rollout's commands are the same alone and inside a batch of other rollouts."""
+    """A committed model's rows agree to 1e-12 in every batch (float64; models.MIN_BATCH), which
+    the command grid absorbs, and a closed-loop rollout's commands and states are the same bits
+    alone and inside a batch of other rollouts."""
     if not COMMITTED[name].exists():
         pytest.skip(f"{COMMITTED[name]} is not committed here")
     torch.set_num_threads(1)
@@ -146,8 +150,11 @@ def test_the_real_policies_are_batch_invariant(name):
     ref = policy.predict(S, Z)
     for n in (1, 2, 3, 4, 5, 8, 50):
         for start in (0, 7):
-            np.testing.assert_array_equal(policy.predict(S[start:start + n], Z[start:start + n]),
-                                          ref[start:start + n], err_msg=f"batch of {n}")
+            out = policy.predict(S[start:start + n], Z[start:start + n])
+            np.testing.assert_allclose(out, ref[start:start + n], rtol=0, atol=1e-12,
+                                       err_msg=f"batch of {n}")
+            np.testing.assert_array_equal(rollout.quantize_command(out[:, 1]),
+                                          rollout.quantize_command(ref[start:start + n, 1]))
     specs = rollout.starts_specs(rollout.START_SPLITS["dev"], n=4)
     alone = rollout.run_batch("pick_and_place", policy, specs[:1], horizon_s=0.8)[0]["episode"]
     batched = rollout.run_batch("pick_and_place", policy, specs[::-1], horizon_s=0.8)[-1]["episode"]

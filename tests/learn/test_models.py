@@ -169,7 +169,7 @@ def test_policy_predict_is_in_raw_units(name, tmp_path):
         policy = models.load_policy(path, trace=trace)
         assert (policy.model_name, policy.task, policy.window) == (name, "wiping", W)
         out = policy.predict(states, z)
-        assert out.shape == (5, W, D) and out.dtype == np.float32
+        assert out.shape == (5, W, D) and out.dtype == np.float64  # models.EVAL_DTYPE
         with torch.no_grad():
             ref = net.decode(torch.from_numpy(z), (torch.from_numpy(states) - mean) / std)
         np.testing.assert_allclose(out, (ref * std + mean).numpy(), rtol=1e-4, atol=1e-4)
