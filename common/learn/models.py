@@ -327,12 +327,13 @@ def load_checkpoint(path: Path, model_name: str | None = None, task: str | None 
 # (common/evaluate/rollout.py COMMAND_QUANTUM), so the rollouts do not depend on the CPU.
 EVAL_DTYPE = torch.float64
 
-# A rollout's outcome must not depend on the other rollouts in its batch. On this CPU a row of a
-# batched decoder call is bit for bit the same in every batch of 5 rows or more, whatever the other
-# rows hold, at 1 or 2 threads, for both decoders (ACT from 5, CVAE-LSTM from 2); batches of 1 to 4
-# take other kernels and differ in the last bits, which a marginal grasp can amplify. So a call
-# with fewer rows is padded to MIN_BATCH (tests/evaluate/test_closed_loop.py: batch invariance of
-# the committed weights, and a closed-loop rollout alone against the same inside a batch).
+# A rollout's outcome must not depend on the other rollouts in its batch. In float32 a row of a
+# batched decoder call was bit for bit the same in every batch of 5 rows or more, whatever the other
+# rows held, at 1 or 2 threads, for both decoders (ACT from 5, CVAE-LSTM from 2); batches of 1 to 4
+# took other kernels and differed in the last bits, which a marginal grasp can amplify. So a call
+# with fewer rows is padded to MIN_BATCH. In float64 rows agree to about 1e-15 in any batch, and the
+# command grid makes that the same command (tests/evaluate/test_closed_loop.py: the committed
+# weights in batches of 1 to 50, and a closed-loop rollout alone against the same inside a batch).
 MIN_BATCH = 8
 
 
