@@ -52,7 +52,7 @@ START_SPLITS = {"eval": EVAL_SEED0, "dev": DEV_SEED0}
 # no-switch control (the same trial with z_cmd held at its first value) to judge "followed" against.
 CHUNKING_TRIALS = 10
 # The ensembled command reaches the controller on a grid of COMMAND_QUANTUM raw units (rad, rad/s,
-# N m; paper.CHOICES["eval_numerics"]): a hundred times finer than what the CRANE-X7's Dynamixels
+# N m; paper.CHOICES["eval_numerics"]): 150 times finer than what the CRANE-X7's Dynamixels
 # resolve (4096 counts a turn, 1.5e-3 rad), and coarse enough that the float64 decoder's
 # CPU-dependent last bits (about 1e-15) round to the same command, so that everything after the
 # decoder, which is CPU-independent, sees the same numbers on every CPU.
@@ -62,6 +62,8 @@ COMMAND_QUANTUM = 1e-5
 def quantize_command(cmd: np.ndarray) -> np.ndarray:
     """The command on the COMMAND_QUANTUM grid (the nearest multiple; NaN and inf stay)."""
     return np.round(np.asarray(cmd, np.float64) / COMMAND_QUANTUM) * COMMAND_QUANTUM
+
+
 # How the finger's commanded angle reaches the controller (issue 23; a deviation from the paper,
 # CHOICES["finger_latch"]): "model", as predicted (the paper), or "latch", a two-state switch with
 # hysteresis applied alike to all four models: the finger is commanded fully open or fully

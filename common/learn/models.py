@@ -354,6 +354,7 @@ class Policy:
         self.step = int(ckpt["step"])
         self.device = torch.device(device)
         self.dtype = dtype
+        self._np_dtype = torch.empty(0, dtype=dtype).numpy().dtype  # predict's input arrays
         self.net = net.to(self.device, dtype).eval()
         self.mean = ckpt["mean"].to(self.device, dtype)
         self.std = ckpt["std"].to(self.device, dtype)
@@ -376,9 +377,8 @@ class Policy:
 
     def predict(self, states: np.ndarray, z: np.ndarray) -> np.ndarray:
         """states (B, 24) raw, z (B, 3) -> (B, W, 24) raw predicted action sequence A_hat_t."""
-        np_dtype = torch.empty(0, dtype=self.dtype).numpy().dtype
-        states = np.asarray(states, dtype=np_dtype)
-        z = np.asarray(z, dtype=np_dtype)
+        states = np.asarray(states, dtype=self._np_dtype)
+        z = np.asarray(z, dtype=self._np_dtype)
         if states.ndim != 2 or states.shape[1] != self.mean.shape[0]:
             raise ValueError(f"states must be (B, {self.mean.shape[0]}), got {states.shape}")
         if z.shape != (states.shape[0], self.latent_dim):
