@@ -50,7 +50,7 @@ def default_run_dir(profile: str) -> Path:
 
 def machine() -> str:
     """The CPU and the torch build a training ran on (its weights depend on them in the last bits,
-    and a closed loop can amplify those: RESULTS "What a seed is made of"), e.g.
+    and a closed loop can amplify those: docs/WEIGHTS.md "What a seed is made of"), e.g.
     "AMD EPYC 9B14; torch 2.13.0+cpu (AVX512)"."""
     import platform
 

@@ -280,7 +280,7 @@ CHOICES = {
               "leader's next states instead, the command the "
               "4-channel law gave the follower in the demo. That reading is selectable (03_train.py "
               "--target leader) and measured as a labelled pilot variant (experiments/demos_seeds.toml "
-              "case person_leader_target, 3 seeds, development starts; RESULTS 'Where the grasp still "
+              "case person_leader_target, 3 seeds, development starts; docs/GRASP.md 'Where the grasp still "
               "fails'); it never feeds a headline table.",
     "lstm_conditioning": "[z, s_t] sets the initial (h, c) of every decoder LSTM layer through a "
                          "linear map and is also the input at every step (non-autoregressive).",
