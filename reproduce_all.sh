@@ -133,6 +133,10 @@ stage "05_tables" $PY 05_tables.py --profile "$profile" --run-dir "$run_dir" \
 if [ "$seeds" -gt 1 ]; then
     # How far the seeds spread on the evaluation starts against interchangeable seeds (seconds).
     stage "seed_spread" $PY scripts/seed_spread.py --run-dir "$run_dir"
+    # Every lever tried on that spread, one table and figure over the studies' committed tables.
+    if [ -f "$run_dir/tables/weights_arms.csv" ]; then
+        stage "levers" $PY scripts/levers.py --run-dir "$run_dir"
+    fi
 fi
 # The docs embed the cpu run's tables: keep them equal to what this run generated. They quote the
 # seeds tables too, which a run with --seeds 1 does not make: then the docs are left as they are.

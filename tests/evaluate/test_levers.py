@@ -1,0 +1,85 @@
+"""scripts/levers.py: the overview of every lever tried on the seed spread re-reads the studies'
+tables faithfully (ranges, the criterion, the pooled TSR), refuses sources that disagree on the
+same trainings, names the sources it did not find, and equals the committed table."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+from common.io import StageError, load_script  # noqa: E402
+
+
+def _load():
+    return load_script(ROOT / "scripts" / "levers.py", "levers")
+
+
+def _arms(tmp: Path, ema_act=(42, 40, 31)) -> None:
+    rows = [dict(task="pick_and_place", model="act", seed=s, arm=arm, step=3200, budget=3200, n=50,
+                 successes=v, tsr=2.0 * v, failures="")
+            for arm, vals in (("last", (34, 3, 24)), ("ema", ema_act)) for s, v in enumerate(vals)]
+    rows.append(dict(task="pick_and_place", model="act", seed=0, arm="ema", step=1600, budget=3200, n=50,
+                     successes=0, tsr=0.0, failures=""))  # a checkpoint of the spread, not the budget's end
+    rows.append(dict(task="wiping", model="act", seed=0, arm="ema", step=3200, budget=3200, n=50,
+                     successes=50, tsr=100.0, failures=""))  # another task: not a pick-and-place row
+    (tmp / "tables").mkdir(parents=True, exist_ok=True)
+    pd.DataFrame(rows).to_csv(tmp / "tables" / "weights_arms.csv", index=False)
+
+
+def _demos(tmp: Path, person_act=(42, 40, 31)) -> None:
+    rows = [dict(case=case, task="pick_and_place", model=m, seed=s, successes=v, n=50, failures="",
+                 tsr=0.0, lo=0.0, hi=0.0)
+            for case, m, vals in (("person", "act", person_act), ("person", "act_proposed", (15, 15, 20)),
+                                  ("base", "act", (15, 0, 6)), ("person_batch256", "act", (36, 39)))
+            for s, v in enumerate(vals)]
+    pd.DataFrame(rows).to_csv(tmp / "tables" / "demos_seeds.csv", index=False)
+
+
+def test_rows_ranges_and_the_criterion(tmp_path):
+    lv = _load()
+    _arms(tmp_path)
+    _demos(tmp_path)
+    df, missing = lv.lever_rows(tmp_path)
+    assert "budget_arms.csv" in missing and "weights_arms.csv" not in missing
+    key = {(r.setting, r.model): r for r in df.itertuples()}
+    last = key[(lv.WEIGHTS_ARMS["last"], "act")]
+    assert last.successes == "34 3 24" and last.range_pts == pytest.approx(62.0) and not last.within_criterion
+    assert last.pooled_tsr == pytest.approx(2 * (34 + 3 + 24) / 3)
+    ema = key[(lv.WEIGHTS_ARMS["ema"], "act")]
+    assert ema.successes == "42 40 31" and ema.range_pts == pytest.approx(22.0) and not ema.within_criterion
+    assert key[(lv.DEMOS_CASES["person_batch256"], "act")].within_criterion  # 36 / 39: 6 points
+    # the committed setting is the EMA arm's trainings for ACT: shown once; ACT (Proposed) keeps its row
+    assert (lv.DEMOS_CASES["person"], "act") not in key and (lv.DEMOS_CASES["person"], "act_proposed") in key
+    assert set(df["starts"]) == {"development"}
+    text = lv.markdown(df, missing)
+    assert "Sources not found: budget_arms.csv" in text and "34 / 3 / 24" in text
+
+
+def test_sources_that_disagree_on_the_same_trainings_are_refused(tmp_path):
+    lv = _load()
+    _arms(tmp_path)
+    _demos(tmp_path, person_act=(42, 40, 30))
+    with pytest.raises(StageError, match="committed setting differs"):
+        lv.lever_rows(tmp_path)
+
+
+def test_no_source_is_an_error(tmp_path):
+    with pytest.raises(StageError, match="none of the sources"):
+        _load().lever_rows(tmp_path)
+
+
+def test_committed_table_is_what_the_script_makes_of_the_committed_tables(tmp_path):
+    """results/cpu/tables/levers.csv equals the overview of the committed study tables."""
+    lv = _load()
+    committed = ROOT / "results" / "cpu" / "tables"
+    df, missing = lv.lever_rows(ROOT / "results" / "cpu")
+    assert not missing, missing
+    out = tmp_path / "levers.csv"
+    df.to_csv(out, index=False)
+    assert out.read_text() == (committed / "levers.csv").read_text()
+    assert lv.markdown(df, missing) == (committed / "levers.md").read_text()
