@@ -53,9 +53,9 @@ from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensu
                        folder_in_place, pyplot, run_stage, save_figure, write_csv, write_json, write_npz)
 from common.learn.models import load_policy
 from common.evaluate.rollout import (CHUNKING_TRIALS, EVAL_SEED0, FINGER_MODES, HORIZON_S, INIT_SETS,
-                                     N_STARTS, SWITCH_SCHEDULES, chunking_specs, command_jump,
-                                     command_oscillation, grid_specs, object_offset, run_batch,
-                                     starts_specs, z_commanded_at)
+                                     LEGACY_NUMERICS, N_STARTS, SWITCH_SCHEDULES, chunking_specs,
+                                     command_jump, command_oscillation, eval_numerics, grid_specs,
+                                     object_offset, run_batch, starts_specs, z_commanded_at)
 
 SMOKE_HORIZON_S = 3.0  # smoke rollouts only check that the loop runs end to end
 
@@ -267,6 +267,8 @@ def not_done_reason(final: Path, ckpt: Path) -> str:
     info = json.loads(info_path.read_text()) if info_path.exists() else {}
     if "checkpoint_sha256" in info and ckpt.exists() and info["checkpoint_sha256"] != file_sha256(ckpt):
         return "the checkpoint changed since"
+    if "checkpoint_sha256" in info and info.get("eval_numerics", LEGACY_NUMERICS) != eval_numerics():
+        return f"evaluated under other numerics ({info.get('eval_numerics', LEGACY_NUMERICS)})"
     return ""
 
 
@@ -329,7 +331,7 @@ def _rollouts_into(cfg: Config, task: str, model: str, ckpt: Path, tmp: Path):
     info = {"stage": "04_rollout", "task": task, "model": model, "profile": cfg.profile,
             "seed0": cfg.seed, "finger": cfg.finger, "n_rollouts": len(results), "wall_s": wall, "sim_s": sim_s,
             "sim_s_per_wall_s": sim_s / wall, "checkpoint": str(ckpt),
-            "checkpoint_sha256": file_sha256(ckpt)}
+            "checkpoint_sha256": file_sha256(ckpt), "eval_numerics": eval_numerics()}
     write_json(tmp / "info.json", info)
     return info, frame
 

@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper  # noqa: E402
 from common.evaluate import metrics, tables  # noqa: E402
-from common.evaluate.rollout import START_SPLITS, run_batch, starts_specs  # noqa: E402
+from common.evaluate.rollout import START_SPLITS, eval_numerics, run_batch, starts_specs  # noqa: E402
 from common.io import StageError, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
 from common.learn import averaging, models  # noqa: E402
 
@@ -94,12 +94,14 @@ def arm_weights(job: Path, task: str, model: str, spread: bool) -> list[tuple[st
 
 def roll_dev_starts(job: Path, ckpt: dict, net, arm: str, step: int, state: dict) -> pd.DataFrame:
     """Roll `state` (one arm of job's training at `step`) out on the 50 development starts into
-    JOB/dev_starts/<arm>_<step>.csv, one row per start; a file of the same weights' digest is kept."""
+    JOB/dev_starts/<arm>_<step>.csv, one row per start; a file of the same weights' digest, rolled
+    out under the same evaluation numerics (rollout.eval_numerics), is kept."""
     task, model = ckpt["task"], ckpt["model_name"]
-    path, dig = job / "dev_starts" / f"{arm}_{step:05d}.csv", digest(state)
+    path, dig, numerics = job / "dev_starts" / f"{arm}_{step:05d}.csv", digest(state), eval_numerics()
     if path.exists():
         old = pd.read_csv(path, keep_default_na=False)
-        if (old["weights_digest"] == dig).all():
+        same_numerics = "eval_numerics" in old and (old["eval_numerics"] == numerics).all()  # older: float32
+        if (old["weights_digest"] == dig).all() and same_numerics:
             return old
     net.load_state_dict(state)
     specs = starts_specs(START_SPLITS["dev"])
@@ -108,7 +110,8 @@ def roll_dev_starts(job: Path, ckpt: dict, net, arm: str, step: int, state: dict
     rows = pd.DataFrame([dict(task=task, model=model, seed=int(ckpt["seed"]), arm=arm, step=step,
                               budget=int(ckpt["budget"]), start=s.trial, start_seed=s.seed,
                               success=not r["failure_reason"], failure_reason=r["failure_reason"],
-                              duration_s=round(r["duration_s"], 3), weights_digest=dig)
+                              duration_s=round(r["duration_s"], 3), weights_digest=dig,
+                              eval_numerics=numerics)
                          for s, r in zip(specs, results)])
     write_csv(path, rows)
     print(f"{job.name} {arm}@{step}: {int(rows['success'].sum())}/{len(rows)} development starts "

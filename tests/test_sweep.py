@@ -259,3 +259,39 @@ def test_weights_arms_rule_pools_seeds_and_prefers_the_simpler_arm(tmp_path):
     wa.main(["table", "--run-dir", str(run)])
     assert wa.rule_choice(pd.read_csv(run / "tables" / "weights_arms.csv"))[0] is None
     assert "not applied yet" in (run / "tables" / "weights_arms.md").read_text()
+
+
+def test_weights_arms_reuses_a_development_start_file_only_under_the_same_numerics(tmp_path, monkeypatch):
+    """scripts/weights_arms.py keeps a dev_starts file of the same weights only when it was rolled
+    out under the evaluation numerics in force: a float32-era file (no eval_numerics column) or
+    another dtype is rolled out again, not mixed in."""
+    import pandas as pd
+    import torch
+    wa = load_script(ROOT / "scripts" / "weights_arms.py", "weights_arms")
+    calls = []
+
+    def fake_batch(task, policy, specs):
+        calls.append(len(specs))
+        return [dict(failure_reason="", duration_s=1.0) for _ in specs]
+
+    class Net:
+        def load_state_dict(self, state):
+            pass
+
+    monkeypatch.setattr(wa, "run_batch", fake_batch)
+    monkeypatch.setattr(wa.models, "Policy", lambda ckpt, net: None)
+    ckpt = dict(task="pick_and_place", model_name="act", seed=0, budget=3200)
+    state = {"w": torch.ones(3)}
+    first = wa.roll_dev_starts(tmp_path, ckpt, Net(), "ema", 3200, state)
+    assert len(calls) == 1 and set(first["eval_numerics"]) == {wa.eval_numerics()}
+    wa.roll_dev_starts(tmp_path, ckpt, Net(), "ema", 3200, state)
+    assert len(calls) == 1  # the same weights and numerics: kept
+    path = tmp_path / "dev_starts" / "ema_03200.csv"
+    pd.read_csv(path).drop(columns="eval_numerics").to_csv(path, index=False)  # as before acf2fbc
+    wa.roll_dev_starts(tmp_path, ckpt, Net(), "ema", 3200, state)
+    assert len(calls) == 2
+    monkeypatch.setattr(wa, "eval_numerics", lambda: "float32 decoder, command grid 1e-05")
+    wa.roll_dev_starts(tmp_path, ckpt, Net(), "ema", 3200, state)
+    assert len(calls) == 3
+    wa.roll_dev_starts(tmp_path, ckpt, Net(), "ema", 3200, {"w": torch.zeros(3)})  # other weights
+    assert len(calls) == 4

@@ -64,6 +64,19 @@ def quantize_command(cmd: np.ndarray) -> np.ndarray:
     return np.round(np.asarray(cmd, np.float64) / COMMAND_QUANTUM) * COMMAND_QUANTUM
 
 
+# What a rollout's outcome depends on besides the weights, the start and the code: the evaluation
+# numerics above. 04_rollout.py (info.json) and scripts/weights_arms.py (its development-start
+# rows) record them, and a rerun redoes records made under other numerics instead of mixing them
+# in; a record that predates the field was made under LEGACY_NUMERICS (before commit acf2fbc).
+LEGACY_NUMERICS = "float32 decoder, no command grid"
+
+
+def eval_numerics() -> str:
+    """The evaluation numerics in force, as recorded beside rollout records."""
+    from common.learn.models import EVAL_DTYPE  # torch: imported only where a record is written
+    return f"{str(EVAL_DTYPE).removeprefix('torch.')} decoder, command grid {COMMAND_QUANTUM:g}"
+
+
 # How the finger's commanded angle reaches the controller (issue 23; a deviation from the paper,
 # CHOICES["finger_latch"]): "model", as predicted (the paper), or "latch", a two-state switch with
 # hysteresis applied alike to all four models: the finger is commanded fully open or fully

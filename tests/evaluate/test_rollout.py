@@ -192,10 +192,26 @@ def test_rollouts_count_as_done_only_with_traces_and_the_same_checkpoint(tmp_pat
     (final / "traces").mkdir()
     (final / "traces" / "a.npz").write_bytes(b"")
     assert stage.not_done_reason(final, ckpt) == ""  # no fingerprint recorded: complete
-    (final / "info.json").write_text(json.dumps({"checkpoint_sha256": stage.file_sha256(ckpt)}))
+    info = {"checkpoint_sha256": stage.file_sha256(ckpt), "eval_numerics": rollout.eval_numerics()}
+    (final / "info.json").write_text(json.dumps(info))
     assert stage.not_done_reason(final, ckpt) == ""
+    # made under other evaluation numerics, or before they were recorded (float32): redone
+    for other in ({**info, "eval_numerics": "float32 decoder, command grid 1e-05"},
+                  {"checkpoint_sha256": info["checkpoint_sha256"]}):
+        (final / "info.json").write_text(json.dumps(other))
+        assert stage.not_done_reason(final, ckpt).startswith("evaluated under other numerics")
+    assert rollout.LEGACY_NUMERICS in stage.not_done_reason(final, ckpt)
+    (final / "info.json").write_text(json.dumps(info))
     ckpt.write_bytes(b"weights v2")  # retrained since
     assert stage.not_done_reason(final, ckpt) == "the checkpoint changed since"
+
+
+def test_eval_numerics_names_the_decoder_dtype_and_the_grid(monkeypatch):
+    import torch
+    from common.learn import models
+    assert rollout.eval_numerics() == "float64 decoder, command grid 1e-05"
+    monkeypatch.setattr(models, "EVAL_DTYPE", torch.float32)
+    assert rollout.eval_numerics().startswith("float32 decoder")
 
 
 def test_grasp_attempts_record_the_hand_object_offset(wiping_demo):
