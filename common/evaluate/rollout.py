@@ -67,7 +67,8 @@ def quantize_command(cmd: np.ndarray) -> np.ndarray:
 # What a rollout's outcome depends on besides the weights, the start and the code: the evaluation
 # numerics above. 04_rollout.py (info.json) and scripts/weights_arms.py (its development-start
 # rows) record them, and a rerun redoes records made under other numerics instead of mixing them
-# in; a record that predates the field was made under LEGACY_NUMERICS (before commit acf2fbc).
+# in. A record without the field counts as LEGACY_NUMERICS (float32, as every record before commit
+# acf2fbc); the float64 records committed before the field existed are redone once, to the same bytes.
 LEGACY_NUMERICS = "float32 decoder, no command grid"
 
 
