@@ -262,6 +262,28 @@ def spread_figure(spread: pd.DataFrame, path: Path) -> None:
     save_figure(path, fig)
 
 
+def combined_rule(final: pd.DataFrame, out: Path, other: str, name: str) -> str:
+    """The rule over two sets of the same jobs (this one and tables/<other>.csv, e.g. machine twins
+    of the pilots): each arm's successes summed over both; writes tables/<name>_combined.csv."""
+    path = out / f"{other}.csv"
+    if not path.exists():
+        raise StageError(f"--pool-with {other}: {path} missing (run its table first)")
+    both = pd.concat([pd.read_csv(path).assign(set=other), final.assign(set=name)], ignore_index=True)
+    sel = both[(both["task"] == RULE_TASK) & both["model"].isin(RULE_MODELS) & both["seed"].isin(RULE_SEEDS)]
+    per_set = sel.groupby(["set", "arm"])["successes"].sum().unstack("set")
+    if per_set.isna().any().any() or len(sel) != 2 * len(averaging.ARMS) * len(RULE_MODELS) * len(RULE_SEEDS):
+        return f"**The rule over both sets: not applied** ({other} and {name} do not hold every arm of every job)."
+    rows = [dict(arm=a, **{s: int(per_set.loc[a, s]) for s in (other, name)}, both=int(per_set.loc[a].sum()),
+                 n=int(sel[sel["arm"] == a]["n"].sum())) for a in averaging.ARMS]
+    write_csv(out / f"{name}_combined.csv", pd.DataFrame(rows))
+    pooled_both = {r["arm"]: r["both"] for r in rows}
+    best = max(averaging.ARMS, key=lambda a: (pooled_both[a], -averaging.ARMS.index(a)))
+    chosen = next(a for a in averaging.ARMS if pooled_both[a] >= pooled_both[best] - RULE_MARGIN)
+    counts = ", ".join(f"{r['arm']} {r['both']}/{r['n']} ({r[other]} + {r[name]})" for r in rows)
+    return (f"**The rule over both sets ({other} + {name}, {2 * len(RULE_MODELS) * len(RULE_SEEDS)} trainings): "
+            f"chosen `{chosen}` ({averaging.ARM_LABELS[chosen]}).** Successes: {counts}.")
+
+
 def table(args) -> None:
     run_dir, name = Path(args.run_dir), args.name
     starts = collect(run_dir, args.pilots)
@@ -270,7 +292,10 @@ def table(args) -> None:
     out = run_dir / "tables"
     write_csv(out / f"{name}.csv", final)
     write_csv(out / f"{name}_pooled.csv", pooled(final))
-    write_text(out / f"{name}.md", arms_markdown(final, starts[starts["step"] == starts["budget"]], name))
+    md = arms_markdown(final, starts[starts["step"] == starts["budget"]], name)
+    if args.pool_with:
+        md = combined_rule(final, out, args.pool_with, name) + "\n\n" + md
+    write_text(out / f"{name}.md", md)
     counts = frame.groupby(["task", "model", "seed"])["step"].nunique()
     spread_keys = counts[counts > 1].index
     spread = frame.set_index(["task", "model", "seed"]).loc[spread_keys].reset_index() if len(
@@ -298,6 +323,8 @@ def main(argv=None) -> None:
     tb.add_argument("--pilots", default=PILOTS, help="the jobs' folder under the run dir")
     tb.add_argument("--name", default="weights_arms",
                     help="the experiment: its tables are tables/<name>{.md,.csv,_pooled.csv}")
+    tb.add_argument("--pool-with", default="",
+                    help="another set of the same jobs (tables/<this>.csv): the rule over both too")
     args = ap.parse_args(argv)
     (evaluate if args.cmd == "eval" else table)(args)
 

@@ -295,3 +295,38 @@ def test_weights_arms_reuses_a_development_start_file_only_under_the_same_numeri
     assert len(calls) == 3
     wa.roll_dev_starts(tmp_path, ckpt, Net(), "ema", 3200, {"w": torch.zeros(3)})  # other weights
     assert len(calls) == 4
+
+
+def test_weights_arms_rule_over_two_sets_of_the_same_jobs(tmp_path):
+    """weights_arms.py table --pool-with: the rule applied to each arm's successes summed over two
+    sets of the same jobs (the pilots and their machine twins); a set short of a job: no choice."""
+    import pandas as pd
+    wa = load_script(ROOT / "scripts" / "weights_arms.py", "weights_arms")
+    run = tmp_path / "run"
+
+    def write(pilots, model, seed, arm, ok):
+        out = run / pilots / f"pick_and_place_{model}_seed{seed}" / "dev_starts"
+        out.mkdir(parents=True, exist_ok=True)
+        pd.DataFrame([dict(task="pick_and_place", model=model, seed=seed, arm=arm, step=3200, budget=3200,
+                           start=i, start_seed=71000 + i, success=i < ok, failure_reason="" if i < ok else "x",
+                           duration_s=9.0, weights_digest="x") for i in range(50)]).to_csv(
+            out / f"{arm}_03200.csv", index=False)
+    # first set: ema 30 x 6 = 180 beats decay 150; second: decay 40 x 6 = 240 beats ema 20 x 6 = 120
+    for model in ("act", "cvae_lstm"):
+        for seed in (0, 1, 2):
+            for arm, a, b in (("last", 10, 10), ("mean", 10, 10), ("ema", 30, 20), ("decay", 25, 40)):
+                write(wa.PILOTS, model, seed, arm, a)
+                write("pilots/twins", model, seed, arm, b)
+    wa.main(["table", "--run-dir", str(run)])
+    assert wa.rule_choice(pd.read_csv(run / "tables" / "weights_arms.csv"))[0] == "ema"
+    wa.main(["table", "--run-dir", str(run), "--pilots", "pilots/twins", "--name", "twins",
+             "--pool-with", "weights_arms"])
+    assert wa.rule_choice(pd.read_csv(run / "tables" / "twins.csv"))[0] == "decay"
+    both = pd.read_csv(run / "tables" / "twins_combined.csv").set_index("arm")
+    assert both.loc["ema", "both"] == 300 and both.loc["decay", "both"] == 390 and both.loc["decay", "n"] == 600
+    md = (run / "tables" / "twins.md").read_text()
+    assert "chosen `decay`" in md.splitlines()[0] and "decay 390/600 (150 + 240)" in md
+    (run / "pilots/twins" / "pick_and_place_act_seed1" / "dev_starts" / "mean_03200.csv").unlink()
+    wa.main(["table", "--run-dir", str(run), "--pilots", "pilots/twins", "--name", "twins",
+             "--pool-with", "weights_arms"])
+    assert "not applied" in (run / "tables" / "twins.md").read_text().splitlines()[0]
