@@ -597,7 +597,12 @@ CHOICES = {
                          "chooses ema (the EMA is at or above the last iterate in all 6 trainings). "
                          "Applied to all eight models with the regeneration of every committed "
                          "checkpoint (EVALUATED_ARM = 'ema'): weights.pt holds the EMA, model.pt the "
-                         "last iterate and the EMA's state for an exact resume.",
+                         "last iterate and the EMA's state for an exact resume. "
+                         "Checked in float64 evaluation (experiments/weights_arms_f64.toml, 2026-12-20, "
+                         "reading committed before its jobs): the 6 jobs retrained on another host are "
+                         "machine twins (their losses differ from step 64 on), and the rule over the 12 "
+                         "trainings of both sets chooses ema again (last 166/600, mean 183, ema 252, decay "
+                         "229; the twins alone 94, 82, 109, 101; tables/weights_arms_f64.md).",
     "step_budget": "the paper trains for its epochs (1000 CVAE-LSTM, 5000 ACT); the cpu profile "
                    "trains 3200 steps (03_train.py CPU_STEPS), and on the EMA weights the three "
                    "training seeds' TSRs still spread by up to 30 points (tables/starts.md). Whether "

@@ -7,6 +7,7 @@ training seeds together (docs/WEIGHTS.md, docs/DEMOS_STUDY.md), so that a reader
 that no setting tried narrows what one training achieves:
 
   weights_arms.csv        the evaluated-weights arms (last iterate, snapshot mean, EMA, decay)
+  weights_arms_f64.csv    the same jobs retrained on another host (machine twins), in float64
   budget_arms.csv         twice the budget (EMA, last iterate and SWA at 6400 steps)
   demos_seeds.csv         the demos study over seeds: the clean operator, habits left out, twice
                           the demos, the paper's batch, dropout, the leader target
@@ -113,6 +114,12 @@ def lever_rows(run_dir: Path) -> tuple[pd.DataFrame, list[str]]:
     if arms is not None:
         arms = arms[arms["step"] == arms["budget"]]  # the end of the budget, not the spread's steps
         _grouped(arms, "arm", WEIGHTS_ARMS, "evaluated weights", "arm", "weights_arms.csv", rows=rows)
+    twins = _read(t, "weights_arms_f64.csv", missing)
+    if twins is not None:
+        twins = twins[twins["step"] == twins["budget"]]
+        _grouped(twins, "arm", {k: f"twins: {v}" for k, v in WEIGHTS_ARMS.items()},
+                 "evaluated weights: machine twins, float64", "arm64",
+                 "weights_arms_f64.csv", rows=rows)
     budget = _read(t, "budget_arms.csv", missing)
     if budget is not None:
         _grouped(budget[budget["step"] == budget["step"].max()], "arm", BUDGET_ARMS, "twice the budget", "budget",

@@ -57,7 +57,7 @@ def test_rows_ranges_and_the_criterion(tmp_path):
     assert (lv.DEMOS_CASES["person"], "act") not in key and (lv.DEMOS_CASES["person"], "act_proposed") in key
     assert set(df["starts"]) == {"development"}
     text = lv.markdown(df, missing)
-    assert "Sources not found: budget_arms.csv" in text and "34 / 3 / 24" in text
+    assert "budget_arms.csv" in text.split("Sources not found:")[1] and "34 / 3 / 24" in text
 
 
 def test_sources_that_disagree_on_the_same_trainings_are_refused(tmp_path):
