@@ -267,8 +267,9 @@ def not_done_reason(final: Path, ckpt: Path) -> str:
     info = json.loads(info_path.read_text()) if info_path.exists() else {}
     if "checkpoint_sha256" in info and ckpt.exists() and info["checkpoint_sha256"] != file_sha256(ckpt):
         return "the checkpoint changed since"
-    if "checkpoint_sha256" in info and info.get("eval_numerics", LEGACY_NUMERICS) != eval_numerics():
-        return f"evaluated under other numerics ({info.get('eval_numerics', LEGACY_NUMERICS)})"
+    numerics = info.get("eval_numerics", LEGACY_NUMERICS)
+    if "checkpoint_sha256" in info and numerics != eval_numerics():
+        return f"evaluated under other numerics ({numerics})"
     return ""
 
 

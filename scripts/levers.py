@@ -126,7 +126,6 @@ def lever_rows(run_dir: Path) -> tuple[pd.DataFrame, list[str]]:
                  "budget_arms.csv", rows=rows)
     demos = _read(t, "demos_seeds.csv", missing)
     if demos is not None:
-        demos = demos.drop_duplicates(["case", "model", "seed"])
         skip = set()
         if arms is not None:  # the same trainings as the EMA arm: check, and keep the arm's row
             for model in ("act", "cvae_lstm"):

@@ -149,10 +149,21 @@ def per_training(frame: pd.DataFrame) -> pd.DataFrame:
                            key=lambda c: c.map(order) if c.name == "arm" else c).reset_index(drop=True)
 
 
+def rule_rows(frame: pd.DataFrame) -> pd.DataFrame:
+    """The trainings the rule reads: its task, models and seeds."""
+    return frame[(frame["task"] == RULE_TASK) & frame["model"].isin(RULE_MODELS) & frame["seed"].isin(RULE_SEEDS)]
+
+
+def choose(successes: dict) -> tuple[str, str]:
+    """The rule on each arm's pooled successes: (the chosen arm, the arm with the most). The most
+    successes wins (ties to the simpler arm), unless a simpler arm is within RULE_MARGIN of it."""
+    best = max(averaging.ARMS, key=lambda a: (successes[a], -averaging.ARMS.index(a)))
+    return next(a for a in averaging.ARMS if successes[a] >= successes[best] - RULE_MARGIN), best
+
+
 def rule_choice(final: pd.DataFrame) -> tuple[str | None, str]:
     """The arm the rule chooses and the line that says why (None while pilots are missing)."""
-    sel = final[(final["task"] == RULE_TASK) & final["model"].isin(RULE_MODELS)
-                & final["seed"].isin(RULE_SEEDS)]
+    sel = rule_rows(final)
     need = len(RULE_MODELS) * len(RULE_SEEDS)
     have = {a: len(sel[sel["arm"] == a]) for a in averaging.ARMS}
     if any(v < need for v in have.values()):
@@ -160,8 +171,7 @@ def rule_choice(final: pd.DataFrame) -> tuple[str | None, str]:
                       + ", ".join(f"{a} {have[a]}/{need}" for a in averaging.ARMS) + ").")
     pooled = {a: int(sel[sel["arm"] == a]["successes"].sum()) for a in averaging.ARMS}
     n = int(sel[sel["arm"] == "last"]["n"].sum())
-    best = max(averaging.ARMS, key=lambda a: (pooled[a], -averaging.ARMS.index(a)))
-    chosen = next(a for a in averaging.ARMS if pooled[a] >= pooled[best] - RULE_MARGIN)
+    chosen, best = choose(pooled)
     counts = ", ".join(f"{a} {pooled[a]}/{n}" for a in averaging.ARMS)
     why = (f"the most successes" if chosen == best else
            f"within {RULE_MARGIN} successes of {best}'s {pooled[best]}, and simpler")
@@ -175,8 +185,7 @@ def pooled(final: pd.DataFrame) -> pd.DataFrame:
     """Each (task, model, arm) over its seeds, and the rule's pool (model 'rule': its models and
     seeds together): successes, n, TSR and the seed-cluster interval."""
     rows = []
-    rule = final[(final["task"] == RULE_TASK) & final["model"].isin(RULE_MODELS)
-                 & final["seed"].isin(RULE_SEEDS)]
+    rule = rule_rows(final)
     groups = [((t, m, a), g) for (t, m, a), g in final.groupby(["task", "model", "arm"], sort=False)]
     groups += [((RULE_TASK, "rule", a), g) for a, g in rule.groupby("arm", sort=False)]
     for (task, model, arm), g in groups:
@@ -269,16 +278,14 @@ def combined_rule(final: pd.DataFrame, out: Path, other: str, name: str) -> str:
     if not path.exists():
         raise StageError(f"--pool-with {other}: {path} missing (run its table first)")
     both = pd.concat([pd.read_csv(path).assign(set=other), final.assign(set=name)], ignore_index=True)
-    sel = both[(both["task"] == RULE_TASK) & both["model"].isin(RULE_MODELS) & both["seed"].isin(RULE_SEEDS)]
+    sel = rule_rows(both)
     per_set = sel.groupby(["set", "arm"])["successes"].sum().unstack("set")
     if per_set.isna().any().any() or len(sel) != 2 * len(averaging.ARMS) * len(RULE_MODELS) * len(RULE_SEEDS):
         return f"**The rule over both sets: not applied** ({other} and {name} do not hold every arm of every job)."
     rows = [dict(arm=a, **{s: int(per_set.loc[a, s]) for s in (other, name)}, both=int(per_set.loc[a].sum()),
                  n=int(sel[sel["arm"] == a]["n"].sum())) for a in averaging.ARMS]
     write_csv(out / f"{name}_combined.csv", pd.DataFrame(rows))
-    pooled_both = {r["arm"]: r["both"] for r in rows}
-    best = max(averaging.ARMS, key=lambda a: (pooled_both[a], -averaging.ARMS.index(a)))
-    chosen = next(a for a in averaging.ARMS if pooled_both[a] >= pooled_both[best] - RULE_MARGIN)
+    chosen, _ = choose({r["arm"]: r["both"] for r in rows})
     counts = ", ".join(f"{r['arm']} {r['both']}/{r['n']} ({r[other]} + {r[name]})" for r in rows)
     return (f"**The rule over both sets ({other} + {name}, {2 * len(RULE_MODELS) * len(RULE_SEEDS)} trainings): "
             f"chosen `{chosen}` ({averaging.ARM_LABELS[chosen]}).** Successes: {counts}.")
