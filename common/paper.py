@@ -658,7 +658,12 @@ CHOICES = {
                    "Outcome (tables/demos_seeds.md): ACT 36/39/30 of 50 against "
                    "42/40/31 at batch 64, 105 against 113 of 150: (a) "
                    "not met, (b) met (seed range 11 -> 9). "
-                   "B1 stays: batch 64.",
+                   "B1 stays: batch 64. "
+                   "At fresh seeds (experiments/noise_confirm.toml, descriptive, its reading fixed "
+                   "before its jobs: within 10 successes and at least B1's 101 of 150 less 10): "
+                   "P256 42/27/42, range 15, so its narrowing at seeds 0-2 does not hold; a tenth "
+                   "of the lr (1e-4, beyond the paper) 9/1/1, at the floor; B1 retrained here "
+                   "45/17/23. Less gradient noise does not bring ACT's seeds together.",
     "start_splits": "two sets of 50 independent starts at neutral z (common/evaluate/rollout.py "
                     "START_SPLITS): the evaluation starts, seeds 11000-11049 (04_rollout's EVAL_SEED0 "
                     "10000 + 1000 + i), which every committed table reads and on which nothing is "

@@ -21,7 +21,8 @@ is marked.
 
 Inputs:  DIR/<case>/<task>_<model>_seed<k>/rollouts/<task>/<model>/rollouts.csv (04_rollout.py)
 Outputs: TABLES/demos_seeds.{md,csv}, TABLES/demos_seeds_contrasts.csv, TABLES/demos_seeds_confirm.csv
-         (the dropout rule's confirmation jobs, experiments/dropout_confirm.toml, once any ran)
+         (the dropout rule's confirmation jobs, experiments/dropout_confirm.toml, once any ran),
+         TABLES/noise_confirm.csv (experiments/noise_confirm.toml's jobs, once any ran)
 Usage:   .venv/bin/python scripts/sweep.py demos_seeds
          .venv/bin/python scripts/demos_seeds.py [--run-dir results/cpu/pilots/demos_seeds]
 """
@@ -40,7 +41,7 @@ sys.path.insert(0, str(ROOT))
 from common import paper, sweep  # noqa: E402
 from common.evaluate import metrics, results, tables  # noqa: E402
 from common.evaluate.rollout import START_SPLITS, starts_specs  # noqa: E402
-from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
+from common.io import StageError, last_validation, run_stage, write_csv, write_text  # noqa: E402
 
 EXPERIMENT = "demos_seeds"
 # (label, model, minuend case, subtrahend case): person's habits against the clean operator, and
@@ -85,10 +86,21 @@ DEV_STARTS = {s.seed for s in starts_specs(START_SPLITS["dev"])}
 # ACT (Proposed) at fresh seeds, B1 and D01 both trained here; (b) also holds within 10 successes.
 CONFIRM_EXPERIMENT, CONFIRM_SEEDS, CONFIRM_MODELS = "dropout_confirm", (3, 4, 5), ("act_proposed",)
 CONFIRM_BASE, CONFIRM_CASE, CONFIRM_WITHIN = "b1", "dropout01", 10
+# Is the gradient noise what spreads ACT's seeds? (experiments/noise_confirm.toml, its reading fixed
+# before its jobs ran): ACT at the fresh seeds 3-5 with the paper's batch of 256 or a tenth of its lr,
+# against B1's ACT at the same seeds (dropout_confirm's case b1). A case's reading holds when its
+# seeds lie within NOISE_WITHIN successes and its pooled successes are at least B1's less
+# NOISE_MARGIN (a narrowing at a lower TSR can be a floor).
+NOISE_EXPERIMENT, NOISE_SEEDS, NOISE_MODEL = "noise_confirm", (3, 4, 5), "act"
+NOISE_CASES = {"batch256": "the paper's batch of 256",
+               "lr1e4": "a tenth of the paper's lr, 1e-4 (beyond the paper)"}
+NOISE_WITHIN, NOISE_MARGIN = 10, 10
+NOISE_CONTROL = "b1_here"  # B1 retrained here and evaluated in float64: descriptive, outside the reading
 
 
-def job_successes(run_dir: Path, experiment: str = EXPERIMENT) -> pd.DataFrame:
-    """One row per finished job: case, task, model, seed, successes, rollouts, failures by reason."""
+def job_successes(run_dir: Path, experiment: str = EXPERIMENT, val_rec: bool = False) -> pd.DataFrame:
+    """One row per finished job: case, task, model, seed, successes, rollouts, failures by reason
+    (and, with val_rec, the training's last validation L_rec from its log.jsonl)."""
     _, jobs = sweep.load_experiment(experiment, {"run_dir": str(run_dir)})
     rows = []
     for job in jobs:
@@ -100,10 +112,15 @@ def job_successes(run_dir: Path, experiment: str = EXPERIMENT) -> pd.DataFrame:
         if set(df["seed"]) - DEV_STARTS:
             raise StageError(f"{job.job_dir}: starts that are not the development starts")
         reasons = df.loc[~df["success"], "failure_reason"].value_counts()
-        rows.append(dict(case=p["case"], task=p["task"], model=p["model"], seed=int(p["seed"]),
-                         successes=int(df["success"].sum()), n=len(df),
-                         failures="; ".join(f"{k} {v}" for k, v in reasons.items())))
-    return pd.DataFrame(rows, columns=["case", "task", "model", "seed", "successes", "n", "failures"])
+        row = dict(case=p["case"], task=p["task"], model=p["model"], seed=int(p["seed"]),
+                   successes=int(df["success"].sum()), n=len(df),
+                   failures="; ".join(f"{k} {v}" for k, v in reasons.items()))
+        if val_rec:
+            log = job.job_dir / "checkpoints" / p["task"] / p["model"] / "log.jsonl"
+            row["val_rec"] = float(last_validation(log)["rec"])
+        rows.append(row)
+    return pd.DataFrame(rows, columns=["case", "task", "model", "seed", "successes", "n", "failures"]
+                        + (["val_rec"] if val_rec else []))
 
 
 def pooled(per_job: pd.DataFrame) -> pd.DataFrame:
@@ -209,6 +226,39 @@ def confirm_outside(per_job: pd.DataFrame) -> tuple[str, ...]:
     return tuple(lines)
 
 
+def noise_reading(noise: pd.DataFrame, confirm: pd.DataFrame) -> tuple[str, ...]:
+    """One line per case of experiments/noise_confirm.toml: its reading against B1 at the same
+    seeds, or which of its trainings are missing."""
+    base, _, need = lever_inputs(confirm, CONFIRM_BASE, CONFIRM_BASE, (NOISE_MODEL,), NOISE_SEEDS)
+    lines = []
+    for case, label in NOISE_CASES.items():
+        _, cand, _ = lever_inputs(noise, case, case, (NOISE_MODEL,), NOISE_SEEDS)
+        head = (f"**Is the gradient noise what spreads ACT's seeds? {label.capitalize()} "
+                f"(experiments/{NOISE_EXPERIMENT}.toml, descriptive)")
+        if len(base) < need or len(cand) < need:
+            lines.append(f"{head}: not read yet** (trainings rolled out: B1 {len(base)}/{need}, "
+                         f"{case} {len(cand)}/{need}).")
+            continue
+        b, c = seed_counts(base), seed_counts(cand)
+        narrow, level = max(c) - min(c) <= NOISE_WITHIN, sum(c) >= sum(b) - NOISE_MARGIN
+        val = (f"; validation L_rec {' / '.join(f'{v:.3f}' for v in cand.sort_values('seed')['val_rec'])}"
+               if "val_rec" in cand else "")
+        lines.append(
+            f"{head}: the reading {'holds' if narrow and level else 'does not hold'}.** "
+            f"{paper.MODEL_LABELS[NOISE_MODEL]} on pick-and-place, seeds "
+            f"{', '.join(map(str, NOISE_SEEDS))}, 50 development starts each: {counts_text(c)} "
+            f"(range {max(c) - min(c)}: {'' if narrow else 'not '}within {NOISE_WITHIN}), "
+            f"{sum(c)} of {int(cand['n'].sum())} successes against B1's {sum(b)} ({counts_text(b)}; "
+            f"at least {sum(b) - NOISE_MARGIN} needed: {'met' if level else 'not met'}){val}.")
+    _, here, _ = lever_inputs(noise, NOISE_CONTROL, NOISE_CONTROL, (NOISE_MODEL,), NOISE_SEEDS)
+    if len(here) == need:
+        h = seed_counts(here)
+        lines.append(f"Beside it (descriptive, declared before its jobs): B1 retrained here and evaluated "
+                     f"in float64 (case {NOISE_CONTROL}) succeeds {counts_text(h)} times (range "
+                     f"{max(h) - min(h)}), {sum(h)} of {int(here['n'].sum())}.")
+    return tuple(lines)
+
+
 def render(pool: pd.DataFrame, con: pd.DataFrame, run_dir: Path, rule_lines: tuple = ()) -> str:
     interval = lambda lo, hi, fmt: "--" if np.isnan(lo) else f"[{lo:{fmt}}, {hi:{fmt}}]"  # noqa: E731
     rows = [[r.case, paper.MODEL_LABELS[r.model], r.per_seed + ("" if r.seeds == 3 else
@@ -235,6 +285,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--run-dir", type=Path, default=Path("results/cpu/pilots/demos_seeds"))
     ap.add_argument("--confirm-run-dir", type=Path, default=Path("results/cpu/pilots/dropout_confirm"))
+    ap.add_argument("--noise-run-dir", type=Path, default=Path("results/cpu/pilots/noise_confirm"))
     ap.add_argument("--tables", type=Path, default=Path("results/cpu/tables"))
     args = ap.parse_args(argv)
     per_job = job_successes(args.run_dir)
@@ -248,8 +299,12 @@ def main(argv=None) -> None:
     confirm = job_successes(args.confirm_run_dir, CONFIRM_EXPERIMENT)
     if not confirm.empty:
         write_csv(args.tables / "demos_seeds_confirm.csv", confirm)
+    noise = job_successes(args.noise_run_dir, NOISE_EXPERIMENT, val_rec=True)
+    if not noise.empty:
+        write_csv(args.tables / "noise_confirm.csv", noise)
     text = render(pool, con, args.run_dir, tuple(lever_rule(per_job, c) for c in RULE_CANDIDATES)
-                  + (confirm_rule(confirm),) + confirm_outside(confirm))
+                  + (confirm_rule(confirm),) + confirm_outside(confirm)
+                  + (noise_reading(noise, confirm) if not noise.empty else ()))
     write_text(args.tables / "demos_seeds.md", text)
     print(text)
 

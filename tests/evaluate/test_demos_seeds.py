@@ -165,3 +165,52 @@ def test_dropout_confirmation_reads_its_own_experiment_and_its_looser_range_clau
     _job(run, "dropout01", "act", 5, 40)
     (line,) = mod.confirm_outside(mod.job_successes(run, mod.CONFIRM_EXPERIMENT))
     assert "ACT at seeds 3, 4, 5, B1 8 / 46 / 32 (range 38), D01 45 / 44 / 40 (range 5)" in line
+
+
+def test_noise_reading_needs_a_narrow_range_at_no_lower_tsr_than_b1(tmp_path):
+    """experiments/noise_confirm.toml's cases are read against dropout_confirm's B1 ACT at seeds
+    3-5: the reading holds only for a range within 10 successes AND pooled successes at least B1's
+    less 10; a narrowing at a lower TSR (a floor) does not count; missing trainings are named."""
+    mod = _script()
+    confirm, noise = tmp_path / "confirm", tmp_path / "noise"
+    for seed, b1 in zip((3, 4, 5), (46, 20, 35)):  # 101 of 150
+        _job(confirm, "b1", "act", seed, b1)
+    for seed, (b256, lr) in zip((3, 4, 5), [(36, 15), (30, 12), (40, 20)]):
+        _job(noise, "batch256", "act", seed, b256)
+        if seed < 5:
+            _job(noise, "lr1e4", "act", seed, lr)
+    lines = mod.noise_reading(mod.job_successes(noise, mod.NOISE_EXPERIMENT),
+                              mod.job_successes(confirm, mod.CONFIRM_EXPERIMENT))
+    assert len(lines) == 2
+    assert "the reading holds.**" in lines[0] and "36 / 30 / 40 (range 10: within 10)" in lines[0]
+    assert "106 of 150 successes against B1's 101" in lines[0] and "at least 91 needed: met" in lines[0]
+    assert "not read yet** (trainings rolled out: B1 3/3, lr1e4 2/3)" in lines[1]
+    _job(noise, "lr1e4", "act", 5, 20)  # 15 / 12 / 20: narrow, but 47 of 150 is a floor
+    lines = mod.noise_reading(mod.job_successes(noise, mod.NOISE_EXPERIMENT),
+                              mod.job_successes(confirm, mod.CONFIRM_EXPERIMENT))
+    assert "the reading does not hold.**" in lines[1] and "(range 8: within 10)" in lines[1]
+    assert "at least 91 needed: not met" in lines[1] and len(lines) == 2
+    for seed, b1 in zip((3, 4, 5), (40, 44, 30)):  # the same-machine B1: one more line, no reading
+        _job(noise, "b1_here", "act", seed, b1)
+    lines = mod.noise_reading(mod.job_successes(noise, mod.NOISE_EXPERIMENT),
+                              mod.job_successes(confirm, mod.CONFIRM_EXPERIMENT))
+    assert len(lines) == 3 and "succeeds 40 / 44 / 30 times (range 14), 114 of 150" in lines[2]
+    assert "the reading does not hold.**" in lines[1]
+    (noise / "batch256" / "pick_and_place_act_seed5" / "rollouts" / "pick_and_place" / "act"
+     / "rollouts.csv").unlink()
+    _job(noise, "wide", "act", 5, 0)  # not a declared case: not a job of the experiment, ignored
+    jobs = mod.job_successes(noise, mod.NOISE_EXPERIMENT)
+    assert set(jobs["case"]) == {"batch256", "lr1e4", "b1_here"} and len(jobs) == 8
+    with pytest.raises(StageError, match="log.jsonl"):
+        mod.job_successes(noise, mod.NOISE_EXPERIMENT, val_rec=True)  # a job without its training log
+    for d in (noise / "batch256").iterdir():
+        log = d / "checkpoints" / "pick_and_place" / "act" / "log.jsonl"
+        log.parent.mkdir(parents=True)
+        log.write_text('{"step": 3200, "split": "val", "rec": 0.25}\n{"step": 3200, "split": "train", "rec": 0.5}\n')
+    for case in ("lr1e4", "b1_here"):
+        for d in (noise / case).iterdir():
+            log = d / "checkpoints" / "pick_and_place" / "act" / "log.jsonl"
+            log.parent.mkdir(parents=True)
+            log.write_text('{"step": 3200, "split": "val", "rec": 0.5}\n')
+    jobs = mod.job_successes(noise, mod.NOISE_EXPERIMENT, val_rec=True)
+    assert list(jobs.sort_values(["case", "seed"])["val_rec"]) == [0.5] * 3 + [0.25] * 2 + [0.5] * 3

@@ -60,6 +60,25 @@ def test_rows_ranges_and_the_criterion(tmp_path):
     assert "budget_arms.csv" in text.split("Sources not found:")[1] and "34 / 3 / 24" in text
 
 
+def test_six_seeds_join_a_setting_at_seeds_0_2_with_its_fresh_seeds(tmp_path):
+    """A setting of the demos study trained again at the fresh seeds 3-5 (noise_confirm.csv) gets
+    one more row over all its trainings, in seed order, with the share of 3 within the criterion."""
+    lv = _load()
+    _arms(tmp_path)
+    _demos(tmp_path)
+    rows = [dict(case=c, task="pick_and_place", model="act", seed=s, successes=v, n=50, failures="", val_rec=0.5)
+            for c, vals in (("batch256", (42, 27, 42)), ("lr1e4", (9, 1, 1))) for s, v in zip((3, 4, 5), vals)]
+    pd.DataFrame(rows).to_csv(tmp_path / "tables" / "noise_confirm.csv", index=False)
+    df, _ = lv.lever_rows(tmp_path)
+    six = df[df["lever"] == "six_batch256"]
+    assert len(six) == 1 and six.iloc[0]["successes"] == "36 39 42 27 42"  # seeds 0, 1, then 3-5
+    assert six.iloc[0]["trainings"] == "s0 s1 s3 s4 s5" and six.iloc[0]["range_pts"] == pytest.approx(30.0)
+    assert 0.0 <= six.iloc[0]["share_within"] <= 1.0
+    lr = df[df["lever"] == "noise_lr1e4"].iloc[0]
+    assert lr["within_criterion"] and lr["pooled_tsr"] == pytest.approx(2 * 11 / 3)  # narrow at the floor
+    assert "six_lr1e4" not in set(df["lever"]) and "six_committed" not in set(df["lever"])  # no such pair
+
+
 def test_sources_that_disagree_on_the_same_trainings_are_refused(tmp_path):
     lv = _load()
     _arms(tmp_path)
