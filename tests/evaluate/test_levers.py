@@ -12,6 +12,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
+from common.evaluate import metrics  # noqa: E402
 from common.io import StageError, load_script  # noqa: E402
 
 
@@ -73,7 +74,8 @@ def test_six_seeds_join_a_setting_at_seeds_0_2_with_its_fresh_seeds(tmp_path):
     six = df[df["lever"] == "six_batch256"]
     assert len(six) == 1 and six.iloc[0]["successes"] == "36 39 42 27 42"  # seeds 0, 1, then 3-5
     assert six.iloc[0]["trainings"] == "s0 s1 s3 s4 s5" and six.iloc[0]["range_pts"] == pytest.approx(30.0)
-    assert 0.0 <= six.iloc[0]["share_within"] <= 1.0
+    assert six.iloc[0]["share_within"] == pytest.approx(
+        metrics.chance_within([72.0, 78.0, 84.0, 54.0, 84.0], lv.CRITERION))
     lr = df[df["lever"] == "noise_lr1e4"].iloc[0]
     assert lr["within_criterion"] and lr["pooled_tsr"] == pytest.approx(2 * 11 / 3)  # narrow at the floor
     assert "six_lr1e4" not in set(df["lever"]) and "six_committed" not in set(df["lever"])  # no such pair
