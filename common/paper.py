@@ -663,7 +663,12 @@ CHOICES = {
                    "before its jobs: within 10 successes and at least B1's 101 of 150 less 10): "
                    "P256 42/27/42, range 15, so its narrowing at seeds 0-2 does not hold; a tenth "
                    "of the lr (1e-4, beyond the paper) 9/1/1, at the floor; B1 retrained here "
-                   "45/17/23. Less gradient noise does not bring ACT's seeds together.",
+                   "45/17/23. Less gradient noise does not bring ACT's seeds together. "
+                   "The paper's protocol, batch 256 with dropout 0.1 (experiments/paper_protocol.toml, "
+                   "descriptive, its reading fixed before its jobs: the share of 3 of six trainings "
+                   "within 20 points at least 0.9, at a pooled TSR no lower than the committed six's "
+                   "71.3% less 10): ACT 36/38/45/35/27/36 at seeds 0-5, 72.3% pooled, range 36 "
+                   "points, share 0.65, so it does not hold either; B1 stays.",
     "start_splits": "two sets of 50 independent starts at neutral z (common/evaluate/rollout.py "
                     "START_SPLITS): the evaluation starts, seeds 11000-11049 (04_rollout's EVAL_SEED0 "
                     "10000 + 1000 + i), which every committed table reads and on which nothing is "

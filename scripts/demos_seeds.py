@@ -22,7 +22,8 @@ is marked.
 Inputs:  DIR/<case>/<task>_<model>_seed<k>/rollouts/<task>/<model>/rollouts.csv (04_rollout.py)
 Outputs: TABLES/demos_seeds.{md,csv}, TABLES/demos_seeds_contrasts.csv, TABLES/demos_seeds_confirm.csv
          (the dropout rule's confirmation jobs, experiments/dropout_confirm.toml, once any ran),
-         TABLES/noise_confirm.csv (experiments/noise_confirm.toml's jobs, once any ran)
+         TABLES/noise_confirm.csv (experiments/noise_confirm.toml's jobs, once any ran),
+         TABLES/paper_protocol.csv (experiments/paper_protocol.toml's jobs, once any ran)
 Usage:   .venv/bin/python scripts/sweep.py demos_seeds
          .venv/bin/python scripts/demos_seeds.py [--run-dir results/cpu/pilots/demos_seeds]
 """
@@ -96,6 +97,14 @@ NOISE_CASES = {"batch256": "the paper's batch of 256",
                "lr1e4": "a tenth of the paper's lr, 1e-4 (beyond the paper)"}
 NOISE_WITHIN, NOISE_MARGIN = 10, 10
 NOISE_CONTROL = "b1_here"  # B1 retrained here and evaluated in float64: descriptive, outside the reading
+# The paper's own protocol over six seeds (experiments/paper_protocol.toml, its reading fixed before
+# its jobs ran): ACT at batch 256 with dropout 0.1, seeds 0-5. It holds when the share of every 3 of
+# its six trainings within metrics.SEEDS_WITHIN_PTS is at least PROTOCOL_SHARE AND its TSR pooled over
+# the six is at least the committed setting's six (the demos study's person at seeds 0-2 with
+# dropout_confirm's b1 at 3-5, levers.md's six_committed row) less PROTOCOL_MARGIN points.
+PROTOCOL_EXPERIMENT, PROTOCOL_CASE, PROTOCOL_MODEL = "paper_protocol", "paper", "act"
+PROTOCOL_SEEDS = (0, 1, 2, 3, 4, 5)
+PROTOCOL_SHARE, PROTOCOL_MARGIN = 0.9, 10.0
 
 
 def job_successes(run_dir: Path, experiment: str = EXPERIMENT, val_rec: bool = False) -> pd.DataFrame:
@@ -259,6 +268,40 @@ def noise_reading(noise: pd.DataFrame, confirm: pd.DataFrame) -> tuple[str, ...]
     return tuple(lines)
 
 
+def six_committed(per_job: pd.DataFrame, confirm: pd.DataFrame) -> pd.DataFrame:
+    """ACT's six trainings of the committed setting: the demos study's person at seeds 0-2 and
+    dropout_confirm's b1 at the fresh seeds 3-5 (levers.md's six_committed row)."""
+    first, _, _ = lever_inputs(per_job, RULE_BASE, RULE_BASE, (PROTOCOL_MODEL,), RULE_SEEDS)
+    fresh, _, _ = lever_inputs(confirm, CONFIRM_BASE, CONFIRM_BASE, (PROTOCOL_MODEL,), CONFIRM_SEEDS)
+    return pd.concat([first, fresh])
+
+
+def protocol_reading(protocol: pd.DataFrame, committed: pd.DataFrame) -> str:
+    """experiments/paper_protocol.toml's reading over its six trainings against the committed
+    setting's six, or which of the trainings are missing."""
+    _, cand, need = lever_inputs(protocol, PROTOCOL_CASE, PROTOCOL_CASE, (PROTOCOL_MODEL,), PROTOCOL_SEEDS)
+    head = (f"**Does the paper's protocol (batch 256, dropout 0.1) bring ACT's seeds together? "
+            f"(experiments/{PROTOCOL_EXPERIMENT}.toml, descriptive)")
+    if len(cand) < need or len(committed) < need:
+        return (f"{head}: not read yet** (trainings rolled out: the paper's protocol {len(cand)}/{need}, "
+                f"the committed setting {len(committed)}/{need}).")
+    tsr = lambda rows: 100.0 * (rows["successes"] / rows["n"]).to_numpy()  # noqa: E731
+    cand, committed = cand.sort_values("seed"), committed.sort_values("seed")
+    c, b = tsr(cand), tsr(committed)
+    share = metrics.chance_within(c, metrics.SEEDS_WITHIN_PTS)
+    need_tsr = b.mean() - PROTOCOL_MARGIN
+    narrow, level = share >= PROTOCOL_SHARE, c.mean() >= need_tsr - 1e-9
+    return (f"{head}: the reading {'holds' if narrow and level else 'does not hold'}.** "
+            f"{paper.MODEL_LABELS[PROTOCOL_MODEL]} on pick-and-place, seeds "
+            f"{', '.join(map(str, PROTOCOL_SEEDS))}, 50 development starts each: "
+            f"{counts_text(seed_counts(cand))} (range {c.max() - c.min():.0f} points; the share of every 3 "
+            f"within {metrics.SEEDS_WITHIN_PTS:.0f} points {share:.2f}, at least {PROTOCOL_SHARE} needed: "
+            f"{'met' if narrow else 'not met'}), pooled TSR {c.mean():.1f}% against the committed setting's "
+            f"six, {b.mean():.1f}% ({counts_text(seed_counts(committed))}; at least {need_tsr:.1f}% needed: "
+            f"{'met' if level else 'not met'}); validation L_rec "
+            f"{' / '.join(f'{v:.3f}' for v in cand['val_rec'])}.")
+
+
 def render(pool: pd.DataFrame, con: pd.DataFrame, run_dir: Path, rule_lines: tuple = ()) -> str:
     interval = lambda lo, hi, fmt: "--" if np.isnan(lo) else f"[{lo:{fmt}}, {hi:{fmt}}]"  # noqa: E731
     rows = [[r.case, paper.MODEL_LABELS[r.model], r.per_seed + ("" if r.seeds == 3 else
@@ -286,6 +329,7 @@ def main(argv=None) -> None:
     ap.add_argument("--run-dir", type=Path, default=Path("results/cpu/pilots/demos_seeds"))
     ap.add_argument("--confirm-run-dir", type=Path, default=Path("results/cpu/pilots/dropout_confirm"))
     ap.add_argument("--noise-run-dir", type=Path, default=Path("results/cpu/pilots/noise_confirm"))
+    ap.add_argument("--protocol-run-dir", type=Path, default=Path("results/cpu/pilots/paper_protocol"))
     ap.add_argument("--tables", type=Path, default=Path("results/cpu/tables"))
     args = ap.parse_args(argv)
     per_job = job_successes(args.run_dir)
@@ -302,9 +346,14 @@ def main(argv=None) -> None:
     noise = job_successes(args.noise_run_dir, NOISE_EXPERIMENT, val_rec=True)
     if not noise.empty:
         write_csv(args.tables / "noise_confirm.csv", noise)
+    protocol = job_successes(args.protocol_run_dir, PROTOCOL_EXPERIMENT, val_rec=True)
+    if not protocol.empty:
+        write_csv(args.tables / "paper_protocol.csv", protocol)
     text = render(pool, con, args.run_dir, tuple(lever_rule(per_job, c) for c in RULE_CANDIDATES)
                   + (confirm_rule(confirm),) + confirm_outside(confirm)
-                  + (noise_reading(noise, confirm) if not noise.empty else ()))
+                  + (noise_reading(noise, confirm) if not noise.empty else ())
+                  + ((protocol_reading(protocol, six_committed(per_job, confirm)),)
+                     if not protocol.empty else ()))
     write_text(args.tables / "demos_seeds.md", text)
     print(text)
 

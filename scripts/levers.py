@@ -14,6 +14,7 @@ that no setting tried narrows what one training achieves:
   demos_seeds_confirm.csv the dropout rule's confirmation at fresh seeds 3-5
   noise_confirm.csv       less gradient noise at fresh seeds 3-5: the paper's batch, a tenth of its lr
                           (and the settings trained at seeds 0-2 and again at 3-5, as six trainings)
+  paper_protocol.csv      the paper's protocol (batch 256 with dropout 0.1) over six seeds 0-5
   seed_factors.csv        3 weights seeds x 3 batch orders of the committed setting
   ensembles.csv           six ensembles of three trainings each (beyond the paper)
   seed_spread.csv         the committed seeds on the evaluation starts, for reference
@@ -43,7 +44,7 @@ from common import paper  # noqa: E402
 from common.evaluate import metrics, tables  # noqa: E402
 from common.io import StageError, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
 
-CRITERION = 20.0  # points: issue 34's "the 3 seeds' 50-start TSRs lie within 20 points"
+CRITERION = metrics.SEEDS_WITHIN_PTS  # points: "the 3 seeds' 50-start TSRs lie within 20 points"
 TASK = "pick_and_place"
 MODELS = ("act", "cvae_lstm", "act_proposed", "cvae_lstm_proposed")
 
@@ -73,6 +74,7 @@ SIX_SEEDS = {
     "six_dropout01": ("dropout 0.1, seeds 0-5", "person_dropout01", ("demos_seeds_confirm.csv", "dropout01")),
     "six_batch256": ("the paper's batch of 256, seeds 0-5", "person_batch256", ("noise_confirm.csv", "batch256")),
 }
+PROTOCOL_CASES = {"paper": "the paper's protocol (batch 256, dropout 0.1), seeds 0-5"}
 LATIN = ("E0", "E1", "E2", "F0", "F1", "F2")  # ensembles.py's two orthogonal Latin squares
 COLUMNS = ["group", "lever", "setting", "model", "trainings", "successes", "n", "range_pts", "within_criterion",
            "pooled_tsr", "lo", "hi", "share_within", "starts", "source"]
@@ -166,6 +168,10 @@ def lever_rows(run_dir: Path) -> tuple[pd.DataFrame, list[str]]:
             if len(sel) > 3 and sel["seed"].min() <= 2 < sel["seed"].max():  # trainings of both parts
                 rows.append(_row("six seeds: 0-2 and fresh 3-5", key, setting, model, [f"s{s}" for s in sel["seed"]],
                                  list(sel["successes"]), _n(sel), "development", f"demos_seeds.csv + {source}"))
+    protocol = _read(t, "paper_protocol.csv", missing)
+    if protocol is not None:
+        _grouped(protocol, "case", PROTOCOL_CASES, "six seeds: the paper's protocol", "protocol",
+                 "paper_protocol.csv", rows=rows)
     factors = _read(t, "seed_factors.csv", missing)
     if factors is not None:
         for model in MODELS:
@@ -217,8 +223,8 @@ def markdown(df: pd.DataFrame, missing: list[str]) -> str:
               "treats the training as the cluster (metrics.seed_interval). The demos study's committed-setting "
               "rows of ACT and CVAE-LSTM are the EMA arm's trainings and are shown once. Six seeds: one "
               "setting's trainings at seeds 0-2 (the demos study) and at the fresh seeds 3-5 (its "
-              "confirmation) together; noise_confirm.csv's were trained here and evaluated in float64, the "
-              "older studies' in float32 on the machines they ran on."
+              "confirmation) together; noise_confirm.csv's and paper_protocol.csv's were trained here and "
+              "evaluated in float64, the older studies' in float32 on the machines they ran on."
               + (f" Sources not found: {', '.join(missing)}." if missing else ""))
     return tables.markdown(caption, head, rows, footer)
 

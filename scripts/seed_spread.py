@@ -31,10 +31,10 @@ from scipy import stats
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper  # noqa: E402
-from common.evaluate import results, tables  # noqa: E402
+from common.evaluate import metrics, results, tables  # noqa: E402
 from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
 
-CRITERION = 20.0  # points: issue 34's "the 3 seeds' 50-start TSRs lie within 20 points"
+CRITERION = metrics.SEEDS_WITHIN_PTS  # points: "the 3 seeds' 50-start TSRs lie within 20 points"
 PERM_SEED = 0
 
 

@@ -105,6 +105,10 @@ def t_interval(values) -> tuple[float, float]:
     return m - half, m + half
 
 
+# The "3 seeds within 20 points" criterion (issue 34's done-when): the widest range, in TSR points,
+# of the 3 training seeds' 50-start TSRs at which one seed represents the model.
+SEEDS_WITHIN_PTS = 20.0
+
 # A lever on the trainings against the committed setting (paper.CHOICES "step_budget" and
 # "demos_per_combination"): the candidate needs at least LEVER_GAIN more pooled development-start
 # successes (of 300: 2 models x 3 seeds x 50 starts), and no model's seed range (max - min

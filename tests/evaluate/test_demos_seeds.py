@@ -214,3 +214,48 @@ def test_noise_reading_needs_a_narrow_range_at_no_lower_tsr_than_b1(tmp_path):
             log.write_text('{"step": 3200, "split": "val", "rec": 0.5}\n')
     jobs = mod.job_successes(noise, mod.NOISE_EXPERIMENT, val_rec=True)
     assert list(jobs.sort_values(["case", "seed"])["val_rec"]) == [0.5] * 3 + [0.25] * 2 + [0.5] * 3
+
+
+def _log(job_dir: Path, model: str, rec: float) -> None:
+    log = job_dir / "checkpoints" / "pick_and_place" / model / "log.jsonl"
+    log.parent.mkdir(parents=True)
+    log.write_text(f'{{"step": 3200, "split": "val", "rec": {rec}}}\n')
+
+
+def test_protocol_reading_needs_nearly_every_3_seeds_within_20_points_at_no_lower_tsr(tmp_path):
+    """experiments/paper_protocol.toml's six trainings are read against the committed setting's
+    six (the demos study's person ACT at seeds 0-2 with dropout_confirm's b1 at 3-5): it holds only
+    when the share of 3 within 20 points is at least 0.9 AND the pooled TSR is at least the
+    committed six's less 10 points; it waits for all six."""
+    mod = _script()
+    demos, confirm, protocol = tmp_path / "demos", tmp_path / "confirm", tmp_path / "protocol"
+    for seed, v in zip((0, 1, 2), (42, 40, 31)):
+        _job(demos, "person", "act", seed, v)
+        _job(demos, "person", "cvae_lstm", seed, 0)  # another model: not the reference
+    for seed, v in zip((3, 4, 5), (46, 20, 35)):  # the committed six: 214 of 300, 71.3%
+        _job(confirm, "b1", "act", seed, v)
+    committed = mod.six_committed(mod.job_successes(demos), mod.job_successes(confirm, mod.CONFIRM_EXPERIMENT))
+    assert sorted(committed["successes"]) == [20, 31, 35, 40, 42, 46]
+
+    def read(name, counts):
+        protocol = tmp_path / name
+        for seed, v in enumerate(counts):
+            _job(protocol, "paper", "act", seed, v)
+            _log(protocol / "paper" / f"pick_and_place_act_seed{seed}", "act", 0.5 + seed / 1000)
+        _job(protocol, "wide", "act", 0, 0)  # not a declared case: ignored
+        return mod.protocol_reading(mod.job_successes(protocol, mod.PROTOCOL_EXPERIMENT, val_rec=True), committed)
+
+    assert "not read yet** (trainings rolled out: the paper's protocol 5/6, the committed setting 6/6)" in read(
+        "five", (36, 38, 30, 33, 40))
+    line = read("narrow", (36, 38, 30, 33, 40, 35))  # within 10 successes: every 3 within 20 points
+    assert "the reading holds.**" in line and "36 / 38 / 30 / 33 / 40 / 35 (range 20 points" in line
+    assert "share of every 3 within 20 points 1.00, at least 0.9 needed: met" in line
+    assert "pooled TSR 70.7% against the committed setting's six, 71.3%" in line
+    assert "at least 61.3% needed: met" in line and "0.500 / 0.501 / 0.502 / 0.503 / 0.504 / 0.505" in line
+    share = metrics.chance_within([72, 76, 60, 66, 80, 40], 20.0)  # one seed at 40%
+    line = read("one_low", (36, 38, 30, 33, 40, 20))
+    assert share < 0.9 and f"share of every 3 within 20 points {share:.2f}, at least 0.9 needed: not met" in line
+    assert "the reading does not hold.**" in line
+    line = read("floor", (10, 11, 12, 10, 11, 12))  # together, but at the floor: 20-24%
+    assert "at least 0.9 needed: met" in line and "at least 61.3% needed: not met" in line
+    assert "the reading does not hold.**" in line

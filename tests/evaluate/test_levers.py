@@ -81,6 +81,27 @@ def test_six_seeds_join_a_setting_at_seeds_0_2_with_its_fresh_seeds(tmp_path):
     assert "six_lr1e4" not in set(df["lever"]) and "six_committed" not in set(df["lever"])  # no such pair
 
 
+def test_paper_protocol_is_one_row_over_its_six_seeds(tmp_path):
+    """paper_protocol.csv (experiments/paper_protocol.toml) gets its own row over its six
+    trainings, with the share of 3 within the criterion; without the file it is named missing."""
+    lv = _load()
+    _arms(tmp_path)
+    df, missing = lv.lever_rows(tmp_path)
+    assert "paper_protocol.csv" in missing and "protocol_paper" not in set(df["lever"])
+    vals = (36, 38, 30, 20, 40, 35)
+    pd.DataFrame([dict(case="paper", task="pick_and_place", model="act", seed=s, successes=v, n=50, failures="",
+                       val_rec=0.5) for s, v in enumerate(vals)]).to_csv(
+        tmp_path / "tables" / "paper_protocol.csv", index=False)
+    df, missing = lv.lever_rows(tmp_path)
+    row = df[df["lever"] == "protocol_paper"]
+    assert "paper_protocol.csv" not in missing and len(row) == 1
+    row = row.iloc[0]
+    assert row["trainings"] == "s0 s1 s2 s3 s4 s5" and row["successes"] == "36 38 30 20 40 35"
+    assert row["range_pts"] == pytest.approx(40.0) and not row["within_criterion"]
+    assert row["share_within"] == pytest.approx(metrics.chance_within([2.0 * v for v in vals], lv.CRITERION))
+    assert row["group"] == "six seeds: the paper's protocol"
+
+
 def test_sources_that_disagree_on_the_same_trainings_are_refused(tmp_path):
     lv = _load()
     _arms(tmp_path)
