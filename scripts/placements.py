@@ -15,6 +15,8 @@ Inputs:  DIR/<case>/<job>/rollouts/pick_and_place/<model>/{rollouts.csv, traces/
          (scripts/sweep.py; the traces and demos are not committed, so this runs where the jobs ran)
 Outputs: TABLES/placements.csv  one row per rollout and per demo
          TABLES/placements_summary.csv  per experiment, case, model and source: the counts below
+         TABLES/placements_trainings.csv  per training: successes, blocks on the arc and between
+                                          areas, the azimuth's median and quartiles on the arc
          TABLES/placements.md   per experiment, case and model: where the blocks ended
          TABLES/placements.png  the final azimuths of successes, off-area failures and demos
 Usage:   .venv/bin/python scripts/placements.py [--experiment paper_protocol noise_confirm]
@@ -121,14 +123,29 @@ def summary(df: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
-def markdown(summ: pd.DataFrame) -> str:
+def per_training(df: pd.DataFrame) -> pd.DataFrame:
+    """Per training (experiment, case, model, seed): its rollouts' successes, the blocks that ended
+    on the areas' arc, those between areas, and the median and quartiles of their azimuth."""
+    out = []
+    roll = df[df["source"] == "rollout"]
+    for (exp, case, model, seed), g in roll.groupby(["experiment", "case", "model", "seed"], sort=False):
+        arc = g[g["place"] != "off the areas' arc"]["azimuth_deg"]
+        q1, med, q3 = (np.percentile(arc, [25, 50, 75]) if len(arc) else (np.nan,) * 3)
+        out.append(dict(experiment=exp, case=case, model=model, seed=int(seed), n=len(g),
+                        successes=int(g["success"].sum()), on_arc=len(arc),
+                        n_between=int((g["place"] == "between areas").sum()),
+                        az_q1=float(q1), az_median=float(med), az_q3=float(q3)))
+    return pd.DataFrame(out)
+
+
+def markdown(summ: pd.DataFrame, trainings: pd.DataFrame | None = None) -> str:
     area_az = np.degrees(robot.PLACE_ANGLE)
     rows = [[r.experiment, r.case, paper.MODEL_LABELS[r.model], r.source, r.seeds]
             + [str(v) for v in (r.n, r.n_area_0, r.n_area_half, r.n_area_1, r.n_between, r.n_beyond, r.n_off_arc,
                                     r.n_not_placed)]
             + ["--" if np.isnan(r.between_abs_az_min) else f"{r.between_abs_az_min:.1f}-{r.between_abs_az_max:.1f}"]
             for r in summ.itertuples()]
-    return tables.markdown(
+    top = tables.markdown(
         "Where the block ended, pick-and-place at neutral z (development starts; the jobs' demos)",
         ["experiment", "case", "model", "source", "seeds", "n", "area 0", "area 0.5", "area 1", "between areas",
          "beyond", "off the arc", "'block not placed'", "|azimuth| between areas (deg)"], rows,
@@ -139,6 +156,17 @@ def markdown(summ: pd.DataFrame) -> str:
         "outside every area, on the areas' arc (radius within the half-width of theirs) at an azimuth between two "
         "area centres; off the arc: elsewhere (a block never carried there). A rollout's place is the block's last "
         "position, whatever its failure; 'block not placed' counts tasks.pick_and_place_check's reason.")
+    if trainings is None or trainings.empty:
+        return top
+    trows = [[r.experiment, r.case, paper.MODEL_LABELS[r.model], str(r.seed), f"{r.successes}/{r.n}",
+              str(r.on_arc), str(r.n_between),
+              "--" if np.isnan(r.az_median) else f"{r.az_median:+.1f} [{r.az_q1:+.1f}, {r.az_q3:+.1f}]"]
+             for r in trainings.itertuples()]
+    return top + "\n" + tables.markdown(
+        "Each training's placements", ["experiment", "case", "model", "seed", "successes", "on the arc",
+                                       "between areas", "azimuth on the arc (deg): median [quartiles]"], trows,
+        "The same rollouts, one row per training: the azimuth of the blocks that ended on the areas' arc "
+        "(in an area or between areas), positive toward area 0.")
 
 
 def figure(df: pd.DataFrame, path: Path) -> None:
@@ -180,10 +208,11 @@ def main(argv=None) -> None:
         raise StageError(f"no finished pick-and-place job of {', '.join(args.experiment)} "
                          "(run scripts/sweep.py first)")
     df = pd.DataFrame(rows, columns=COLUMNS)
-    summ = summary(df)
+    summ, trainings = summary(df), per_training(df)
     write_csv(args.tables / "placements.csv", df)
     write_csv(args.tables / "placements_summary.csv", summ)
-    write_text(args.tables / "placements.md", markdown(summ))
+    write_csv(args.tables / "placements_trainings.csv", trainings)
+    write_text(args.tables / "placements.md", markdown(summ, trainings))
     figure(df, args.tables / "placements.png")
     print((args.tables / "placements.md").read_text())
 

@@ -83,6 +83,11 @@ def test_jobs_rows_summary_and_a_missing_trace(tmp_path):
     assert (demo["n"], demo["n_area_0"], demo["n_area_half"], demo["n_area_1"], demo["n_between"]) == (3, 1, 1, 1, 0)
     text = mod.markdown(summ)
     assert "| paper_protocol | paper | ACT | rollout | 0 1 | 5 | 1 | 1 | 0 | 2 | 0 | 1 | 2 | 10.0-11.0 |" in text
+    tr = mod.per_training(df).set_index("seed")
+    assert list(tr.index) == [0, 1] and tr.loc[0, "successes"] == 1 and tr.loc[0, "on_arc"] == 2  # the miss is off
+    assert tr.loc[0, "n_between"] == 1 and tr.loc[0, "az_median"] == pytest.approx(5.0)  # 0 and 10 deg
+    assert tr.loc[1, "az_median"] == pytest.approx((-11.0 + 20.6) / 2, abs=0.1)
+    assert "| paper_protocol | paper | ACT | 0 | 1/3 | 2 | 1 | +5.0 [+2.5, +7.5] |" in mod.markdown(summ, mod.per_training(df))
     (d1 / "traces" / "start_0.npz").unlink()
     with pytest.raises(StageError, match="trace is missing"):
         mod.job_rows("paper_protocol", tmp_path)
@@ -100,8 +105,9 @@ def test_committed_table_is_what_the_script_makes_of_the_jobs_where_they_ran(tmp
         pytest.skip("no pilot job ran here")
     df = pd.DataFrame(rows, columns=mod.COLUMNS)
     committed = ROOT / "results" / "cpu" / "tables"
-    summ = mod.summary(df)
-    assert mod.markdown(summ) == (committed / "placements.md").read_text()
+    summ, trainings = mod.summary(df), mod.per_training(df)
+    assert mod.markdown(summ, trainings) == (committed / "placements.md").read_text()
+    pd.testing.assert_frame_equal(trainings, pd.read_csv(committed / "placements_trainings.csv"), check_dtype=False)
     pd.testing.assert_frame_equal(summ, pd.read_csv(committed / "placements_summary.csv"), check_dtype=False)
     pd.testing.assert_frame_equal(df.reset_index(drop=True), pd.read_csv(committed / "placements.csv", keep_default_na=False),
                                   check_dtype=False)
