@@ -117,6 +117,7 @@ def summary(df: pd.DataFrame) -> pd.DataFrame:
                         **{col: int(counts.get(f"area {lv:g}", 0)) for lv, col in AREA_COLS.items()},
                         n_between=int(counts.get("between areas", 0)), n_beyond=int(counts.get("beyond the areas", 0)),
                         n_off_arc=int(counts.get("off the areas' arc", 0)),
+                        n_on_arc=len(g) - int(counts.get("off the areas' arc", 0)),
                         n_not_placed=int((g["failure_reason"] == "block not placed in an area").sum()),
                         between_abs_az_min=float(btw.min()) if len(btw) else np.nan,
                         between_abs_az_max=float(btw.max()) if len(btw) else np.nan))
