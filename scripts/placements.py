@@ -36,7 +36,7 @@ sys.path.insert(0, str(ROOT))
 from common import paper, sweep  # noqa: E402
 from common.evaluate import results, tables  # noqa: E402
 from common.io import StageError, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
-from common.sim import robot  # noqa: E402
+from common.sim import robot, tasks  # noqa: E402
 
 TASK = "pick_and_place"
 EXPERIMENTS = ("paper_protocol", "noise_confirm")
@@ -55,9 +55,10 @@ def where(xy) -> dict:
     cheb = {lv: float(np.max(np.abs(xy - np.asarray(robot.place_xy(lv))))) for lv in paper.WEAK_LABEL_LEVELS}
     near = min(cheb, key=cheb.get)
     az = float(np.degrees(np.arctan2(xy[1], xy[0])))
-    inside = cheb[near] <= robot.PLACE_AREA_HALF
+    area = tasks.placement_area(xy)  # the success check's own test
+    inside = area is not None
     if inside:
-        place = f"area {near:g}"
+        place = f"area {area:g}"
     elif abs(np.hypot(*xy) - robot.PLACE_RADIUS) > robot.PLACE_AREA_HALF:
         place = "off the areas' arc"
     elif abs(az) < np.degrees(robot.PLACE_ANGLE):
