@@ -94,6 +94,9 @@ class Config:
     or closed with hysteresis, all models alike; common/evaluate/rollout.py FINGER_MODES)"""
     rollouts_dir: Path | None = None
     """where the rollouts go; default DIR/rollouts (a pilot's second finger mode goes beside it)"""
+    starts_weighting: str = paper.DEFAULT_WEIGHTING
+    """the chunk weighting of the independent starts (the paper's 1/log(i+1) in every table; another
+    one only in a diagnostic pilot, experiments/placement_weighting.toml)"""
 
     def __post_init__(self):
         check_choice("profile", self.profile, PROFILES)
@@ -102,6 +105,7 @@ class Config:
         for m in self.models:
             check_choice("model", m, paper.MODELS)
         check_choice("finger", self.finger, FINGER_MODES)
+        check_choice("starts_weighting", self.starts_weighting, paper.WEIGHTINGS)
         if self.sets < -1:
             raise StageError(f"--sets must be >= 0 (or -1 for the default), got {self.sets}")
         self.run_dir = cli.as_path(self.run_dir, default_run_dir(self.profile))
@@ -112,7 +116,8 @@ def specs_for(cfg: Config, task: str, model: str) -> list:
     smoke = cfg.profile == "smoke"
     n_sets = cfg.sets if cfg.sets >= 0 else 1 if smoke else INIT_SETS
     specs = grid_specs(model, cfg.seed, n_sets, zero_offset_set=not cfg.no_zero_offset) if n_sets else []
-    specs += starts_specs(cfg.seed, cfg.starts if cfg.starts >= 0 else 2 if smoke else N_STARTS)
+    specs += starts_specs(cfg.seed, cfg.starts if cfg.starts >= 0 else 2 if smoke else N_STARTS,
+                          cfg.starts_weighting)
     if task == "wiping" and model.endswith("_proposed") and not cfg.no_chunking:
         specs += chunking_specs(cfg.seed, 1 if smoke else CHUNKING_TRIALS)
     if smoke:  # a few rollouts per kind: the all-zero grid setting, two starts, one trial per scheme
@@ -375,7 +380,7 @@ REPEAT = {"tasks": "task", "models": "model"}  # list fields and their repeatabl
 def parse_args(argv=None) -> Config:
     return cli.parse(Config, argv, __doc__.split("\n")[0],
                      choices={"profile": PROFILES, "tasks": paper.TASKS, "models": paper.MODELS,
-                              "finger": FINGER_MODES},
+                              "finger": FINGER_MODES, "starts_weighting": paper.WEIGHTINGS},
                      repeat=REPEAT)
 
 

@@ -213,10 +213,13 @@ def chunking_specs(seed0: int, n_trials: int = CHUNKING_TRIALS, controls: bool =
     return specs
 
 
-def starts_specs(seed0: int, n: int = N_STARTS) -> list:
-    """n independent starts at neutral z (each its own initial conditions), weighting invlog.
+def starts_specs(seed0: int, n: int = N_STARTS, weighting: str = paper.DEFAULT_WEIGHTING) -> list:
+    """n independent starts at neutral z (each its own initial conditions), weighting invlog
+    unless told (a diagnostic pilot's other weighting; every table's starts use invlog).
     seed0: START_SPLITS["eval"] (04_rollout's) or START_SPLITS["dev"] (the pilots')."""
-    return [RolloutSpec(f"start_{i}", "starts", 0, (0.0, 0.0, 0.0), paper.DEFAULT_WEIGHTING,
+    if weighting not in paper.WEIGHTINGS:
+        raise ValueError(f"weighting must be one of {paper.WEIGHTINGS}, got {weighting!r}")
+    return [RolloutSpec(f"start_{i}", "starts", 0, (0.0, 0.0, 0.0), weighting,
                         seed0 + STARTS_SEED_OFFSET + i, trial=i) for i in range(n)]
 
 
