@@ -353,6 +353,23 @@ CHOICES = {
                    "hand's published geometry (common/sim/robot.py Grasp: the swept jaw region, "
                    "centring, a closed hand takes nothing, opening releases), with the finger "
                    "length and width derived from the published inertia.",
+    "placement_success": "the paper's pick-and-place success is 'grasping the object from the initial "
+                         "pose and placing it onto the designated workspace'; its failure cases "
+                         "'included missing the object during grasping, unintended gripper actuation "
+                         "mid-air, failure to open the gripper during placement, or unintentional "
+                         "stopping', and TSR is judged 'regardless of whether the generated motion "
+                         "reflects the intended modifier directive'. Here the block must end inside "
+                         "one of the three placement areas, any of them whatever z_cmd asked for "
+                         "(common/sim/tasks.py placement_area: squares of half-width "
+                         "robot.PLACE_AREA_HALF = 45 mm around robot.place_xy, the three marked "
+                         "places of the paper's Fig. (B)); a block set down elsewhere fails as 'block "
+                         "not placed in an area', a case the paper's list does not name. That reading "
+                         "was fixed when the task was built, before any result, and every table uses "
+                         "it. The other reading, that the four listed cases are the only failures, "
+                         "is reported beside it and never in its place (scripts/success_readings.py, "
+                         "tables/success_readings.md: the same check without its area test). It was "
+                         "examined only after ACT's between-areas placements were found "
+                         "(docs/GRASP.md), so no choice rests on it.",
     "no_weight": "'No weight' = one-hot weights (1, 0, ...): the newest chunk's next step alone, "
                  "through the same eq. (WAC) code path as the other schemes.",
     "spatial_joint": "'joint 2' of the paper is read as Dynamixel ID 2 = the base joint q1, and its "
