@@ -138,6 +138,9 @@ if [ "$seeds" -gt 1 ]; then
         stage "levers" $PY scripts/levers.py --run-dir "$run_dir"
     fi
 fi
+# Pick-and-place success under the paper's four listed failures alone, beside every table's reading
+# (CHOICES "placement_success"; it re-reads the rollouts.csv files and rolls nothing out).
+stage "success_readings" $PY scripts/success_readings.py --run-dir "$run_dir"
 # The docs embed the cpu run's tables: keep them equal to what this run generated. They quote the
 # seeds tables too, which a run with --seeds 1 does not make: then the docs are left as they are.
 if [ "$run_dir" = results/cpu ] && [ -f "$run_dir/tables/seeds.csv" ]; then

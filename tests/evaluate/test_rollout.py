@@ -124,6 +124,11 @@ def test_grids_match_the_paper():
     assert len(starts) == rollout.N_STARTS and all(s.z == (0.0, 0.0, 0.0) for s in starts)
     grid_seeds = {s.seed for s in rollout.grid_specs("act", 0)}
     assert len({s.seed for s in starts}) == rollout.N_STARTS and not grid_seeds & {s.seed for s in starts}
+    assert all(s.weighting == paper.DEFAULT_WEIGHTING for s in starts)  # every table's starts
+    other = rollout.starts_specs(0, weighting="none")  # a diagnostic pilot's: the same starts otherwise
+    assert all(s.weighting == "none" for s in other) and [s.seed for s in other] == [s.seed for s in starts]
+    with pytest.raises(ValueError, match="weighting"):
+        rollout.starts_specs(0, weighting="uniform")
 
 
 def test_grid_settings_of_one_set_share_their_initial_conditions():
