@@ -105,6 +105,11 @@ NOISE_CONTROL = "b1_here"  # B1 retrained here and evaluated in float64: descrip
 PROTOCOL_EXPERIMENT, PROTOCOL_CASE, PROTOCOL_MODEL = "paper_protocol", "paper", "act"
 PROTOCOL_SEEDS = (0, 1, 2, 3, 4, 5)
 PROTOCOL_SHARE, PROTOCOL_MARGIN = 0.9, 10.0
+# The same protocol for ACT (Proposed) at seeds 0-2 (experiments/paper_protocol_proposed.toml, its
+# reading fixed before its jobs ran): it holds when the three trainings lie within
+# metrics.SEEDS_WITHIN_PTS AND their pooled TSR is at least the committed setting's seeds 0-2 (the
+# demos study's person case) less PROTOCOL_MARGIN points.
+PROPOSED_EXPERIMENT, PROPOSED_MODEL, PROPOSED_SEEDS = "paper_protocol_proposed", "act_proposed", (0, 1, 2)
 
 
 def job_successes(run_dir: Path, experiment: str = EXPERIMENT, val_rec: bool = False) -> pd.DataFrame:
@@ -302,6 +307,32 @@ def protocol_reading(protocol: pd.DataFrame, committed: pd.DataFrame) -> str:
             f"{' / '.join(f'{v:.3f}' for v in cand['val_rec'])}.")
 
 
+def proposed_protocol_reading(protocol: pd.DataFrame, per_job: pd.DataFrame) -> str:
+    """experiments/paper_protocol_proposed.toml's reading over its three trainings against the
+    committed setting's (the demos study's person case) at the same seeds, or what is missing."""
+    _, cand, need = lever_inputs(protocol, PROTOCOL_CASE, PROTOCOL_CASE, (PROPOSED_MODEL,), PROPOSED_SEEDS)
+    committed, _, _ = lever_inputs(per_job, RULE_BASE, RULE_BASE, (PROPOSED_MODEL,), PROPOSED_SEEDS)
+    label = paper.MODEL_LABELS[PROPOSED_MODEL]
+    head = (f"**Does the paper's protocol (batch 256, dropout 0.1) bring {label}'s seeds 0-2 together? "
+            f"(experiments/{PROPOSED_EXPERIMENT}.toml, descriptive)")
+    if len(cand) < need or len(committed) < need:
+        return (f"{head}: not read yet** (trainings rolled out: the paper's protocol {len(cand)}/{need}, "
+                f"the committed setting {len(committed)}/{need}).")
+    tsr = lambda rows: 100.0 * (rows["successes"] / rows["n"]).to_numpy()  # noqa: E731
+    cand, committed = cand.sort_values("seed"), committed.sort_values("seed")
+    c, b = tsr(cand), tsr(committed)
+    need_tsr = b.mean() - PROTOCOL_MARGIN
+    narrow, level = c.max() - c.min() <= metrics.SEEDS_WITHIN_PTS, c.mean() >= need_tsr - 1e-9
+    return (f"{head}: the reading {'holds' if narrow and level else 'does not hold'}.** "
+            f"{label} on pick-and-place, seeds {', '.join(map(str, PROPOSED_SEEDS))}, 50 development starts "
+            f"each: {counts_text(seed_counts(cand))} (range {c.max() - c.min():.0f} points, at most "
+            f"{metrics.SEEDS_WITHIN_PTS:.0f} needed: {'met' if narrow else 'not met'}), pooled TSR {c.mean():.1f}% "
+            f"against the committed setting's {b.mean():.1f}% ({counts_text(seed_counts(committed))}; at least "
+            f"{need_tsr:.1f}% needed: {'met' if level else 'not met'}); validation L_rec "
+            f"{' / '.join(f'{v:.3f}' for v in cand['val_rec'])}. Three seeds within the criterion did not hold "
+            "at fresh seeds before (tables/levers.md), so a 'holds' asks for seeds 3-5 first.")
+
+
 def render(pool: pd.DataFrame, con: pd.DataFrame, run_dir: Path, rule_lines: tuple = ()) -> str:
     interval = lambda lo, hi, fmt: "--" if np.isnan(lo) else f"[{lo:{fmt}}, {hi:{fmt}}]"  # noqa: E731
     rows = [[r.case, paper.MODEL_LABELS[r.model], r.per_seed + ("" if r.seeds == 3 else
@@ -330,6 +361,8 @@ def main(argv=None) -> None:
     ap.add_argument("--confirm-run-dir", type=Path, default=Path("results/cpu/pilots/dropout_confirm"))
     ap.add_argument("--noise-run-dir", type=Path, default=Path("results/cpu/pilots/noise_confirm"))
     ap.add_argument("--protocol-run-dir", type=Path, default=Path("results/cpu/pilots/paper_protocol"))
+    ap.add_argument("--proposed-protocol-run-dir", type=Path,
+                    default=Path("results/cpu/pilots/paper_protocol_proposed"))
     ap.add_argument("--tables", type=Path, default=Path("results/cpu/tables"))
     args = ap.parse_args(argv)
     per_job = job_successes(args.run_dir)
@@ -349,11 +382,15 @@ def main(argv=None) -> None:
     protocol = job_successes(args.protocol_run_dir, PROTOCOL_EXPERIMENT, val_rec=True)
     if not protocol.empty:
         write_csv(args.tables / "paper_protocol.csv", protocol)
+    proposed = job_successes(args.proposed_protocol_run_dir, PROPOSED_EXPERIMENT, val_rec=True)
+    if not proposed.empty:
+        write_csv(args.tables / "paper_protocol_proposed.csv", proposed)
     text = render(pool, con, args.run_dir, tuple(lever_rule(per_job, c) for c in RULE_CANDIDATES)
                   + (confirm_rule(confirm),) + confirm_outside(confirm)
                   + (noise_reading(noise, confirm) if not noise.empty else ())
                   + ((protocol_reading(protocol, six_committed(per_job, confirm)),)
-                     if not protocol.empty else ()))
+                     if not protocol.empty else ())
+                  + ((proposed_protocol_reading(proposed, per_job),) if not proposed.empty else ()))
     write_text(args.tables / "demos_seeds.md", text)
     print(text)
 

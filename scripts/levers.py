@@ -15,6 +15,7 @@ that no setting tried narrows what one training achieves:
   noise_confirm.csv       less gradient noise at fresh seeds 3-5: the paper's batch, a tenth of its lr
                           (and the settings trained at seeds 0-2 and again at 3-5, as six trainings)
   paper_protocol.csv      the paper's protocol (batch 256 with dropout 0.1) over six seeds 0-5
+  paper_protocol_proposed.csv  the same protocol for ACT (Proposed), seeds 0-2
   seed_factors.csv        3 weights seeds x 3 batch orders of the committed setting
   ensembles.csv           six ensembles of three trainings each (beyond the paper)
   seed_spread.csv         the committed seeds on the evaluation starts, for reference
@@ -75,6 +76,7 @@ SIX_SEEDS = {
     "six_batch256": ("the paper's batch of 256, seeds 0-5", "person_batch256", ("noise_confirm.csv", "batch256")),
 }
 PROTOCOL_CASES = {"paper": "the paper's protocol (batch 256, dropout 0.1), seeds 0-5"}
+PROPOSED_PROTOCOL_CASES = {"paper": "the paper's protocol (batch 256, dropout 0.1), seeds 0-2"}
 LATIN = ("E0", "E1", "E2", "F0", "F1", "F2")  # ensembles.py's two orthogonal Latin squares
 COLUMNS = ["group", "lever", "setting", "model", "trainings", "successes", "n", "range_pts", "within_criterion",
            "pooled_tsr", "lo", "hi", "share_within", "starts", "source"]
@@ -172,6 +174,10 @@ def lever_rows(run_dir: Path) -> tuple[pd.DataFrame, list[str]]:
     if protocol is not None:
         _grouped(protocol, "case", PROTOCOL_CASES, "six seeds: the paper's protocol", "protocol",
                  "paper_protocol.csv", rows=rows)
+    proposed = _read(t, "paper_protocol_proposed.csv", missing)
+    if proposed is not None:
+        _grouped(proposed, "case", PROPOSED_PROTOCOL_CASES, "the paper's protocol for ACT (Proposed)",
+                 "protocol_proposed", "paper_protocol_proposed.csv", rows=rows)
     factors = _read(t, "seed_factors.csv", missing)
     if factors is not None:
         for model in MODELS:

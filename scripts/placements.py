@@ -39,7 +39,13 @@ from common.io import StageError, pyplot, run_stage, save_figure, write_csv, wri
 from common.sim import robot, tasks  # noqa: E402
 
 TASK = "pick_and_place"
-EXPERIMENTS = ("paper_protocol", "noise_confirm")
+EXPERIMENTS = ("paper_protocol", "noise_confirm", "placement_weighting")
+# experiments/placement_weighting.toml's reading, fixed before its rollouts: the share of the blocks
+# on the areas' arc that lie between two areas, under "none" against the paper's invlog (the
+# paper_protocol jobs' own rollouts of the same six trainings on the same starts).
+WEIGHTING_BASE = ("paper_protocol", "paper")  # invlog
+WEIGHTING_EXPERIMENT = "placement_weighting"  # its cases are the weightings
+BLENDS_AT_MOST, BLENDS_NOT_BELOW, MIN_ON_ARC = 0.5, 0.75, 100
 AREA_HALF_DEG = float(np.degrees(np.arctan(robot.PLACE_AREA_HALF / robot.PLACE_RADIUS)))  # an area's azimuth half-span
 AREA_COLS = {0.0: "n_area_0", 0.5: "n_area_half", 1.0: "n_area_1"}  # per spatial level
 COLUMNS = ["experiment", "case", "model", "seed", "source", "start", "success", "failure_reason", "azimuth_deg",
@@ -108,14 +114,14 @@ def job_rows(experiment: str, run_dir: Path | None = None) -> list[dict]:
 
 
 def summary(df: pd.DataFrame) -> pd.DataFrame:
-    """Per experiment, case, model and source: how many blocks ended in each place, and the
-    azimuth range of those between areas."""
+    """Per experiment, case, model and source: the successes, how many blocks ended in each place,
+    and the azimuth range of those between areas."""
     out = []
     for (exp, case, model, src), g in df.groupby(["experiment", "case", "model", "source"], sort=False):
         counts = g["place"].value_counts()
         btw = g[g["place"] == "between areas"]["azimuth_deg"].abs()
         out.append(dict(experiment=exp, case=case, model=model, source=src, n=len(g),
-                        seeds=" ".join(map(str, sorted(set(g["seed"])))),
+                        seeds=" ".join(map(str, sorted(set(g["seed"])))), n_success=int(g["success"].sum()),
                         **{col: int(counts.get(f"area {lv:g}", 0)) for lv, col in AREA_COLS.items()},
                         n_between=int(counts.get("between areas", 0)), n_beyond=int(counts.get("beyond the areas", 0)),
                         n_off_arc=int(counts.get("off the areas' arc", 0)),
@@ -139,6 +145,43 @@ def per_training(df: pd.DataFrame) -> pd.DataFrame:
                         n_between=int((g["place"] == "between areas").sum()),
                         az_q1=float(q1), az_median=float(med), az_q3=float(q3)))
     return pd.DataFrame(out)
+
+
+def weighting_rows(summ: pd.DataFrame, trainings: pd.DataFrame) -> list[dict]:
+    """Per chunk weighting of the same six trainings: rollouts, successes, blocks on the arc,
+    between areas, and the share between (invlog: the paper_protocol jobs' own)."""
+    cases = [(WEIGHTING_BASE, paper.DEFAULT_WEIGHTING)]
+    cases += [((WEIGHTING_EXPERIMENT, w), w) for w in paper.WEIGHTINGS if w != paper.DEFAULT_WEIGHTING]
+    out = []
+    for (exp, case), w in cases:
+        r = summ[(summ["experiment"] == exp) & (summ["case"] == case) & (summ["source"] == "rollout")]
+        t = trainings[(trainings["experiment"] == exp) & (trainings["case"] == case)]
+        if len(r) != 1:
+            continue
+        r = r.iloc[0]
+        out.append(dict(weighting=w, experiment=exp, seeds=r["seeds"], n=int(r["n"]), successes=int(t["successes"].sum()),
+                        on_arc=int(r["n_on_arc"]), between=int(r["n_between"]),
+                        share=r["n_between"] / r["n_on_arc"] if r["n_on_arc"] else np.nan))
+    return out
+
+
+def weighting_reading(rows: list[dict]) -> str:
+    """experiments/placement_weighting.toml's reading: 'holds' if none's between-areas share of
+    the blocks on the arc is at most BLENDS_AT_MOST of invlog's, 'does not hold' if it is at least
+    BLENDS_NOT_BELOW of it, each with at least MIN_ON_ARC blocks on the arc under none; else 'not
+    settled'. '' until both weightings are there."""
+    by = {r["weighting"]: r for r in rows}
+    if paper.DEFAULT_WEIGHTING not in by or "none" not in by:
+        return ""
+    base, none = by[paper.DEFAULT_WEIGHTING], by["none"]
+    if none["on_arc"] < MIN_ON_ARC:
+        return (f"not settled: under none only {none['on_arc']} of {none['n']} blocks reach the areas' arc "
+                f"(the reading needs {MIN_ON_ARC})")
+    ratio = none["share"] / base["share"]
+    verdict = ("holds" if ratio <= BLENDS_AT_MOST else "does not hold" if ratio >= BLENDS_NOT_BELOW
+               else "not settled")
+    return (f"{verdict}: none's share between areas is {ratio:.2f} of invlog's "
+            f"(holds at most {BLENDS_AT_MOST}, does not hold from {BLENDS_NOT_BELOW})")
 
 
 def markdown(summ: pd.DataFrame, trainings: pd.DataFrame | None = None) -> str:
@@ -165,11 +208,25 @@ def markdown(summ: pd.DataFrame, trainings: pd.DataFrame | None = None) -> str:
               str(r.on_arc), str(r.n_between),
               "--" if np.isnan(r.az_median) else f"{r.az_median:+.1f} [{r.az_q1:+.1f}, {r.az_q3:+.1f}]"]
              for r in trainings.itertuples()]
-    return top + "\n" + tables.markdown(
+    md = top + "\n" + tables.markdown(
         "Each training's placements", ["experiment", "case", "model", "seed", "successes", "on the arc",
                                        "between areas", "azimuth on the arc (deg): median [quartiles]"], trows,
         "The same rollouts, one row per training: the azimuth of the blocks that ended on the areas' arc "
         "(in an area or between areas), positive toward area 0.")
+    wrows = weighting_rows(summ, trainings)
+    if len(wrows) < 2:
+        return md
+    reading = weighting_reading(wrows)
+    return md + "\n" + tables.markdown(
+        "Does the chunk weighting set the block between the areas? The same six trainings under each weighting",
+        ["weighting", "rollouts of", "seeds", "successes", "on the arc", "between areas", "share between"],
+        [[paper.WEIGHTING_LABELS[r["weighting"]], r["experiment"], r["seeds"], f"{r['successes']}/{r['n']}",
+          str(r["on_arc"]), str(r["between"]), "--" if np.isnan(r["share"]) else f"{100 * r['share']:.1f}%"]
+         for r in wrows],
+        "ACT at the paper's protocol (experiments/paper_protocol.toml's six trainings), the 50 development starts, "
+        "neutral z; 1/log(i+1) is those jobs' own rollouts, the others experiments/placement_weighting.toml's. "
+        "Share between: blocks between areas / blocks on the areas' arc. The reading fixed before the rollouts "
+        f"(none against 1/log(i+1)): {reading or 'waits for both weightings'}.")
 
 
 def figure(df: pd.DataFrame, path: Path) -> None:

@@ -13,14 +13,15 @@ those rollouts. It reads the committed rollouts.csv files:
 
   the committed run, each training seed (DIR, DIR/seeds/seed<k>): the 50 evaluation starts and
       the z_cmd grid's 8 matched sets (results.grid_rows, the paper-format table's TSR)
-  the paper's protocol (DIR/pilots/paper_protocol): ACT, seeds 0-5, the 50 development starts
+  the paper's protocol (DIR/pilots/paper_protocol, paper_protocol_proposed): ACT at seeds 0-5 and
+      ACT (Proposed) at seeds 0-2, the 50 development starts
 
 and gives each training's TSR under both readings, and per model the two criteria the evaluated-
 weights work is judged by: every seed at least claims.PP_HIGH_TSR, and the seeds within
 metrics.SEEDS_WITHIN_PTS points of one another.
 
 Inputs:  DIR/rollouts/pick_and_place/<model>/rollouts.csv, DIR/seeds/seed<k>/rollouts/...,
-         DIR/pilots/paper_protocol/paper/pick_and_place_act_seed<k>/rollouts/pick_and_place/act/rollouts.csv
+         DIR/pilots/paper_protocol{,_proposed}/paper/pick_and_place_<model>_seed<k>/rollouts/pick_and_place/<model>/rollouts.csv
 Outputs: DIR/tables/success_readings.csv   one row per training and rollout kind
          DIR/tables/success_readings.md    that, and per model the criteria under each reading
          DIR/tables/success_readings.png   each training's TSR under both readings
@@ -46,7 +47,9 @@ TASK = "pick_and_place"
 PLACE_ONLY = "block not placed in an area"  # tasks.pick_and_place_check's area test
 HIGH = claims.PP_HIGH_TSR
 WITHIN = metrics.SEEDS_WITHIN_PTS
-PROTOCOL = Path("pilots") / "paper_protocol" / "paper"  # experiments/paper_protocol.toml's jobs
+# The paper's protocol's jobs (experiments/paper_protocol.toml, paper_protocol_proposed.toml): model, folder
+PROTOCOL = {"act": Path("pilots") / "paper_protocol" / "paper",
+            "act_proposed": Path("pilots") / "paper_protocol_proposed" / "paper"}
 SOURCES = {"starts": "evaluation starts (50)", "grid": "z_cmd grid, 8 sets", "protocol": "development starts (50), the paper's protocol"}
 COLUMNS = ["source", "model", "seed", "n", "successes", "not_placed", "successes_listed", "tsr", "tsr_listed"]
 
@@ -72,11 +75,12 @@ def training_rows(run_dir: Path) -> pd.DataFrame:
             for source, part in (("starts", df[df["kind"] == "starts"]), ("grid", results.grid_rows(df))):
                 if len(part):
                     rows.append(dict(source=source, model=model, seed=seed, **counts(part)))
-    for job in sorted((run_dir / PROTOCOL).glob(f"{TASK}_act_seed*")):
-        df = results.read_rollouts(job, TASK, "act")
-        if df is not None and len(df[df["kind"] == "starts"]):
-            rows.append(dict(source="protocol", model="act", seed=int(job.name.rsplit("seed", 1)[1]),
-                             **counts(df[df["kind"] == "starts"])))
+    for model, folder in PROTOCOL.items():
+        for job in sorted((run_dir / folder).glob(f"{TASK}_{model}_seed*")):
+            df = results.read_rollouts(job, TASK, model)
+            if df is not None and len(df[df["kind"] == "starts"]):
+                rows.append(dict(source="protocol", model=model, seed=int(job.name.rsplit("seed", 1)[1]),
+                                 **counts(df[df["kind"] == "starts"])))
     if not rows:
         raise StageError(f"no pick-and-place rollouts under {run_dir} (run 04_rollout.py first)")
     return pd.DataFrame(rows, columns=COLUMNS).sort_values(["source", "model", "seed"], kind="stable",
@@ -139,8 +143,8 @@ def markdown(df: pd.DataFrame, crit: pd.DataFrame) -> str:
         f"set down outside the areas also succeeds (a rollout failed for '{PLACE_ONLY}' and nothing else). "
         "Where the rollouts' traces were kept (tables/placements.md), each such block of the paper's protocol "
         "lies on the areas' arc between two areas. Pairs a / b: the committed reading / the other. The grid's TSR is the paper-format table's (every z_cmd "
-        "setting of the 8 matched sets); development starts: experiments/paper_protocol.toml's six trainings of "
-        "ACT at batch 256 with dropout 0.1.")
+        "setting of the 8 matched sets); development starts: the trainings of experiments/paper_protocol.toml "
+        "(ACT) and paper_protocol_proposed.toml (ACT (Proposed)) at batch 256 with dropout 0.1.")
 
 
 def figure(df: pd.DataFrame, path: Path) -> None:

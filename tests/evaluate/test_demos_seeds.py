@@ -259,3 +259,32 @@ def test_protocol_reading_needs_nearly_every_3_seeds_within_20_points_at_no_lowe
     line = read("floor", (10, 11, 12, 10, 11, 12))  # together, but at the floor: 20-24%
     assert "at least 0.9 needed: met" in line and "at least 61.3% needed: not met" in line
     assert "the reading does not hold.**" in line
+
+
+def test_proposed_protocol_reading_needs_three_seeds_within_20_points_at_no_lower_tsr(tmp_path):
+    """experiments/paper_protocol_proposed.toml's three trainings of ACT (Proposed) are read against
+    the demos study's person ACT (Proposed) at seeds 0-2: it holds only when their range is at most
+    20 points AND the pooled TSR is at least the committed setting's less 10 points."""
+    mod = _script()
+    demos = tmp_path / "demos"
+    for seed, v in zip((0, 1, 2), (15, 15, 20)):  # the committed setting: 50 of 150, 33.3%
+        _job(demos, "person", "act_proposed", seed, v)
+        _job(demos, "person", "act", seed, 40)  # another model: not the reference
+    per_job = mod.job_successes(demos)
+
+    def read(name, counts):
+        run = tmp_path / name
+        for seed, v in enumerate(counts):
+            _job(run, "paper", "act_proposed", seed, v)
+            _log(run / "paper" / f"pick_and_place_act_proposed_seed{seed}", "act_proposed", 0.4 + seed / 1000)
+        return mod.proposed_protocol_reading(mod.job_successes(run, mod.PROPOSED_EXPERIMENT, val_rec=True), per_job)
+
+    assert "not read yet** (trainings rolled out: the paper's protocol 2/3, the committed setting 3/3)" in read(
+        "two", (30, 31))
+    line = read("narrow", (30, 40, 35))
+    assert "the reading holds.**" in line and "30 / 40 / 35 (range 20 points, at most 20 needed: met)" in line
+    assert "pooled TSR 70.0% against the committed setting's 33.3% (15 / 15 / 20; at least 23.3% needed: met)" in line
+    assert "0.400 / 0.401 / 0.402" in line
+    assert "the reading does not hold.**" in read("wide", (30, 45, 35))  # 30 points apart
+    line = read("low", (10, 11, 11))  # together, but below the committed setting less 10
+    assert "at least 23.3% needed: not met" in line and "the reading does not hold.**" in line

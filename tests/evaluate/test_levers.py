@@ -100,6 +100,15 @@ def test_paper_protocol_is_one_row_over_its_six_seeds(tmp_path):
     assert row["range_pts"] == pytest.approx(40.0) and not row["within_criterion"]
     assert row["share_within"] == pytest.approx(metrics.chance_within([2.0 * v for v in vals], lv.CRITERION))
     assert row["group"] == "six seeds: the paper's protocol"
+    assert "paper_protocol_proposed.csv" in missing
+    pd.DataFrame([dict(case="paper", task="pick_and_place", model="act_proposed", seed=s, successes=v, n=50,
+                       failures="", val_rec=0.4) for s, v in enumerate((30, 45, 35))]).to_csv(
+        tmp_path / "tables" / "paper_protocol_proposed.csv", index=False)
+    df, missing = lv.lever_rows(tmp_path)
+    row = df[df["lever"] == "protocol_proposed_paper"].iloc[0]  # ACT (Proposed)'s three: a row of their own
+    assert "paper_protocol_proposed.csv" not in missing and row["model"] == "act_proposed"
+    assert row["successes"] == "30 45 35" and row["range_pts"] == pytest.approx(30.0) and not row["within_criterion"]
+    assert row["group"] == "the paper's protocol for ACT (Proposed)"
 
 
 def test_sources_that_disagree_on_the_same_trainings_are_refused(tmp_path):

@@ -111,3 +111,31 @@ def test_committed_table_is_what_the_script_makes_of_the_jobs_where_they_ran(tmp
     pd.testing.assert_frame_equal(summ, pd.read_csv(committed / "placements_summary.csv"), check_dtype=False)
     pd.testing.assert_frame_equal(df.reset_index(drop=True), pd.read_csv(committed / "placements.csv", keep_default_na=False),
                                   check_dtype=False)
+
+
+def test_weighting_reading_compares_none_with_invlog_and_waits_for_enough_blocks():
+    mod = _script()
+
+    def rows(none_on_arc, none_between):
+        return [dict(weighting="invlog", n=300, on_arc=286, between=67, share=67 / 286),
+                dict(weighting="none", n=300, on_arc=none_on_arc, between=none_between,
+                     share=none_between / none_on_arc if none_on_arc else np.nan)]
+
+    assert mod.weighting_reading(rows(200, 20)).startswith("holds")  # 10% against 23.4%: 0.43 of it
+    assert mod.weighting_reading(rows(200, 40)).startswith("does not hold")  # 0.85 of it
+    assert mod.weighting_reading(rows(200, 30)).startswith("not settled")  # 0.64: between the two
+    assert mod.weighting_reading(rows(99, 0)).startswith("not settled: under none only 99")
+    assert mod.weighting_reading(rows(200, 20)[:1]) == ""  # none not rolled out yet
+
+
+def test_weighting_rows_pair_each_weighting_with_its_trainings():
+    mod = _script()
+    summ = pd.DataFrame([dict(experiment=e, case=c, source="rollout", seeds="0 1", n=4, n_on_arc=a, n_between=b)
+                         for e, c, a, b in (("paper_protocol", "paper", 4, 1), ("placement_weighting", "none", 2, 0))])
+    trainings = pd.DataFrame([dict(experiment=e, case=c, seed=s, successes=k)
+                              for e, c, s, k in (("paper_protocol", "paper", 0, 1), ("paper_protocol", "paper", 1, 2),
+                                                 ("placement_weighting", "none", 0, 0), ("placement_weighting", "none", 1, 1))])
+    got = mod.weighting_rows(summ, trainings)
+    assert [(r["weighting"], r["successes"], r["on_arc"], r["between"]) for r in got] == [("invlog", 3, 4, 1),
+                                                                                        ("none", 1, 2, 0)]
+    assert got[0]["share"] == pytest.approx(0.25)

@@ -53,13 +53,15 @@ def test_rows_cover_every_seed_kind_and_the_protocol_jobs(tmp_path):
     _rollouts(run / "seeds" / "seed1" / "rollouts" / "pick_and_place" / "act", [PLACE, PLACE, "", ""])
     _rollouts(run / "rollouts" / "wiping" / "act", ["eraser dropped"])  # another task: not read
     for s, reasons in ((0, ["", PLACE]), (1, ["", ""])):
-        _rollouts(run / sr.PROTOCOL / f"pick_and_place_act_seed{s}" / "rollouts" / "pick_and_place" / "act", reasons)
+        _rollouts(run / sr.PROTOCOL["act"] / f"pick_and_place_act_seed{s}" / "rollouts" / "pick_and_place" / "act", reasons)
+    _rollouts(run / sr.PROTOCOL["act_proposed"] / "pick_and_place_act_proposed_seed2" / "rollouts" / "pick_and_place"
+              / "act_proposed", [PLACE])
     df = sr.training_rows(run)
     got = {(r.source, r.model, r.seed): (r.n, r.successes, r.successes_listed) for r in df.itertuples()}
     assert got == {("starts", "act", 0): (4, 2, 3), ("grid", "act", 0): (2, 1, 2),
                    ("starts", "act", 1): (4, 2, 4), ("protocol", "act", 0): (2, 1, 2),
-                   ("protocol", "act", 1): (2, 2, 2)}
-    assert list(df["source"]) == ["starts", "starts", "grid", "protocol", "protocol"]
+                   ("protocol", "act", 1): (2, 2, 2), ("protocol", "act_proposed", 2): (1, 0, 1)}
+    assert list(df["source"]) == ["starts", "starts", "grid", "protocol", "protocol", "protocol"]
     with pytest.raises(StageError, match="no pick-and-place rollouts"):
         sr.training_rows(tmp_path / "empty")
 
