@@ -52,6 +52,8 @@ PROTOCOL = {"act": Path("pilots") / "paper_protocol" / "paper",
             "act_proposed": Path("pilots") / "paper_protocol_proposed" / "paper"}
 SOURCES = {"starts": "evaluation starts (50)", "grid": "z_cmd grid, 8 sets", "protocol": "development starts (50), the paper's protocol"}
 COLUMNS = ["source", "model", "seed", "n", "successes", "not_placed", "successes_listed", "tsr", "tsr_listed"]
+CRITERIA_COLUMNS = ["source", "model", "seeds"] + [f"{k}{tag}" for tag in ("", "_listed")
+                                                   for k in ("range", "within", "share3", "all_high", "pooled")]
 
 
 def counts(df: pd.DataFrame) -> dict:
@@ -105,12 +107,12 @@ def criteria(df: pd.DataFrame) -> pd.DataFrame:
         for tag, col in (("", "tsr"), ("_listed", "tsr_listed")):
             v = g[col].to_numpy(float)
             row[f"range{tag}"] = float(v.max() - v.min())
-            row[f"within{tag}"] = bool(v.max() - v.min() <= WITHIN)
+            row[f"within{tag}"] = bool(v.max() - v.min() <= WITHIN + 1e-9)  # a TSR of k/104 is not exact
             row[f"share3{tag}"] = metrics.chance_within(v, WITHIN)
             row[f"all_high{tag}"] = bool((v >= HIGH).all())
             row[f"pooled{tag}"] = float(100.0 * g[f"successes{tag}"].sum() / g["n"].sum())
         out.append(row)
-    return pd.DataFrame(out)
+    return pd.DataFrame(out, columns=CRITERIA_COLUMNS)
 
 
 def markdown(df: pd.DataFrame, crit: pd.DataFrame) -> str:

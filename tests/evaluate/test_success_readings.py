@@ -85,6 +85,9 @@ def test_criteria_judge_range_and_level_under_each_reading():
                              successes_listed=k, tsr=2.0 * k, tsr_listed=2.0 * k)
                         for s, k in enumerate([36, 38, 45, 35, 27, 36])])
     assert sr.criteria(six).iloc[0]["share3"] == pytest.approx(0.65)  # tables/levers.md's protocol row
+    one = sr.criteria(pd.DataFrame(rows[-1:]))  # a run of one seed (--seeds 1, smoke): no criteria, a table
+    assert one.empty and "share3_listed" in one.columns
+    assert "| --" in sr.markdown(pd.DataFrame(rows[-1:]), one)
 
 
 def test_committed_table_is_what_the_script_makes_of_the_committed_rollouts(tmp_path):
