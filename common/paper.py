@@ -369,7 +369,11 @@ CHOICES = {
                          "is reported beside it and never in its place (scripts/success_readings.py, "
                          "tables/success_readings.md: the same check without its area test). It was "
                          "examined only after ACT's between-areas placements were found "
-                         "(docs/GRASP.md), so no choice rests on it.",
+                         "(docs/GRASP.md), so no choice rests on it. Measured: on the 50 evaluation "
+                         "starts ACT's three seeds go from 88 / 78 / 62% to 88 / 96 / 76% under it, ACT "
+                         "(Proposed)'s from 24 / 36 / 42% to 52 / 50 / 98%, the CVAE-LSTMs' by at most 2 "
+                         "points (they miss the block); ACT at the paper's protocol (six seeds, "
+                         "development starts) from 54-90% to 88-98%.",
     "no_weight": "'No weight' = one-hot weights (1, 0, ...): the newest chunk's next step alone, "
                  "through the same eq. (WAC) code path as the other schemes.",
     "spatial_joint": "'joint 2' of the paper is read as Dynamixel ID 2 = the base joint q1, and its "
@@ -685,7 +689,11 @@ CHOICES = {
                    "descriptive, its reading fixed before its jobs: the share of 3 of six trainings "
                    "within 20 points at least 0.9, at a pooled TSR no lower than the committed six's "
                    "71.3% less 10): ACT 36/38/45/35/27/36 at seeds 0-5, 72.3% pooled, range 36 "
-                   "points, share 0.65, so it does not hold either; B1 stays.",
+                   "points, share 0.65, so it does not hold either; B1 stays. The same protocol for "
+                   "ACT (Proposed) (experiments/paper_protocol_proposed.toml, seeds 0-2, reading fixed "
+                   "first: within 20 points at a pooled TSR no lower than the committed setting's "
+                   "33.3% less 10): 30/35/42, 71.3% pooled, range 24 points, so it does not hold; "
+                   "dropout alone had given 40/33/50 at the same seeds.",
     "start_splits": "two sets of 50 independent starts at neutral z (common/evaluate/rollout.py "
                     "START_SPLITS): the evaluation starts, seeds 11000-11049 (04_rollout's EVAL_SEED0 "
                     "10000 + 1000 + i), which every committed table reads and on which nothing is "

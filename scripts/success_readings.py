@@ -143,8 +143,8 @@ def markdown(df: pd.DataFrame, crit: pd.DataFrame) -> str:
         "In an area: the committed reading, every table's (CHOICES 'placement_success'): the block ends inside one "
         "of the three placement areas. The listed failures only: the paper's four failure cases alone, so a block "
         f"set down outside the areas also succeeds (a rollout failed for '{PLACE_ONLY}' and nothing else). "
-        "Where the rollouts' traces were kept (tables/placements.md), each such block of the paper's protocol "
-        "lies on the areas' arc between two areas. Pairs a / b: the committed reading / the other. The grid's TSR is the paper-format table's (every z_cmd "
+        "Where the rollouts' traces were read (tables/placements.md), each such block of ACT at the paper's "
+        "protocol lies on the areas' arc between two areas. Pairs a / b: the committed reading / the other. The grid's TSR is the paper-format table's (every z_cmd "
         "setting of the 8 matched sets); development starts: the trainings of experiments/paper_protocol.toml "
         "(ACT) and paper_protocol_proposed.toml (ACT (Proposed)) at batch 256 with dropout 0.1.")
 
