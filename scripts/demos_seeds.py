@@ -281,18 +281,31 @@ def six_committed(per_job: pd.DataFrame, confirm: pd.DataFrame) -> pd.DataFrame:
     return pd.concat([first, fresh])
 
 
+def protocol_not_read(head: str, cand: pd.DataFrame, committed: pd.DataFrame, need: int) -> str:
+    """The line of a protocol reading while its or the committed setting's trainings are missing,
+    else ""."""
+    if len(cand) < need or len(committed) < need:
+        return (f"{head}: not read yet** (trainings rolled out: the paper's protocol {len(cand)}/{need}, "
+                f"the committed setting {len(committed)}/{need}).")
+    return ""
+
+
+def by_seed(rows: pd.DataFrame) -> tuple[pd.DataFrame, np.ndarray]:
+    """One model's trainings sorted by seed, and their TSRs (%)."""
+    rows = rows.sort_values("seed")
+    return rows, 100.0 * (rows["successes"] / rows["n"]).to_numpy()
+
+
 def protocol_reading(protocol: pd.DataFrame, committed: pd.DataFrame) -> str:
     """experiments/paper_protocol.toml's reading over its six trainings against the committed
     setting's six, or which of the trainings are missing."""
     _, cand, need = lever_inputs(protocol, PROTOCOL_CASE, PROTOCOL_CASE, (PROTOCOL_MODEL,), PROTOCOL_SEEDS)
     head = (f"**Does the paper's protocol (batch 256, dropout 0.1) bring ACT's seeds together? "
             f"(experiments/{PROTOCOL_EXPERIMENT}.toml, descriptive)")
-    if len(cand) < need or len(committed) < need:
-        return (f"{head}: not read yet** (trainings rolled out: the paper's protocol {len(cand)}/{need}, "
-                f"the committed setting {len(committed)}/{need}).")
-    tsr = lambda rows: 100.0 * (rows["successes"] / rows["n"]).to_numpy()  # noqa: E731
-    cand, committed = cand.sort_values("seed"), committed.sort_values("seed")
-    c, b = tsr(cand), tsr(committed)
+    missing = protocol_not_read(head, cand, committed, need)
+    if missing:
+        return missing
+    (cand, c), (committed, b) = by_seed(cand), by_seed(committed)
     share = metrics.chance_within(c, metrics.SEEDS_WITHIN_PTS)
     need_tsr = b.mean() - PROTOCOL_MARGIN
     narrow, level = share >= PROTOCOL_SHARE, c.mean() >= need_tsr - 1e-9
@@ -315,12 +328,10 @@ def proposed_protocol_reading(protocol: pd.DataFrame, per_job: pd.DataFrame) -> 
     label = paper.MODEL_LABELS[PROPOSED_MODEL]
     head = (f"**Does the paper's protocol (batch 256, dropout 0.1) bring {label}'s seeds 0-2 together? "
             f"(experiments/{PROPOSED_EXPERIMENT}.toml, descriptive)")
-    if len(cand) < need or len(committed) < need:
-        return (f"{head}: not read yet** (trainings rolled out: the paper's protocol {len(cand)}/{need}, "
-                f"the committed setting {len(committed)}/{need}).")
-    tsr = lambda rows: 100.0 * (rows["successes"] / rows["n"]).to_numpy()  # noqa: E731
-    cand, committed = cand.sort_values("seed"), committed.sort_values("seed")
-    c, b = tsr(cand), tsr(committed)
+    missing = protocol_not_read(head, cand, committed, need)
+    if missing:
+        return missing
+    (cand, c), (committed, b) = by_seed(cand), by_seed(committed)
     need_tsr = b.mean() - PROTOCOL_MARGIN
     narrow, level = c.max() - c.min() <= metrics.SEEDS_WITHIN_PTS, c.mean() >= need_tsr - 1e-9
     return (f"{head}: the reading {'holds' if narrow and level else 'does not hold'}.** "
