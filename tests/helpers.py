@@ -37,33 +37,72 @@ def have_x_tools() -> bool:
     return all(shutil.which(t) for t in X_TOOLS)
 
 
+def _display_base() -> int:
+    """A display-number range of this test process's own: under pytest-xdist the two window tests
+    run on different workers, and two servers that take turns on one number can interfere (the
+    one shutting down can remove the socket file the one starting has just bound: the likely cause
+    of a CI failure, "X11: Failed to open display :0")."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
+    index = int(worker[2:]) if worker[2:].isdigit() else 0
+    return 20 + 10 * index
+
+
 @contextlib.contextmanager
-def xvfb(size: str = "800x600x24", timeout_s: float = 30.0):
+def xvfb(size: str = "800x600x24", timeout_s: float = 30.0, attempts: int = 5):
     """A virtual X display for a window test: yields the environment to run clients with
-    (DISPLAY set, MUJOCO_GL=glfw). Waits until the server accepts clients: Xvfb writes its
-    display number to -displayfd only once it is ready, so no fixed sleep can be too short."""
+    (DISPLAY set, MUJOCO_GL=glfw). Each try takes the next free number of this process's range,
+    waits until the server says it is ready (Xvfb writes the number to -displayfd only once it
+    accepts clients, so no fixed sleep can be too short), and checks that a client connects."""
+    tried, proc, why = [], None, "every number of its range is locked"
+    for number in range(_display_base(), _display_base() + 10):
+        if len(tried) == attempts:
+            break
+        if Path(f"/tmp/.X{number}-lock").exists():
+            continue
+        tried.append(number)
+        proc, why = _start_xvfb(number, size, timeout_s)
+        if proc is not None:
+            break
+    if proc is None:
+        raise RuntimeError(f"Xvfb did not start on displays {tried}: {why}")
+    try:
+        yield dict(os.environ, DISPLAY=f":{number}", MUJOCO_GL="glfw", PYTHONPATH=str(ROOT),
+                   OMP_NUM_THREADS="1")
+    finally:
+        _stop(proc)
+
+
+def _start_xvfb(number: int, size: str, timeout_s: float):
+    """(the server, "") once display :number accepts a client, else (None, why)."""
     read_fd, write_fd = os.pipe()
-    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write_fd), "-screen", "0", size,
+    proc = subprocess.Popen(["Xvfb", f":{number}", "-displayfd", str(write_fd), "-screen", "0", size,
                              "-nolisten", "tcp"], pass_fds=(write_fd,),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     os.close(write_fd)
     try:
-        number = b""
+        said = b""
         deadline = time.monotonic() + timeout_s
-        while not number.endswith(b"\n"):
+        while not said.endswith(b"\n"):
             ready, _, _ = select.select([read_fd], [], [], max(deadline - time.monotonic(), 0))
             chunk = os.read(read_fd, 64) if ready else b""
             if not chunk:  # timed out, or Xvfb exited without a display
-                proc.kill()
-                raise RuntimeError(f"Xvfb did not start: {proc.communicate()[1].decode()[-500:]}")
-            number += chunk
-        yield dict(os.environ, DISPLAY=f":{int(number)}", MUJOCO_GL="glfw", PYTHONPATH=str(ROOT),
-                   OMP_NUM_THREADS="1")
+                _stop(proc)
+                return None, proc.stderr.read().decode()[-500:]
+            said += chunk
     finally:
         os.close(read_fd)
-        if proc.poll() is None:
-            proc.terminate()
-        proc.wait()
+    probe = subprocess.run(["xdotool", "getdisplaygeometry"], capture_output=True, text=True,
+                           env=dict(os.environ, DISPLAY=f":{number}"))
+    if probe.returncode != 0:
+        _stop(proc)
+        return None, f"a client could not connect to :{number}: {probe.stderr.strip()[-300:]}"
+    return proc, ""
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+    proc.wait()
 
 
 def find_window(env: dict, name: str, proc: subprocess.Popen, timeout_s: float = 60.0) -> str:
