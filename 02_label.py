@@ -26,7 +26,6 @@ Usage:
 
 from __future__ import annotations
 
-import re
 import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -42,10 +41,10 @@ from common.learn.dataset import (STD_FLOOR, WindowDataset, dataset_path,
 from common.io import (PROFILES, StageError, check_choice, default_run_dir,
                        ensure_writable_dir, git_revision, pyplot, read_json, run_stage,
                        save_figure, write_csv, write_text)
+from common.sim.demos import EPISODE_RE, episode_paths
 
 plt = pyplot()
 
-EPISODE_RE = re.compile(r"episode_(\d+)\.npz$")
 # Units of each directive's measured feature (docs/DESIGN.md, "Features").
 FEATURE_UNITS = {
     ("wiping", "physical"): "mean per-cycle tau4 minimum (N m)",
@@ -98,12 +97,12 @@ class Demo:
 
 def read_demos(task_dir: Path, names: tuple[str, ...], window: int):
     """Successful demos with at least W states, plus the episode ids skipped and why."""
-    files = sorted(p for p in (task_dir / "demos").glob("episode_*.npz") if EPISODE_RE.search(p.name))
+    files = episode_paths(task_dir)
     if not files:
         raise StageError(f"no demos in {task_dir / 'demos'} (run 01_collect.py first)")
     demos, unsuccessful, too_short = [], [], []
     for path in tqdm(files, desc=f"read {task_dir.name}", disable=not sys.stderr.isatty()):
-        episode = int(EPISODE_RE.search(path.name).group(1))
+        episode = int(EPISODE_RE.match(path.name).group(1))
         try:
             with np.load(path, allow_pickle=False) as f:
                 for key in ("state", "directive", "success"):

@@ -32,6 +32,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper, sweep  # noqa: E402
 from common.sim import robot, tasks  # noqa: E402
+from common.sim.demos import episode_paths  # noqa: E402
 from common.evaluate import metrics, tables  # noqa: E402
 from common.io import StageError, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
 from common.evaluate.rollout import initial_conditions  # noqa: E402
@@ -64,7 +65,7 @@ def closing(ep: dict) -> tuple[float, float]:
 def demo_closings(job_dir: Path, task: str) -> pd.DataFrame:
     """The first closing of every successful demo, with its temporal level."""
     rows = []
-    for f in sorted((job_dir / "data" / task / "demos").glob("episode_*.npz")):
+    for f in episode_paths(job_dir / "data" / task):
         with np.load(f) as z:
             ep = {k: z[k] for k in ("time_s", "state", "held", "grasp_gap", "hand_pos", "levels", "success")}
         if ep["success"]:

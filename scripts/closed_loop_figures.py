@@ -23,6 +23,7 @@ import pandas as pd
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from common import paper  # noqa: E402
 from common.sim import robot, tasks  # noqa: E402
+from common.sim.demos import episode_paths  # noqa: E402
 from common.io import pyplot, run_stage, save_figure  # noqa: E402
 
 ORDER = ("cvae_lstm", "cvae_lstm_proposed", "act", "act_proposed")
@@ -30,7 +31,7 @@ ORDER = ("cvae_lstm", "cvae_lstm_proposed", "act", "act_proposed")
 
 def load_demos(run_dir: Path, task: str) -> list[dict]:
     out = []
-    for path in sorted((run_dir / "data" / task / "demos").glob("episode_*.npz")):
+    for path in episode_paths(run_dir / "data" / task):
         with np.load(path) as d:
             out.append({k: d[k] for k in ("time_s", "state", "held", "grasp_gap") if k in d.files})
     return out

@@ -37,6 +37,7 @@ from common import paper  # noqa: E402
 from common.evaluate import rollout, tables  # noqa: E402
 from common.io import StageError, load_script, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
 from common.sim import tasks  # noqa: E402
+from common.sim.demos import episode_paths  # noqa: E402
 
 ORDER = ("cvae_lstm", "cvae_lstm_proposed", "act", "act_proposed")
 SPAN_S = 1.0  # the window: this long before and after the first closing
@@ -105,7 +106,7 @@ def rollout_curves(run_dir: Path, task: str, model: str) -> list[dict]:
 
 def demo_curves(run_dir: Path, task: str) -> list[dict]:
     out = []
-    for path in sorted((run_dir / "data" / task / "demos").glob("episode_*.npz")):
+    for path in episode_paths(run_dir / "data" / task):
         with np.load(path) as d:
             ep = {k: d[k] for k in d.files}
         t, lead = ep["time_s"], np.asarray(ep["leader_state"], float)

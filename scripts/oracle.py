@@ -34,6 +34,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper  # noqa: E402
 from common.sim import robot, scripted_operator as op, tasks  # noqa: E402
+from common.sim.demos import episode_paths  # noqa: E402
 from common.evaluate import metrics, rollout, tables  # noqa: E402
 from common.sim.bilateral import leader_as_command  # noqa: E402
 from common.learn.dataset import dataset_path, load_dataset  # noqa: E402
@@ -66,7 +67,7 @@ class OraclePolicy:
 def pick_demos(run_dir: Path, task: str) -> dict[tuple, dict]:
     """The first successful demo of each level combination."""
     folder = run_dir / "data" / task / "demos"
-    files = sorted(folder.glob("episode_*.npz"))
+    files = episode_paths(run_dir / "data" / task)
     if not files:
         raise StageError(f"no demos in {folder} (run 01_collect.py first)")
     out = {}

@@ -37,6 +37,7 @@ from common import paper, sweep  # noqa: E402
 from common.evaluate import results, tables  # noqa: E402
 from common.io import StageError, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
 from common.sim import robot, tasks  # noqa: E402
+from common.sim.demos import episode_paths  # noqa: E402
 
 TASK = "pick_and_place"
 EXPERIMENTS = ("paper_protocol", "noise_confirm", "placement_weighting")
@@ -105,7 +106,7 @@ def job_rows(experiment: str, run_dir: Path | None = None) -> list[dict]:
         if p["case"] in demos_read:
             continue
         demos_read.add(p["case"])
-        for ep in sorted((job.job_dir / "data" / TASK / "demos").glob("episode_*.npz")):
+        for ep in episode_paths(job.job_dir / "data" / TASK):
             with np.load(ep, allow_pickle=True) as z:
                 xy, ok = z["object_pos"][-1], bool(z["success"])
             rows.append(dict(head, source="demo", start=int(ep.stem.split("_")[1]), success=ok,

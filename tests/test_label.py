@@ -192,3 +192,18 @@ def test_cli_missing_data_dir_exits_2_with_one_line(tmp_path):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "01_collect.py" in lines[0], proc.stderr
+
+
+def test_episode_paths_read_the_writers_names_in_episode_order(tmp_path):
+    """The label stage and the scripts list a demos/ folder through one function: episode_NNNN.npz
+    files in episode order (10000 after 9999), nothing else the folder holds."""
+    from common.sim.demos import episode_paths, next_episode_index
+    folder = tmp_path / "data" / "wiping" / "demos"
+    folder.mkdir(parents=True)
+    for name in ("episode_0002.npz", "episode_10000.npz", "episode_0000.npz", "episode_9999.npz",
+                 "episode_1.npz", "episode_0003.npz.tmp", "old_episode_0004.npz", "episode_0005.png"):
+        (folder / name).write_bytes(b"")
+    got = [p.name for p in episode_paths(tmp_path / "data" / "wiping")]
+    assert got == ["episode_0000.npz", "episode_0002.npz", "episode_9999.npz", "episode_10000.npz"]
+    assert next_episode_index(folder) == 10001
+    assert episode_paths(tmp_path / "data" / "pick_and_place") == []
