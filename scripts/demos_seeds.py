@@ -56,6 +56,7 @@ CONTRASTS = [(f"person - base, {paper.MODEL_LABELS[m]}", m, "person", "base")
     (f"{c} - person, {paper.MODEL_LABELS[m]}", m, c, "person")
     for c in ("person_demos8", "person_demos8_6400") for m in ("act", "cvae_lstm")] + [
     ("person_batch256 - person, ACT", "act", "person_batch256", "person"),
+    ("person_batch256 - person, CVAE-LSTM", "cvae_lstm", "person_batch256", "person"),
     ("person_dropout01 - person, ACT", "act", "person_dropout01", "person"),
     ("person_dropout01 - person, ACT (Proposed)", "act_proposed", "person_dropout01", "person")]
 # The rules of the levers these jobs measure, each fixed before its jobs ran, each against the
@@ -110,6 +111,11 @@ PROTOCOL_SHARE, PROTOCOL_MARGIN = 0.9, 10.0
 # metrics.SEEDS_WITHIN_PTS AND their pooled TSR is at least the committed setting's seeds 0-2 (the
 # demos study's person case) less PROTOCOL_MARGIN points.
 PROPOSED_EXPERIMENT, PROPOSED_MODEL, PROPOSED_SEEDS = "paper_protocol_proposed", "act_proposed", (0, 1, 2)
+# The paper's batch for CVAE-LSTM (experiments/demos_seeds.toml case person_batch256, added with its
+# reading before its jobs ran; descriptive, outside P256's rule, which reads ACT): it holds when its
+# successes pooled over seeds 0-2 are at least the person case's CVAE-LSTM's plus
+# metrics.LEVER_GAIN // 2 AND its three seeds lie within metrics.SEEDS_WITHIN_PTS.
+LSTM_BATCH_CASE, LSTM_BATCH_MODEL = "person_batch256", "cvae_lstm"
 
 
 def job_successes(run_dir: Path, experiment: str = EXPERIMENT, val_rec: bool = False) -> pd.DataFrame:
@@ -344,6 +350,28 @@ def proposed_protocol_reading(protocol: pd.DataFrame, per_job: pd.DataFrame) -> 
             "at fresh seeds before (tables/levers.md), so a 'holds' asks for seeds 3-5 first.")
 
 
+def lstm_batch_reading(per_job: pd.DataFrame) -> str:
+    """The paper's batch of 256 for CVAE-LSTM against the person case at seeds 0-2, or which of
+    the trainings are missing."""
+    base, cand, need = lever_inputs(per_job, RULE_BASE, LSTM_BATCH_CASE, (LSTM_BATCH_MODEL,), RULE_SEEDS)
+    label, gain = paper.MODEL_LABELS[LSTM_BATCH_MODEL], metrics.LEVER_GAIN // 2
+    head = (f"**Does the paper's batch of 256 help {label}? (experiments/{EXPERIMENT}.toml case "
+            f"{LSTM_BATCH_CASE}, descriptive, outside P256's rule)")
+    if len(base) < need or len(cand) < need:
+        return (f"{head}: not read yet** (trainings rolled out: batch 256 {len(cand)}/{need}, "
+                f"the person case {len(base)}/{need}).")
+    (cand, c), (base, _) = by_seed(cand), by_seed(base)
+    got, had = int(cand["successes"].sum()), int(base["successes"].sum())
+    narrow, level = c.max() - c.min() <= metrics.SEEDS_WITHIN_PTS, got >= had + gain
+    return (f"{head}: the reading {'holds' if narrow and level else 'does not hold'}.** {label} on "
+            f"pick-and-place, seeds {', '.join(map(str, RULE_SEEDS))}, 50 development starts each: "
+            f"{counts_text(seed_counts(cand))} (range {c.max() - c.min():.0f} points, at most "
+            f"{metrics.SEEDS_WITHIN_PTS:.0f} needed: {'met' if narrow else 'not met'}), {got} of "
+            f"{int(cand['n'].sum())} successes against the person case's {had} "
+            f"({counts_text(seed_counts(base))}; at least {had + gain} needed: "
+            f"{'met' if level else 'not met'}).")
+
+
 def render(pool: pd.DataFrame, con: pd.DataFrame, run_dir: Path, rule_lines: tuple = ()) -> str:
     interval = lambda lo, hi, fmt: "--" if np.isnan(lo) else f"[{lo:{fmt}}, {hi:{fmt}}]"  # noqa: E731
     rows = [[r.case, paper.MODEL_LABELS[r.model], r.per_seed + ("" if r.seeds == 3 else
@@ -397,6 +425,7 @@ def main(argv=None) -> None:
     if not proposed.empty:
         write_csv(args.tables / "paper_protocol_proposed.csv", proposed)
     text = render(pool, con, args.run_dir, tuple(lever_rule(per_job, c) for c in RULE_CANDIDATES)
+                  + (lstm_batch_reading(per_job),)
                   + (confirm_rule(confirm),) + confirm_outside(confirm)
                   + (noise_reading(noise, confirm) if not noise.empty else ())
                   + ((protocol_reading(protocol, six_committed(per_job, confirm)),)
