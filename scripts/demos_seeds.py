@@ -57,6 +57,7 @@ CONTRASTS = [(f"person - base, {paper.MODEL_LABELS[m]}", m, "person", "base")
     for c in ("person_demos8", "person_demos8_6400") for m in ("act", "cvae_lstm")] + [
     ("person_batch256 - person, ACT", "act", "person_batch256", "person"),
     ("person_batch256 - person, CVAE-LSTM", "cvae_lstm", "person_batch256", "person"),
+    ("person_hidden256 - person, CVAE-LSTM", "cvae_lstm", "person_hidden256", "person"),
     ("person_dropout01 - person, ACT", "act", "person_dropout01", "person"),
     ("person_dropout01 - person, ACT (Proposed)", "act_proposed", "person_dropout01", "person")]
 # The rules of the levers these jobs measure, each fixed before its jobs ran, each against the
@@ -111,11 +112,12 @@ PROTOCOL_SHARE, PROTOCOL_MARGIN = 0.9, 10.0
 # metrics.SEEDS_WITHIN_PTS AND their pooled TSR is at least the committed setting's seeds 0-2 (the
 # demos study's person case) less PROTOCOL_MARGIN points.
 PROPOSED_EXPERIMENT, PROPOSED_MODEL, PROPOSED_SEEDS = "paper_protocol_proposed", "act_proposed", (0, 1, 2)
-# The paper's batch for CVAE-LSTM (experiments/demos_seeds.toml case person_batch256, added with its
-# reading before its jobs ran; descriptive, outside P256's rule, which reads ACT): it holds when its
-# successes pooled over seeds 0-2 are at least the person case's CVAE-LSTM's plus
-# metrics.LEVER_GAIN // 2 AND its three seeds lie within metrics.SEEDS_WITHIN_PTS.
-LSTM_BATCH_CASE, LSTM_BATCH_MODEL = "person_batch256", "cvae_lstm"
+# Two of the paper's sizes for CVAE-LSTM (experiments/demos_seeds.toml, each case added with its
+# reading before its jobs ran; descriptive, the batch's outside P256's rule, which reads ACT): a
+# case's reading holds when its successes pooled over seeds 0-2 are at least the person case's
+# CVAE-LSTM's plus metrics.LEVER_GAIN // 2 AND its three seeds lie within metrics.SEEDS_WITHIN_PTS.
+LSTM_MODEL = "cvae_lstm"
+LSTM_CASES = {"person_batch256": "the paper's batch of 256", "person_hidden256": "the paper's hidden size of 256"}
 
 
 def job_successes(run_dir: Path, experiment: str = EXPERIMENT, val_rec: bool = False) -> pd.DataFrame:
@@ -350,15 +352,14 @@ def proposed_protocol_reading(protocol: pd.DataFrame, per_job: pd.DataFrame) -> 
             "at fresh seeds before (tables/levers.md), so a 'holds' asks for seeds 3-5 first.")
 
 
-def lstm_batch_reading(per_job: pd.DataFrame) -> str:
-    """The paper's batch of 256 for CVAE-LSTM against the person case at seeds 0-2, or which of
-    the trainings are missing."""
-    base, cand, need = lever_inputs(per_job, RULE_BASE, LSTM_BATCH_CASE, (LSTM_BATCH_MODEL,), RULE_SEEDS)
-    label, gain = paper.MODEL_LABELS[LSTM_BATCH_MODEL], metrics.LEVER_GAIN // 2
-    head = (f"**Does the paper's batch of 256 help {label}? (experiments/{EXPERIMENT}.toml case "
-            f"{LSTM_BATCH_CASE}, descriptive, outside P256's rule)")
+def lstm_reading(per_job: pd.DataFrame, case: str) -> str:
+    """One of LSTM_CASES for CVAE-LSTM against the person case at seeds 0-2, or which of the
+    trainings are missing."""
+    base, cand, need = lever_inputs(per_job, RULE_BASE, case, (LSTM_MODEL,), RULE_SEEDS)
+    label, gain = paper.MODEL_LABELS[LSTM_MODEL], metrics.LEVER_GAIN // 2
+    head = f"**Does {LSTM_CASES[case]} help {label}? (experiments/{EXPERIMENT}.toml case {case}, descriptive)"
     if len(base) < need or len(cand) < need:
-        return (f"{head}: not read yet** (trainings rolled out: batch 256 {len(cand)}/{need}, "
+        return (f"{head}: not read yet** (trainings rolled out: {case} {len(cand)}/{need}, "
                 f"the person case {len(base)}/{need}).")
     (cand, c), (base, _) = by_seed(cand), by_seed(base)
     got, had = int(cand["successes"].sum()), int(base["successes"].sum())
@@ -425,7 +426,7 @@ def main(argv=None) -> None:
     if not proposed.empty:
         write_csv(args.tables / "paper_protocol_proposed.csv", proposed)
     text = render(pool, con, args.run_dir, tuple(lever_rule(per_job, c) for c in RULE_CANDIDATES)
-                  + (lstm_batch_reading(per_job),)
+                  + tuple(lstm_reading(per_job, c) for c in LSTM_CASES)
                   + (confirm_rule(confirm),) + confirm_outside(confirm)
                   + (noise_reading(noise, confirm) if not noise.empty else ())
                   + ((protocol_reading(protocol, six_committed(per_job, confirm)),)

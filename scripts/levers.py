@@ -62,6 +62,7 @@ DEMOS_CASES = {
     "person_demos8_6400": "twice the demos (72), 6400 steps",
     "person_batch256": "the paper's batch of 256",
     "person_dropout01": "the original ACT's dropout of 0.1",
+    "person_hidden256": "the paper's LSTM hidden size of 256",
     "person_leader_target": "the leader's next states as the target",
 }
 CONFIRM_CASES = {"b1": "the committed setting, seeds 3-5", "dropout01": "dropout 0.1, seeds 3-5"}

@@ -290,22 +290,23 @@ def test_proposed_protocol_reading_needs_three_seeds_within_20_points_at_no_lowe
     assert "at least 23.3% needed: not met" in line and "the reading does not hold.**" in line
 
 
-def test_lstm_batch_reading_needs_five_more_successes_and_seeds_within_20_points(tmp_path):
-    """The person_batch256 case's CVAE-LSTM against the person case's at seeds 0-2: it holds only
-    when the pooled successes gain at least metrics.LEVER_GAIN // 2 AND the three seeds lie within
-    20 points; ACT's trainings of the case are not its reference."""
+@pytest.mark.parametrize("case", ["person_batch256", "person_hidden256"])
+def test_lstm_reading_needs_five_more_successes_and_seeds_within_20_points(tmp_path, case):
+    """A paper-size case's CVAE-LSTM against the person case's at seeds 0-2: it holds only when the
+    pooled successes gain at least metrics.LEVER_GAIN // 2 AND the three seeds lie within 20
+    points; ACT's trainings of the case are not its reference."""
     mod = _script()
 
     def read(name, counts):
         run = tmp_path / name
         for seed, v in enumerate((14, 12, 4)):  # the person case: 30 of 150
             _job(run, "person", "cvae_lstm", seed, v)
-            _job(run, "person_batch256", "act", seed, 45)
+            _job(run, case, "act", seed, 45)
         for seed, v in enumerate(counts):
-            _job(run, "person_batch256", "cvae_lstm", seed, v)
-        return mod.lstm_batch_reading(mod.job_successes(run))
+            _job(run, case, "cvae_lstm", seed, v)
+        return mod.lstm_reading(mod.job_successes(run), case)
 
-    assert "not read yet** (trainings rolled out: batch 256 2/3, the person case 3/3)" in read("two", (20, 20))
+    assert f"not read yet** (trainings rolled out: {case} 2/3, the person case 3/3)" in read("two", (20, 20))
     line = read("holds", (15, 10, 10))
     assert "the reading holds.**" in line and "15 / 10 / 10 (range 10 points, at most 20 needed: met)" in line
     assert "35 of 150 successes against the person case's 30 (14 / 12 / 4; at least 35 needed: met)" in line
