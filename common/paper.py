@@ -693,7 +693,12 @@ CHOICES = {
                    "ACT (Proposed) (experiments/paper_protocol_proposed.toml, seeds 0-2, reading fixed "
                    "first: within 20 points at a pooled TSR no lower than the committed setting's "
                    "33.3% less 10): 30/35/42, 71.3% pooled, range 24 points, so it does not hold; "
-                   "dropout alone had given 40/33/50 at the same seeds.",
+                   "dropout alone had given 40/33/50 at the same seeds. The paper's batch for "
+                   "CVAE-LSTM (case person_batch256, added before its jobs ran, descriptive, its "
+                   "reading fixed first: at least the person case's 30 of 150 plus 5 AND the seeds "
+                   "within 20 points): 7/10/10, 27 of 150, range 6 points, so it does not hold; "
+                   "'block missed' falls (85 against 116) and 'block not placed in an area' rises "
+                   "(23 against 1), as for ACT.",
     "start_splits": "two sets of 50 independent starts at neutral z (common/evaluate/rollout.py "
                     "START_SPLITS): the evaluation starts, seeds 11000-11049 (04_rollout's EVAL_SEED0 "
                     "10000 + 1000 + i), which every committed table reads and on which nothing is "
