@@ -289,12 +289,13 @@ def six_committed(per_job: pd.DataFrame, confirm: pd.DataFrame) -> pd.DataFrame:
     return pd.concat([first, fresh])
 
 
-def protocol_not_read(head: str, cand: pd.DataFrame, committed: pd.DataFrame, need: int) -> str:
-    """The line of a protocol reading while its or the committed setting's trainings are missing,
-    else ""."""
+def protocol_not_read(head: str, cand: pd.DataFrame, committed: pd.DataFrame, need: int,
+                      names: tuple[str, str] = ("the paper's protocol", "the committed setting")) -> str:
+    """The line of a descriptive reading while its or its reference's trainings are missing
+    (names: what each is called in it), else ""."""
     if len(cand) < need or len(committed) < need:
-        return (f"{head}: not read yet** (trainings rolled out: the paper's protocol {len(cand)}/{need}, "
-                f"the committed setting {len(committed)}/{need}).")
+        return (f"{head}: not read yet** (trainings rolled out: {names[0]} {len(cand)}/{need}, "
+                f"{names[1]} {len(committed)}/{need}).")
     return ""
 
 
@@ -358,10 +359,10 @@ def lstm_reading(per_job: pd.DataFrame, case: str) -> str:
     base, cand, need = lever_inputs(per_job, RULE_BASE, case, (LSTM_MODEL,), RULE_SEEDS)
     label, gain = paper.MODEL_LABELS[LSTM_MODEL], metrics.LEVER_GAIN // 2
     head = f"**Does {LSTM_CASES[case]} help {label}? (experiments/{EXPERIMENT}.toml case {case}, descriptive)"
-    if len(base) < need or len(cand) < need:
-        return (f"{head}: not read yet** (trainings rolled out: {case} {len(cand)}/{need}, "
-                f"the person case {len(base)}/{need}).")
-    (cand, c), (base, _) = by_seed(cand), by_seed(base)
+    missing = protocol_not_read(head, cand, base, need, names=(case, "the person case"))
+    if missing:
+        return missing
+    cand, c = by_seed(cand)
     got, had = int(cand["successes"].sum()), int(base["successes"].sum())
     narrow, level = c.max() - c.min() <= metrics.SEEDS_WITHIN_PTS, got >= had + gain
     return (f"{head}: the reading {'holds' if narrow and level else 'does not hold'}.** {label} on "

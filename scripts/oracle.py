@@ -66,10 +66,10 @@ class OraclePolicy:
 
 def pick_demos(run_dir: Path, task: str) -> dict[tuple, dict]:
     """The first successful demo of each level combination."""
-    folder = run_dir / "data" / task / "demos"
-    files = episode_paths(run_dir / "data" / task)
+    task_dir = run_dir / "data" / task
+    files = episode_paths(task_dir)
     if not files:
-        raise StageError(f"no demos in {folder} (run 01_collect.py first)")
+        raise StageError(f"no demos in {task_dir / 'demos'} (run 01_collect.py first)")
     out = {}
     for path in files:
         with np.load(path) as d:
