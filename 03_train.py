@@ -147,7 +147,9 @@ class TrainConfig:
     val_every: int = 0
     """steps between validation passes (0 = budget/10, at least 1)"""
     save_every: int = 0
-    """steps between checkpoints (0 = budget/5, at least 1); always saved at the end"""
+    """steps between checkpoints (0 = budget/20, at least 1); always saved at the end. Saving
+    changes no weights (a resume is bit-identical), so it is frequent: an interrupted slow
+    training (CVAE-LSTM at hidden or batch 256 takes 1-2 h here) loses at most 5% of it"""
     val_windows: int = VAL_WINDOWS
     """validation windows per pass (evenly spaced subset of the val split; 0 = all)"""
     stop_at: int = 0
@@ -394,7 +396,7 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
     train_idx, val_idx = split_indices(cfg, ds)
     budget = step_budget(cfg, model_name, len(train_idx))
     log_every, val_every = every(cfg.log_every, budget, 50), every(cfg.val_every, budget, 10)
-    save_every = every(cfg.save_every, budget, 5)
+    save_every = every(cfg.save_every, budget, 20)
     weights = loss_weights(cfg, task, model_name)
     batch = profile_batch(cfg)
 
@@ -537,6 +539,11 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
                              **{k: v for k, v in last_val.items() if not k.startswith("_")}))
         if step % save_every == 0 or step == stop or step in snap_steps:
             save()
+            if bar.disable and step < budget:  # a log file, not a terminal: a line per save instead
+                done = time.perf_counter() - t_start
+                left = done / (step - start_step) * (budget - step)
+                print(f"{task}/{model_name}: saved step {step}/{budget}, {done / 60:.1f} min so far, "
+                      f"about {left / 60:.0f} min left", flush=True)
     bar.close()
     elapsed = time.perf_counter() - t_start
     if not last_val:  # resumed a finished run with --resume: nothing trained, still summarise

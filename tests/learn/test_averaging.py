@@ -177,7 +177,10 @@ def test_a_training_continued_to_a_longer_budget_is_that_budget_s_run(tmp_path, 
     capsys.readouterr()
     train_stage.main(config(tmp_path / "ext", model="act", steps=40, weights="ema", ema_tau=2.0,
                             resume=True))
-    assert "resuming at step 20/40" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "resuming at step 20/40" in out
+    # no terminal here, so each save (every budget/20 = 2 steps) says where the training is
+    assert "saved step 22/40," in out and "min left" in out and "saved step 40/40" not in out
     long_ = _weights(tmp_path / "long" / "checkpoints" / "wiping" / "act" / "model.pt")
     ext = _weights(ext_dir / "model.pt")
     assert ext["step"] == long_["step"] == 40
