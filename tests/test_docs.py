@@ -140,3 +140,35 @@ def test_files_the_code_names_exist():
     assert named, "no reference found: the pattern is broken"
     missing = sorted(f"{ref} (in {src})" for ref, src in named if not (ROOT / ref).exists())
     assert not missing, missing
+
+
+# A measured number in README's prose: a percentage, "N of M" or "N points". Each one must carry
+# its pointer (sync_doc_tables' quote), so that no headline number is typed by hand. Code, the
+# synced table blocks, text quoted whole (the claims table's cells) and the claim a table row
+# states (its first two cells: the number and the paper's words) are not measured here.
+MEASURED = re.compile(r"(?<![\w.\-])(\d+(?:\.\d+)?)(?:%(?! (?:interval|bootstrap|Wilson))| of \d| points)")
+
+
+def unpointed_numbers(text: str) -> list[str]:
+    text = sync.TEXT.sub("<!--", sync.BLOCK.sub("", text))
+    text = re.sub(r"^\|[^|\n]*\|[^|\n]*\|", "|", text, flags=re.M)
+    text = re.sub(r"```.*?```|`[^`]*`|<!--.*?-->", lambda m: "<!--" if m.group(0).startswith("<!--") else "",
+                  text, flags=re.S)
+    return [text[max(0, m.start() - 30):m.end()].replace("\n", " ") for m in MEASURED.finditer(text)
+            if not text.startswith("<!--", m.end(1))]
+
+
+def test_readme_types_no_measured_number_by_hand():
+    found = unpointed_numbers((ROOT / "README.md").read_text())
+    assert not found, f"README.md numbers without a pointer: {found}"
+
+
+def test_the_unpointed_number_check_catches_them():
+    csv = "results/cpu/tables/starts.csv?task=wiping&model=act&kind=starts#tsr"
+    assert unpointed_numbers("ACT succeeds in 85% of its starts") == ["ACT succeeds in 85%"]
+    assert len(unpointed_numbers("12 of 50 starts, 20 points apart")) == 2
+    assert not unpointed_numbers("a [95% interval] on each cell")  # an interval's level
+    assert not unpointed_numbers(f"ACT succeeds in 85<!-- = {csv} -->% of `a 10% tail` starts")
+    assert not unpointed_numbers(f"```\n90% in a code block\n```\n(reached 3<!-- = {csv} --> of 50)")
+    assert not unpointed_numbers(f"| 8 | all at TSR ≥ 90% | *TSR ACT 59.0% [42.9, 74.0]*<!-- = {csv} --> |")
+    assert unpointed_numbers("| 8 | all at TSR ≥ 90% | 59.0% |") == ["| 59.0%"]
