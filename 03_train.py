@@ -149,7 +149,7 @@ class TrainConfig:
     save_every: int = 0
     """steps between checkpoints (0 = budget/20, at least 1); always saved at the end. Saving
     changes no weights (a resume is bit-identical), so it is frequent: an interrupted slow
-    training (CVAE-LSTM at hidden or batch 256 takes 1-2 h here) loses at most 5% of it"""
+    training (CVAE-LSTM at hidden or batch 256 takes 1-2 h here) loses at most a twentieth"""
     val_windows: int = VAL_WINDOWS
     """validation windows per pass (evenly spaced subset of the val split; 0 = all)"""
     stop_at: int = 0
