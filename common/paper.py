@@ -268,7 +268,16 @@ CHOICES = {
                     "LSTM steps with val L_rec 0.454 and L_modi at chance (1.35); batch 64 gives "
                     "0.164 / 0.62, batch 32 0.158 / 0.65, hidden 64 0.143 / 0.72 with the temporal "
                     "label leaking into z3; grid rollouts 6, 9, 9, 8 of 9. ACT (width unchanged): "
-                    "batch 64 L_rec 0.169 against 0.215 at batch 256 and 0.178 at batch 32. 03_train.py CPU_*.",
+                    "batch 64 L_rec 0.169 against 0.215 at batch 256 and 0.178 at batch 32. 03_train.py CPU_*. "
+                    "At equal steps in closed loop, declared before its jobs (experiments/demos_seeds.toml "
+                    "cases person_hidden256 and person_batch256, CVAE-LSTM, 3200 steps, seeds 0-2, the 50 "
+                    "development starts; descriptive, read by 'at least 5 more of the 150 successes and "
+                    "the seeds within 20 points'): hidden 256 succeeds 12 / 11 / 9 and batch 256 7 / 10 "
+                    "/ 10, against 14 / 12 / 4 as profiled; neither reading holds (32 and 27 of 150, 35 "
+                    "needed), though both bring the seeds within 6 points. Hidden 256 misses the block "
+                    "62 times of 150 against 116 and sets it between the areas 48 times against 1 "
+                    "(tables/success_readings.md). The profile stays; each paper size costs 3.4-4x "
+                    "the compute.",
     "decoder_output": "both decoders predict A_t as an offset from s_t (A_hat = s_t + f; A_t starts at "
                       "s_t). Predicting the states themselves ('absolute', selectable) did not help "
                       "the closed loop: a CVAE-LSTM (Proposed) pilot on pick-and-place (1600 steps) "

@@ -15,6 +15,9 @@ those rollouts. It reads the committed rollouts.csv files:
       the z_cmd grid's 8 matched sets (results.grid_rows, the paper-format table's TSR)
   the paper's protocol (DIR/pilots/paper_protocol, paper_protocol_proposed): ACT at seeds 0-5 and
       ACT (Proposed) at seeds 0-2, the 50 development starts
+  the demos study's paper sizes (DIR/pilots/demos_seeds, descriptive): its person case (batch 64,
+      LSTM hidden 128) beside the paper's batch of 256 (ACT, CVAE-LSTM) and the paper's LSTM
+      hidden size of 256 (CVAE-LSTM), seeds 0-2, the 50 development starts
 
 and gives each training's TSR under both readings, and per model the two criteria the evaluated-
 weights work is judged by: every seed at least claims.PP_HIGH_TSR, and the seeds within
@@ -22,6 +25,7 @@ metrics.SEEDS_WITHIN_PTS points of one another.
 
 Inputs:  DIR/rollouts/pick_and_place/<model>/rollouts.csv, DIR/seeds/seed<k>/rollouts/...,
          DIR/pilots/paper_protocol{,_proposed}/paper/pick_and_place_<model>_seed<k>/rollouts/pick_and_place/<model>/rollouts.csv
+         DIR/pilots/demos_seeds/<case>/pick_and_place_<model>_seed<k>/rollouts/pick_and_place/<model>/rollouts.csv
 Outputs: DIR/tables/success_readings.csv   one row per training and rollout kind
          DIR/tables/success_readings.md    that, and per model the criteria under each reading
          DIR/tables/success_readings.png   each training's TSR under both readings
@@ -32,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -50,7 +55,16 @@ WITHIN = metrics.SEEDS_WITHIN_PTS
 # The paper's protocol's jobs (experiments/paper_protocol.toml, paper_protocol_proposed.toml): model, folder
 PROTOCOL = {"act": Path("pilots") / "paper_protocol" / "paper",
             "act_proposed": Path("pilots") / "paper_protocol_proposed" / "paper"}
-SOURCES = {"starts": "evaluation starts (50)", "grid": "z_cmd grid, 8 sets", "protocol": "development starts (50), the paper's protocol"}
+# The demos study's cases at the paper's sizes, and its person case they are read against
+# (experiments/demos_seeds.toml): source -> (case folder, models)
+DEMOS = Path("pilots") / "demos_seeds"
+DEMOS_CASES = {"demos_person": ("person", ("act", "cvae_lstm")),
+               "demos_batch256": ("person_batch256", ("act", "cvae_lstm")),
+               "demos_hidden256": ("person_hidden256", ("cvae_lstm",))}
+SOURCES = {"starts": "evaluation starts (50)", "grid": "z_cmd grid, 8 sets", "protocol": "development starts (50), the paper's protocol",
+           "demos_person": "development starts (50), the demos study's person case (batch 64, LSTM hidden 128)",
+           "demos_batch256": "development starts (50), the paper's batch of 256",
+           "demos_hidden256": "development starts (50), the paper's LSTM hidden size of 256"}
 COLUMNS = ["source", "model", "seed", "n", "successes", "not_placed", "successes_listed", "tsr", "tsr_listed"]
 CRITERIA_COLUMNS = ["source", "model", "seeds"] + [f"{k}{tag}" for tag in ("", "_listed")
                                                    for k in ("range", "within", "share3", "all_high", "pooled")]
@@ -77,11 +91,14 @@ def training_rows(run_dir: Path) -> pd.DataFrame:
             for source, part in (("starts", df[df["kind"] == "starts"]), ("grid", results.grid_rows(df))):
                 if len(part):
                     rows.append(dict(source=source, model=model, seed=seed, **counts(part)))
-    for model, folder in PROTOCOL.items():
-        for job in sorted((run_dir / folder).glob(f"{TASK}_{model}_seed*")):
+    jobs = [("protocol", model, run_dir / folder) for model, folder in PROTOCOL.items()]
+    jobs += [(source, model, run_dir / DEMOS / case) for source, (case, models) in DEMOS_CASES.items()
+             for model in models]
+    for source, model, folder in jobs:
+        for job in sorted(folder.glob(f"{TASK}_{model}_seed*"), key=lambda p: int(p.name.rsplit("seed", 1)[1])):
             df = results.read_rollouts(job, TASK, model)
             if df is not None and len(df[df["kind"] == "starts"]):
-                rows.append(dict(source="protocol", model=model, seed=int(job.name.rsplit("seed", 1)[1]),
+                rows.append(dict(source=source, model=model, seed=int(job.name.rsplit("seed", 1)[1]),
                                  **counts(df[df["kind"] == "starts"])))
     if not rows:
         raise StageError(f"no pick-and-place rollouts under {run_dir} (run 04_rollout.py first)")
@@ -146,14 +163,19 @@ def markdown(df: pd.DataFrame, crit: pd.DataFrame) -> str:
         "Where the rollouts' traces were read (tables/placements.md), each such block of ACT at the paper's "
         "protocol lies on the areas' arc between two areas. Pairs a / b: the committed reading / the other. The grid's TSR is the paper-format table's (every z_cmd "
         "setting of the 8 matched sets); development starts: the trainings of experiments/paper_protocol.toml "
-        "(ACT) and paper_protocol_proposed.toml (ACT (Proposed)) at batch 256 with dropout 0.1.")
+        "(ACT) and paper_protocol_proposed.toml (ACT (Proposed)) at batch 256 with dropout 0.1, and the cases of "
+        "experiments/demos_seeds.toml (the person's demos, one size changed at a time; descriptive).")
 
 
 def figure(df: pd.DataFrame, path: Path) -> None:
     plt = pyplot()
     groups = list(df.groupby("source", sort=False))
-    fig, axes = plt.subplots(1, len(groups), figsize=(4.2 * len(groups), 3.6), squeeze=False, sharey=True)
-    for ax, (source, g) in zip(axes[0], groups):
+    ncols = min(3, len(groups))
+    nrows = -(-len(groups) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.4 * ncols, 3.4 * nrows), squeeze=False, sharey=True)
+    for ax in axes.flat[len(groups):]:
+        ax.set_visible(False)
+    for ax, (source, g) in zip(axes.flat, groups):
         models = list(dict.fromkeys(g["model"]))
         for i, m in enumerate(models):
             r = g[g["model"] == m]
@@ -166,9 +188,10 @@ def figure(df: pd.DataFrame, path: Path) -> None:
         ax.set_xticks(range(len(models)))
         ax.set_xlim(-0.5, max(len(models), 2) - 0.5)
         ax.set_xticklabels([paper.MODEL_LABELS[m].replace(" (", "\n(") for m in models], fontsize=8)
-        ax.set_title(SOURCES[source], fontsize=9)
+        ax.set_title(textwrap.fill(SOURCES[source], 48), fontsize=8)
         ax.set_ylim(-3, 103)
-    axes[0, 0].set_ylabel(f"TSR per training (%); dotted: {HIGH:.0f}")
+    for ax in axes[:, 0]:
+        ax.set_ylabel(f"TSR per training (%); dotted: {HIGH:.0f}")
     axes[0, 0].legend(fontsize=7, loc="lower left")
     fig.suptitle("Pick-and-place: each training's TSR under the two readings of success", fontsize=10)
     fig.tight_layout()

@@ -56,12 +56,22 @@ def test_rows_cover_every_seed_kind_and_the_protocol_jobs(tmp_path):
         _rollouts(run / sr.PROTOCOL["act"] / f"pick_and_place_act_seed{s}" / "rollouts" / "pick_and_place" / "act", reasons)
     _rollouts(run / sr.PROTOCOL["act_proposed"] / "pick_and_place_act_proposed_seed2" / "rollouts" / "pick_and_place"
               / "act_proposed", [PLACE])
+    demos = run / sr.DEMOS
+    for s in (10, 2):  # seed 10 after seed 2: the seeds' order, not the names'
+        _rollouts(demos / "person_hidden256" / f"pick_and_place_cvae_lstm_seed{s}" / "rollouts" / "pick_and_place"
+                  / "cvae_lstm", [PLACE, "", "block missed"])
+    _rollouts(demos / "person_hidden256" / "pick_and_place_act_seed0" / "rollouts" / "pick_and_place" / "act",
+              [""])  # a model the case does not declare: not read
+    _rollouts(demos / "person_no_noise" / "pick_and_place_act_seed0" / "rollouts" / "pick_and_place" / "act",
+              [""])  # a case that is not a size: not read
     df = sr.training_rows(run)
     got = {(r.source, r.model, r.seed): (r.n, r.successes, r.successes_listed) for r in df.itertuples()}
     assert got == {("starts", "act", 0): (4, 2, 3), ("grid", "act", 0): (2, 1, 2),
                    ("starts", "act", 1): (4, 2, 4), ("protocol", "act", 0): (2, 1, 2),
-                   ("protocol", "act", 1): (2, 2, 2), ("protocol", "act_proposed", 2): (1, 0, 1)}
-    assert list(df["source"]) == ["starts", "starts", "grid", "protocol", "protocol", "protocol"]
+                   ("protocol", "act", 1): (2, 2, 2), ("protocol", "act_proposed", 2): (1, 0, 1),
+                   ("demos_hidden256", "cvae_lstm", 2): (3, 1, 2), ("demos_hidden256", "cvae_lstm", 10): (3, 1, 2)}
+    assert list(df["source"]) == ["starts", "starts", "grid"] + ["protocol"] * 3 + ["demos_hidden256"] * 2
+    assert list(df["seed"])[-2:] == [2, 10]
     with pytest.raises(StageError, match="no pick-and-place rollouts"):
         sr.training_rows(tmp_path / "empty")
 
