@@ -95,11 +95,10 @@ def training_rows(run_dir: Path) -> pd.DataFrame:
     jobs += [(source, model, run_dir / DEMOS / case) for source, (case, models) in DEMOS_CASES.items()
              for model in models]
     for source, model, folder in jobs:
-        for job in sorted(folder.glob(f"{TASK}_{model}_seed*"), key=lambda p: int(p.name.rsplit("seed", 1)[1])):
+        for seed, job in sorted((int(p.name.rsplit("seed", 1)[1]), p) for p in folder.glob(f"{TASK}_{model}_seed*")):
             df = results.read_rollouts(job, TASK, model)
             if df is not None and len(df[df["kind"] == "starts"]):
-                rows.append(dict(source=source, model=model, seed=int(job.name.rsplit("seed", 1)[1]),
-                                 **counts(df[df["kind"] == "starts"])))
+                rows.append(dict(source=source, model=model, seed=seed, **counts(df[df["kind"] == "starts"])))
     if not rows:
         raise StageError(f"no pick-and-place rollouts under {run_dir} (run 04_rollout.py first)")
     return pd.DataFrame(rows, columns=COLUMNS).sort_values(["source", "model", "seed"], kind="stable",
