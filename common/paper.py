@@ -276,8 +276,9 @@ CHOICES = {
                     "/ 10, against 14 / 12 / 4 as profiled; neither reading holds (32 and 27 of 150, 35 "
                     "needed), though both bring the seeds within 6 points. Hidden 256 misses the block "
                     "62 times of 150 against 116 and sets it between the areas 48 times against 1 "
-                    "(tables/success_readings.md). The profile stays; each paper size costs 3.4-4x "
-                    "the compute.",
+                    "(tables/success_readings.md). The profile stays: batch 256 takes 4x the samples, "
+                    "and hidden 256 took about 1.0-1.4 s a step with another job beside it (0.6 s "
+                    "alone), against hidden 128's 0.17 s.",
     "decoder_output": "both decoders predict A_t as an offset from s_t (A_hat = s_t + f; A_t starts at "
                       "s_t). Predicting the states themselves ('absolute', selectable) did not help "
                       "the closed loop: a CVAE-LSTM (Proposed) pilot on pick-and-place (1600 steps) "
