@@ -17,6 +17,20 @@ so it reads in italics or bold:
 and is rewritten as the cell's text. Besides a CSV, claims.json can be quoted the same way; its
 dict fields are written as the claims table writes them, in the claim's order (the ours_* values
 joined by '; ', the paper's numbers by common/evaluate/claims.py paper_text).
+A sum over every matching row, for a number pooled over seeds, is written '#sum:<column>':
+    32<!-- = results/cpu/tables/demos_seeds.csv?case=person_hidden256&model=cvae_lstm#sum:successes -->
+and '#sum:<column>/<kind>' sums one kind's count from cells written 'kind N; kind M' (a failures
+column), an underscore in the kind standing for a space:
+    62<!-- = results/cpu/tables/demos_seeds.csv?case=person_hidden256&model=cvae_lstm#sum:failures/block_missed -->
+A query value may spell a space or another character as %XX (%20).
+A figure kept from an earlier regeneration quotes the file as that commit holds it, 'path@commit':
+    42<!-- = results/cpu/tables/starts.csv@335b040?task=wiping&model=act&kind=starts#successes -->
+(the sync and the test read it with git show; a shallow clone without the commit skips it).
+A number that is not measured (a criterion, a setting, a rule's threshold) names the constant of
+the code that holds it, and the sync and the test fail where the constant's value differs:
+    20<!-- fixed: common/evaluate/metrics.py:SEEDS_WITHIN_PTS --> points
+The value is a literal: a number, or a dict, list or tuple of them, one of which must equal the
+number, or equal it as a percentage (0.9 for 90).
 The docs are README.md and every docs/*.md.
 reproduce_all.sh runs this after 05_tables.py for the default cpu run directory.
 Usage: .venv/bin/python scripts/sync_doc_tables.py [--check]
@@ -24,15 +38,40 @@ Usage: .venv/bin/python scripts/sync_doc_tables.py [--check]
 
 from __future__ import annotations
 
+import functools
+import io
 import re
+import subprocess
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 BLOCK = re.compile(r"(<!-- table: (?P<path>[^ ]+) -->\n)(?P<body>.*?)(<!-- end table -->)", re.S)
-CELL = r"<!-- = (?P<path>[^?#\s]+)\?(?P<query>[^#\s]*)#(?P<col>\w+) -->"
+CELL = r"<!-- = (?P<path>[^?#\s]+)\?(?P<query>[^#\s]*)#(?P<col>(?:sum:)?\w+(?:/\w+)?) -->"
 QUOTE = re.compile(r"(?P<num>[-+−]?\d+(?:\.\d+)?)(?P<pct>%?)" + CELL)
 TEXT = re.compile(r"(?P<stars>\*\*?)(?P<text>[^*\n]+)(?P=stars)" + CELL)
+FIXED = re.compile(r"(?P<num>[-+−]?\d+(?:\.\d+)?)<!-- fixed: (?P<path>[^:\s]+):(?P<name>\w+) -->")
+
+
+@functools.lru_cache(maxsize=None)
+def read_text(path: str) -> str:
+    """A results file's text; 'path@commit' reads the file as that commit committed it (a figure
+    the docs keep from an earlier regeneration), from the clone's history."""
+    if "@" not in path:
+        return (ROOT / path).read_text()
+    path, commit = path.split("@", 1)
+    return subprocess.run(["git", "-C", str(ROOT), "show", f"{commit}:{path}"], check=True,
+                          capture_output=True, text=True).stdout
+
+
+@functools.lru_cache(maxsize=None)
+def committed(path: str) -> bool:
+    """Whether a quoted file can be read: a 'path@commit' needs that commit in the clone's history."""
+    if "@" not in path:
+        return True
+    path, commit = path.split("@", 1)
+    return subprocess.run(["git", "-C", str(ROOT), "cat-file", "-e", f"{commit}:{path}"],
+                          capture_output=True).returncode == 0
 
 
 def _records(path: str):
@@ -50,15 +89,19 @@ def _records(path: str):
         v = {k: v[k] for k in claim_keys(rec["id"])}
         return "; ".join(v.values()) if all(isinstance(x, str) for x in v.values()) else paper_text(v)
     return pd.DataFrame([{k: text(v, r) for k, v in r.items()}
-                         for r in json.loads((ROOT / path).read_text())])
+                         for r in json.loads(read_text(path))])
 
 
-def quoted_cell(path: str, query: str, col: str) -> str:
-    """The text of the cell a doc quotes (QUOTE, TEXT); ValueError when no row matches."""
+def matching_rows(path: str, query: str):
+    """The rows of a CSV (or claims.json) whose columns equal every key=value of the query, as text;
+    ValueError when the file lacks a key's column."""
+    from urllib.parse import unquote
+
     import pandas as pd
     frame = (_records(path) if path.endswith(".json")
-             else pd.read_csv(ROOT / path, dtype=str, keep_default_na=False))
+             else pd.read_csv(io.StringIO(read_text(path)), dtype=str, keep_default_na=False))
     for key, want in (kv.split("=", 1) for kv in query.split("&") if kv):
+        want = unquote(want)
         if key not in frame.columns:
             raise ValueError(f"{path} has no column {key!r}")
         col_vals = frame[key]
@@ -66,14 +109,84 @@ def quoted_cell(path: str, query: str, col: str) -> str:
             frame = frame[pd.to_numeric(col_vals, errors="coerce") == float(want)]
         except ValueError:
             frame = frame[col_vals == want]
+    return frame
+
+
+def quoted_cell(path: str, query: str, col: str) -> str:
+    """The text of the cell a doc quotes (QUOTE, TEXT); ValueError when no row matches."""
+    if col.startswith("sum:"):
+        return repr(quoted_value(path, query, col))
+    frame = matching_rows(path, query)
     if not len(frame) or col not in frame.columns:
         raise ValueError(f"no row of {path} matches {query!r} with a column {col!r}")
     return str(frame.iloc[0][col])
 
 
+def tally(cell: str, kind: str) -> int:
+    """The count of one kind in a cell written 'kind N; kind M' (0 where the kind is absent)."""
+    counts = {}
+    for part in filter(None, (p.strip() for p in cell.split(";"))):
+        name, _, n = part.rpartition(" ")
+        if not name or not n.isdigit():
+            raise ValueError(f"{part!r} is not 'kind N'")
+        counts[name] = counts.get(name, 0) + int(n)
+    return counts.get(kind, 0)
+
+
 def quoted_value(path: str, query: str, col: str) -> float:
-    """The number a prose number quotes (QUOTE); ValueError when no row matches."""
-    return float(quoted_cell(path, query, col))
+    """The number a prose number quotes (QUOTE): the first matching row's cell, or with 'sum:' the
+    sum over every matching row; ValueError when no row matches."""
+    if not col.startswith("sum:"):
+        return float(quoted_cell(path, query, col))
+    col, _, kind = col[len("sum:"):].partition("/")
+    frame = matching_rows(path, query)
+    if not len(frame) or col not in frame.columns:
+        raise ValueError(f"no row of {path} matches {query!r} with a column {col!r}")
+    if kind:
+        return float(sum(tally(c, kind.replace("_", " ")) for c in frame[col]))
+    return float(sum(float(c) for c in frame[col]))
+
+
+def fixed_values(path: str, name: str) -> list[float]:
+    """The numbers a module-level constant of a Python file holds (a literal: a number, or a dict,
+    list or tuple of them); ValueError when the file assigns no such literal."""
+    import ast
+    tree = ast.parse((ROOT / path).read_text())
+    for node in tree.body:
+        targets = (node.targets if isinstance(node, ast.Assign)
+                   else [node.target] if isinstance(node, ast.AnnAssign) else [])
+        for i, t in enumerate(targets):
+            elts = t.elts if isinstance(t, ast.Tuple) else [t]
+            for j, e in enumerate(elts):
+                if isinstance(e, ast.Name) and e.id == name:
+                    value = node.value.elts[j] if isinstance(t, ast.Tuple) else node.value
+                    try:
+                        lit = ast.literal_eval(value)
+                    except ValueError:
+                        raise ValueError(f"{path}:{name} is not a literal") from None
+                    flat, todo = [], [lit]
+                    while todo:
+                        v = todo.pop()
+                        if isinstance(v, dict):
+                            todo.extend(v.values())
+                        elif isinstance(v, (list, tuple, set)):
+                            todo.extend(v)
+                        elif isinstance(v, (int, float)) and not isinstance(v, bool):
+                            flat.append(float(v))
+                    return flat
+    raise ValueError(f"{path} assigns no constant {name}")
+
+
+def fixed_ok(num: str, path: str, name: str) -> bool:
+    """A fixed number (FIXED) equals its constant, or the constant as a percentage."""
+    x = float(num.replace("−", "-"))
+    return any(abs(x - v) < 1e-9 or abs(x - 100 * v) < 1e-6 for v in fixed_values(path, name))
+
+
+def stale_fixed(text: str) -> list[str]:
+    """The fixed numbers of a doc that differ from their constants."""
+    return [m.group(0) for m in FIXED.finditer(text)
+            if not fixed_ok(m.group("num"), m.group("path"), m.group("name"))]
 
 
 def format_like(quoted: str, value: float) -> str:
@@ -92,10 +205,14 @@ def synced(text: str) -> str:
         return m.group(1) + body + m.group(4)
 
     def quote(m: re.Match) -> str:
+        if not committed(m.group("path")):
+            return m.group(0)
         value = quoted_value(m.group("path"), m.group("query"), m.group("col"))
         return format_like(m.group("num"), value) + m.group(0)[len(m.group("num")):]
 
     def quote_text(m: re.Match) -> str:
+        if not committed(m.group("path")):
+            return m.group(0)
         cell, stars = quoted_cell(m.group("path"), m.group("query"), m.group("col")), m.group("stars")
         return stars + cell + m.group(0)[len(stars + m.group("text")):]
     return TEXT.sub(quote_text, QUOTE.sub(quote, BLOCK.sub(fill, text)))
@@ -105,6 +222,10 @@ def main() -> int:
     stale = []
     for doc in doc_files():
         text = doc.read_text()
+        wrong = stale_fixed(text)
+        if wrong:
+            print(f"{doc.relative_to(ROOT)}: fixed numbers that differ from their constants: {wrong}")
+            return 1
         new = synced(text)
         if new == text:
             continue

@@ -28,6 +28,8 @@ def test_numbers_quoted_in_the_prose_equal_their_cells():
     n = 0
     for doc in sync.doc_files():
         for m in sync.QUOTE.finditer(doc.read_text()):
+            if not sync.committed(m.group("path")):
+                continue  # a figure of an earlier regeneration, and a shallow clone
             value = sync.quoted_value(m.group("path"), m.group("query"), m.group("col"))
             assert m.group("num") == sync.format_like(m.group("num"), value), \
                 f"{doc.name} quotes {m.group('num')} for {m.group('path')}?{m.group('query')}#{m.group('col')} = {value}"
@@ -41,6 +43,8 @@ def test_text_quoted_in_the_docs_equals_its_cells():
     n = 0
     for doc in sync.doc_files():
         for m in sync.TEXT.finditer(doc.read_text()):
+            if not sync.committed(m.group("path")):
+                continue
             cell = sync.quoted_cell(m.group("path"), m.group("query"), m.group("col"))
             assert m.group("text") == cell, \
                 f"{doc.name} quotes {m.group('text')!r} for {m.group('path')}?{m.group('query')}#{m.group('col')} = {cell!r}"
@@ -142,25 +146,29 @@ def test_files_the_code_names_exist():
     assert not missing, missing
 
 
-# A measured number in README's prose: a percentage, "N of M" or "N points". Each one must carry
-# its pointer (sync_doc_tables' quote), so that no headline number is typed by hand. Code, the
-# synced table blocks, text quoted whole (the claims table's cells) and the claim a table row
-# states (its first two cells: the number and the paper's words) are not measured here.
+# A measured number in the docs' prose: a percentage, "N of M" or "N points". Each one carries a
+# pointer: the cell it quotes (sync_doc_tables' quote, or a file as an earlier commit holds it), or,
+# for a number that is not measured (a criterion, a setting, a rule's threshold), the constant of
+# the code that holds it ('fixed:'). So no number is typed by hand. Code, the synced table blocks,
+# text quoted whole (the claims table's cells) and the claim a table row states (its first two
+# cells: the number and the paper's words) are not measured here.
 MEASURED = re.compile(r"(?<![\w.\-])(\d+(?:\.\d+)?)(?:%(?! (?:interval|bootstrap|Wilson))| of \d| points)")
+POINTER = re.compile(r"<!-- (?:= |fixed: ).*?-->", re.S)
 
 
 def unpointed_numbers(text: str) -> list[str]:
     text = sync.TEXT.sub("<!--", sync.BLOCK.sub("", text))
     text = re.sub(r"^\|[^|\n]*\|[^|\n]*\|", "|", text, flags=re.M)
-    text = re.sub(r"```.*?```|`[^`]*`|<!--.*?-->", lambda m: "<!--" if m.group(0).startswith("<!--") else "",
+    text = re.sub(r"```.*?```|`[^`]*`|<!--.*?-->", lambda m: "<!--" if POINTER.fullmatch(m.group(0)) else "",
                   text, flags=re.S)
     return [text[max(0, m.start() - 30):m.end()].replace("\n", " ") for m in MEASURED.finditer(text)
             if not text.startswith("<!--", m.end(1))]
 
 
-def test_readme_types_no_measured_number_by_hand():
-    found = unpointed_numbers((ROOT / "README.md").read_text())
-    assert not found, f"README.md numbers without a pointer: {found}"
+def test_the_docs_type_no_measured_number_by_hand():
+    found = {doc.name: unpointed_numbers(doc.read_text()) for doc in sync.doc_files()}
+    found = {k: v for k, v in found.items() if v}
+    assert not found, f"numbers without a pointer: {found}"
 
 
 def test_the_unpointed_number_check_catches_them():
@@ -172,3 +180,28 @@ def test_the_unpointed_number_check_catches_them():
     assert not unpointed_numbers(f"```\n90% in a code block\n```\n(reached 3<!-- = {csv} --> of 50)")
     assert not unpointed_numbers(f"| 8 | all at TSR ≥ 90% | *TSR ACT 59.0% [42.9, 74.0]*<!-- = {csv} --> |")
     assert unpointed_numbers("| 8 | all at TSR ≥ 90% | 59.0% |") == ["| 59.0%"]
+    fixed = "<!-- fixed: common/evaluate/metrics.py:SEEDS_WITHIN_PTS -->"
+    assert not unpointed_numbers(f"the seeds lie within 20{fixed} points")
+    assert unpointed_numbers("the seeds lie within 20<!-- a note --> points")  # not a pointer
+
+
+def test_fixed_numbers_equal_their_constants():
+    n = 0
+    for doc in sync.doc_files():
+        text = doc.read_text()
+        assert not sync.stale_fixed(text), f"{doc.name}: {sync.stale_fixed(text)}"
+        n += len(sync.FIXED.findall(text))
+    assert n >= 10, "the docs mark (almost) no fixed number"
+
+
+def test_a_wrong_fixed_number_and_a_sum_are_read_right():
+    fixed = "<!-- fixed: common/evaluate/metrics.py:SEEDS_WITHIN_PTS -->"
+    assert not sync.stale_fixed(f"within 20{fixed} points")
+    assert sync.stale_fixed(f"within 25{fixed} points") == [f"25{fixed}"]
+    assert sync.fixed_ok("90", "common/evaluate/claims.py", "PP_HIGH_TSR")
+    assert sync.tally("block missed 25; gripper opened mid-air 1; block missed 2", "block missed") == 27
+    assert sync.tally("", "block missed") == 0
+    rows = sync.matching_rows("results/cpu/tables/demos_seeds.csv", "case=person&model=act")
+    assert len(rows) == 3
+    assert sync.quoted_value("results/cpu/tables/demos_seeds.csv", "case=person&model=act",
+                             "sum:successes") == sum(float(x) for x in rows["successes"])

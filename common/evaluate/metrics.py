@@ -109,6 +109,10 @@ def t_interval(values) -> tuple[float, float]:
 # of the 3 training seeds' 50-start TSRs at which one seed represents the model.
 SEEDS_WITHIN_PTS = 20.0
 
+# The TSR each model is to reach on the 50 evaluation starts, in each seed (the same done-when):
+# stated in the docs, which name this constant; no table's verdict reads it.
+TSR_TARGETS = {"pick_and_place": 90.0, "wiping": 95.0}
+
 # A lever on the trainings against the committed setting (paper.CHOICES "step_budget" and
 # "demos_per_combination"): the candidate needs at least LEVER_GAIN more pooled development-start
 # successes (of 300: 2 models x 3 seeds x 50 starts), and no model's seed range (max - min
