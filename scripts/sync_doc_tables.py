@@ -17,7 +17,8 @@ so it reads in italics or bold:
 and is rewritten as the cell's text. Besides a CSV, claims.json can be quoted the same way; its
 dict fields are written as the claims table writes them, in the claim's order (the ours_* values
 joined by '; ', the paper's numbers by common/evaluate/claims.py paper_text).
-A sum over every matching row, for a number pooled over seeds, is written '#sum:<column>':
+A sum over every matching row, for a number pooled over seeds, is written '#sum:<column>' (a
+column of True/False counts the True):
     32<!-- = results/cpu/tables/demos_seeds.csv?case=person_hidden256&model=cvae_lstm#sum:successes -->
 and '#sum:<column>/<kind>' sums one kind's count from cells written 'kind N; kind M' (a failures
 column), an underscore in the kind standing for a space:
@@ -144,7 +145,8 @@ def quoted_value(path: str, query: str, col: str) -> float:
         raise ValueError(f"no row of {path} matches {query!r} with a column {col!r}")
     if kind:
         return float(sum(tally(c, kind.replace("_", " ")) for c in frame[col]))
-    return float(sum(float(c) for c in frame[col]))
+    return float(sum({"True": 1.0, "False": 0.0}.get(c) if c in ("True", "False") else float(c)
+                     for c in frame[col]))
 
 
 def fixed_values(path: str, name: str) -> list[float]:

@@ -152,7 +152,8 @@ def test_files_the_code_names_exist():
 # the code that holds it ('fixed:'). So no number is typed by hand. Code, the synced table blocks,
 # text quoted whole (the claims table's cells) and the claim a table row states (its first two
 # cells: the number and the paper's words) are not measured here.
-MEASURED = re.compile(r"(?<![\w.\-])(\d+(?:\.\d+)?)(?:%(?! (?:interval|bootstrap|Wilson))| of \d| points)")
+MEASURED = re.compile(r"(?<![\w.\-])(?<!bootstrap )(?<!Wilson )(\d+(?:\.\d+)?)"
+                      r"(?:%(?! (?:interval|bootstrap|Wilson))| of \d| points)")
 POINTER = re.compile(r"<!-- (?:= |fixed: ).*?-->", re.S)
 
 
@@ -176,6 +177,7 @@ def test_the_unpointed_number_check_catches_them():
     assert unpointed_numbers("ACT succeeds in 85% of its starts") == ["ACT succeeds in 85%"]
     assert len(unpointed_numbers("12 of 50 starts, 20 points apart")) == 2
     assert not unpointed_numbers("a [95% interval] on each cell")  # an interval's level
+    assert not unpointed_numbers("ci_lo, ci_hi (bootstrap 95% over the sets; Wilson 95%)")
     assert not unpointed_numbers(f"ACT succeeds in 85<!-- = {csv} -->% of `a 10% tail` starts")
     assert not unpointed_numbers(f"```\n90% in a code block\n```\n(reached 3<!-- = {csv} --> of 50)")
     assert not unpointed_numbers(f"| 8 | all at TSR ≥ 90% | *TSR ACT 59.0% [42.9, 74.0]*<!-- = {csv} --> |")
