@@ -33,6 +33,7 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -50,6 +51,15 @@ EXECUTORS = ("local", "slurm")
 
 class SweepError(Exception):
     """A declared experiment that cannot be read or expanded (one line, no traceback)."""
+
+
+def job_seed(job_dir: Path | str) -> int:
+    """The training seed of a job folder, from the name the experiments give it ('<...>_seed<N>',
+    e.g. pick_and_place_act_seed2); SweepError where the name ends in no seed."""
+    m = re.search(r"seed(\d+)$", Path(job_dir).name)
+    if not m:
+        raise SweepError(f"{job_dir}: a job folder's name ends in seed<N>")
+    return int(m.group(1))
 
 
 @dataclass

@@ -29,7 +29,7 @@ import torch
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from common import paper  # noqa: E402
+from common import paper, sweep  # noqa: E402
 from common.evaluate import metrics, tables  # noqa: E402
 from common.io import StageError, load_script, pyplot, read_jsonl, run_stage, save_figure, write_csv, write_text  # noqa: E402
 from common.learn import averaging, models  # noqa: E402
@@ -80,7 +80,7 @@ def val_losses(run_dir: Path) -> pd.DataFrame:
     rows = []
     for log in sorted((run_dir / PILOTS).glob("*/checkpoints/*/*/log.jsonl")):
         task, model = log.parent.parent.name, log.parent.name
-        seed = int(log.parents[3].name.rsplit("seed", 1)[1])
+        seed = sweep.job_seed(log.parents[3])
         for r in read_jsonl(log):
             if r["split"] == "val":
                 rows.append(dict(task=task, model=model, seed=seed, step=int(r["step"]), val_rec=r["rec"]))

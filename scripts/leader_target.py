@@ -41,7 +41,7 @@ import pandas as pd
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from common import paper  # noqa: E402
+from common import paper, sweep  # noqa: E402
 from common.evaluate import tables  # noqa: E402
 from common.learn import models  # noqa: E402
 from common.io import StageError, load_script, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
@@ -115,7 +115,7 @@ def episodes(run_dir: Path, mech) -> dict:
                     continue
                 policy = models.load_policy(job / "checkpoints" / TASK / model / "weights.pt")
                 for e in curves:
-                    e["seed"] = int(job.name.rsplit("seed", 1)[1])
+                    e["seed"] = sweep.job_seed(job)
                     e.update(dict(NO_CHUNKS) if e["curves"] is None else
                              raw_chunks(policy, e["trace"], e["curves"]["t_close"]))
                     eps.append(e)

@@ -44,7 +44,7 @@ import pandas as pd
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from common import paper  # noqa: E402
+from common import paper, sweep  # noqa: E402
 from common.evaluate import claims, metrics, results, tables  # noqa: E402
 from common.io import StageError, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
 
@@ -95,7 +95,7 @@ def training_rows(run_dir: Path) -> pd.DataFrame:
     jobs += [(source, model, run_dir / DEMOS / case) for source, (case, models) in DEMOS_CASES.items()
              for model in models]
     for source, model, folder in jobs:
-        for seed, job in sorted((int(p.name.rsplit("seed", 1)[1]), p) for p in folder.glob(f"{TASK}_{model}_seed*")):
+        for seed, job in sorted((sweep.job_seed(p), p) for p in folder.glob(f"{TASK}_{model}_seed*")):
             df = results.read_rollouts(job, TASK, model)
             if df is not None and len(df[df["kind"] == "starts"]):
                 rows.append(dict(source=source, model=model, seed=seed, **counts(df[df["kind"] == "starts"])))

@@ -330,3 +330,12 @@ def test_weights_arms_rule_over_two_sets_of_the_same_jobs(tmp_path):
     wa.main(["table", "--run-dir", str(run), "--pilots", "pilots/twins", "--name", "twins",
              "--pool-with", "weights_arms"])
     assert "not applied" in (run / "tables" / "twins.md").read_text().splitlines()[0]
+
+
+def test_a_job_folder_gives_its_seed():
+    assert sweep.job_seed(Path("runs/x/pick_and_place_act_seed2")) == 2
+    assert sweep.job_seed("pick_and_place_cvae_lstm_seed10") == 10
+    with pytest.raises(sweep.SweepError):
+        sweep.job_seed("pick_and_place_act_seed")
+    with pytest.raises(sweep.SweepError):
+        sweep.job_seed("seed2_pick_and_place")
