@@ -47,6 +47,7 @@ from common.learn import models  # noqa: E402
 from common.io import StageError, load_script, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
 
 TASK, MODELS = "pick_and_place", ("act", "cvae_lstm")
+FALL_FROM, FALL_TO = 0.1, 0.9  # a closing's duration: from 10% to 90% of the finger's fall
 CHUNK_DROP = 0.3  # rad: a chunk whose finger falls by more than this predicts a closing
 CASES = {"person": "follower's next states (the paper)",
          "person_leader_target": "leader's next states (bilateral IL's reading)"}
@@ -62,7 +63,7 @@ def _fall(t: np.ndarray, q8: np.ndarray, top: float, low: float, min_drop: float
     if top - low < min_drop:
         return float("nan"), float("nan")
     at = lambda frac: t[np.argmax(q8 <= top - frac * (top - low))]  # noqa: E731
-    return 1000.0 * float(at(0.9) - at(0.1)), float(at(0.5))
+    return 1000.0 * float(at(FALL_TO) - at(FALL_FROM)), float(at(0.5))
 
 
 def close_ms(t: np.ndarray, q8: np.ndarray) -> float:

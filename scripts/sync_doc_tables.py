@@ -21,8 +21,12 @@ A sum over every matching row, for a number pooled over seeds, is written '#sum:
 column of True/False counts the True):
     32<!-- = results/cpu/tables/demos_seeds.csv?case=person_hidden256&model=cvae_lstm#sum:successes -->
 and '#sum:<column>/<kind>' sums one kind's count from cells written 'kind N; kind M' (a failures
-column), an underscore in the kind standing for a space:
+column), an underscore in the kind standing for a space (and %XX for another character, %28 %29
+for parentheses):
     62<!-- = results/cpu/tables/demos_seeds.csv?case=person_hidden256&model=cvae_lstm#sum:failures/block_missed -->
+'#item:<column>/<i>' reads the i-th number (from 0) of a cell of space-separated numbers (a
+per-seed 'values' cell):
+    94.2<!-- = results/cpu/tables/results_seeds.csv?task=wiping&model=act&metric=tsr#item:values/2 -->
 A query value may spell a space or another character as %XX (%20).
 A figure kept from an earlier regeneration quotes the file as that commit holds it, 'path@commit':
     42<!-- = results/cpu/tables/starts.csv@335b040?task=wiping&model=act&kind=starts#successes -->
@@ -40,6 +44,7 @@ Usage: .venv/bin/python scripts/sync_doc_tables.py [--check]
 from __future__ import annotations
 
 import functools
+from urllib.parse import unquote
 import io
 import re
 import subprocess
@@ -48,7 +53,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 BLOCK = re.compile(r"(<!-- table: (?P<path>[^ ]+) -->\n)(?P<body>.*?)(<!-- end table -->)", re.S)
-CELL = r"<!-- = (?P<path>[^?#\s]+)\?(?P<query>[^#\s]*)#(?P<col>(?:sum:)?\w+(?:/\w+)?) -->"
+CELL = r"<!-- = (?P<path>[^?#\s]+)\?(?P<query>[^#\s]*)#(?P<col>(?:sum:|item:)?\w+(?:/[\w%]+)?) -->"
 QUOTE = re.compile(r"(?P<num>[-+−]?\d+(?:\.\d+)?)(?P<pct>%?)" + CELL)
 TEXT = re.compile(r"(?P<stars>\*\*?)(?P<text>[^*\n]+)(?P=stars)" + CELL)
 FIXED = re.compile(r"(?P<num>[-+−]?\d+(?:\.\d+)?)<!-- fixed: (?P<path>[^:\s]+):(?P<name>\w+) -->")
@@ -96,8 +101,6 @@ def _records(path: str):
 def matching_rows(path: str, query: str):
     """The rows of a CSV (or claims.json) whose columns equal every key=value of the query, as text;
     ValueError when the file lacks a key's column."""
-    from urllib.parse import unquote
-
     import pandas as pd
     frame = (_records(path) if path.endswith(".json")
              else pd.read_csv(io.StringIO(read_text(path)), dtype=str, keep_default_na=False))
@@ -137,6 +140,9 @@ def tally(cell: str, kind: str) -> int:
 def quoted_value(path: str, query: str, col: str) -> float:
     """The number a prose number quotes (QUOTE): the first matching row's cell, or with 'sum:' the
     sum over every matching row; ValueError when no row matches."""
+    if col.startswith("item:"):
+        col, _, index = col[len("item:"):].partition("/")
+        return float(quoted_cell(path, query, col).split()[int(index)])
     if not col.startswith("sum:"):
         return float(quoted_cell(path, query, col))
     col, _, kind = col[len("sum:"):].partition("/")
@@ -144,7 +150,8 @@ def quoted_value(path: str, query: str, col: str) -> float:
     if not len(frame) or col not in frame.columns:
         raise ValueError(f"no row of {path} matches {query!r} with a column {col!r}")
     if kind:
-        return float(sum(tally(c, kind.replace("_", " ")) for c in frame[col]))
+        kind = unquote(kind.replace("_", " "))
+        return float(sum(tally(c, kind) for c in frame[col]))
     return float(sum({"True": 1.0, "False": 0.0}.get(c) if c in ("True", "False") else float(c)
                      for c in frame[col]))
 

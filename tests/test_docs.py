@@ -158,7 +158,7 @@ POINTER = re.compile(r"<!-- (?:= |fixed: ).*?-->", re.S)
 
 
 def unpointed_numbers(text: str) -> list[str]:
-    text = sync.TEXT.sub("<!--", sync.BLOCK.sub("", text))
+    text = sync.TEXT.sub("<!-- = -->", sync.BLOCK.sub("", text))  # a whole pointer: the next step reads it
     text = re.sub(r"^\|[^|\n]*\|[^|\n]*\|", "|", text, flags=re.M)
     text = re.sub(r"```.*?```|`[^`]*`|<!--.*?-->", lambda m: "<!--" if POINTER.fullmatch(m.group(0)) else "",
                   text, flags=re.S)
@@ -182,6 +182,9 @@ def test_the_unpointed_number_check_catches_them():
     assert not unpointed_numbers(f"```\n90% in a code block\n```\n(reached 3<!-- = {csv} --> of 50)")
     assert not unpointed_numbers(f"| 8 | all at TSR ≥ 90% | *TSR ACT 59.0% [42.9, 74.0]*<!-- = {csv} --> |")
     assert unpointed_numbers("| 8 | all at TSR ≥ 90% | 59.0% |") == ["| 59.0%"]
+    # a quoted text hides no prose after it
+    found = unpointed_numbers(f"*verdict*<!-- = {csv} --> then 12% of them, 3<!-- = {csv} -->")
+    assert len(found) == 1 and found[0].endswith("then 12%")
     fixed = "<!-- fixed: common/evaluate/metrics.py:SEEDS_WITHIN_PTS -->"
     assert not unpointed_numbers(f"the seeds lie within 20{fixed} points")
     assert unpointed_numbers("the seeds lie within 20<!-- a note --> points")  # not a pointer
@@ -203,6 +206,9 @@ def test_a_wrong_fixed_number_and_a_sum_are_read_right():
     assert sync.fixed_ok("90", "common/evaluate/claims.py", "PP_HIGH_TSR")
     assert sync.tally("block missed 25; gripper opened mid-air 1; block missed 2", "block missed") == 27
     assert sync.tally("", "block missed") == 0
+    seeds = "results/cpu/tables/results_seeds.csv"
+    cell = sync.quoted_cell(seeds, "task=wiping&model=act&metric=tsr", "values").split()
+    assert sync.quoted_value(seeds, "task=wiping&model=act&metric=tsr", "item:values/2") == float(cell[2])
     rows = sync.matching_rows("results/cpu/tables/demos_seeds.csv", "case=person&model=act")
     assert len(rows) == 3
     assert sync.quoted_value("results/cpu/tables/demos_seeds.csv", "case=person&model=act",

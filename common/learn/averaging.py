@@ -20,7 +20,8 @@ ARM_LABELS = {"last": "last iterate", "mean": "mean of the last 4 snapshots",
 # How each arm is trained and which of its weights weights.pt holds: (--weights, --lr-schedule).
 ARM_TRAINING = {"last": ("last", "constant"), "mean": ("mean", "constant"),
                 "ema": ("ema", "constant"), "decay": ("last", "linear_tail")}
-SNAPSHOTS = 10  # snapshots a study training saves: one at every 10% of its budget
+SNAPSHOT_PCTS = (10, 20, 30, 40, 50, 60, 70, 80, 90, 100)  # where a study training saves, % of its budget
+SNAPSHOTS = len(SNAPSHOT_PCTS)  # snapshots a study training saves: one at every 10% of its budget
 MEAN_LAST = 4  # arm "mean": the last four snapshots (70, 80, 90, 100% of the budget)
 EMA_FRACTION = 10  # arm "ema": time constant budget / 10 steps
 DECAY_FROM = 0.8  # arm "decay": the lr falls linearly to zero over the last 20% of the budget

@@ -135,6 +135,11 @@ class Plan:
         return p, v, seg.gripper, seg.press_n
 
 
+# A demonstration's natural variability: the standard deviations of its overall timing, amplitude
+# and force factors (each drawn around 1).
+TIMING_SD, AMPLITUDE_SD, FORCE_SD = 0.03, 0.06, 0.04
+
+
 @dataclass
 class Variation:
     """Natural variability of one demonstration."""
@@ -146,8 +151,8 @@ class Variation:
 
     @staticmethod
     def draw(rng: np.random.Generator) -> "Variation":
-        return Variation(timing=float(rng.normal(1.0, 0.03)), amplitude=float(rng.normal(1.0, 0.06)),
-                         force=float(rng.normal(1.0, 0.04)),
+        return Variation(timing=float(rng.normal(1.0, TIMING_SD)), amplitude=float(rng.normal(1.0, AMPLITUDE_SD)),
+                         force=float(rng.normal(1.0, FORCE_SD)),
                          object_dxy=tuple(rng.uniform(-OBJECT_OFFSET_M, OBJECT_OFFSET_M, size=2)),
                          start_dq=np.concatenate([rng.uniform(-0.03, 0.03, size=7), [0.0]]))
 

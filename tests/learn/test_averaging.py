@@ -237,3 +237,9 @@ def test_a_weights_file_of_other_weights_is_refused(tmp_path):
                             check_latents=True))
     with pytest.raises(StageError, match="holds the mean weights"):
         train_stage.main(config(tmp_path, model="act", steps=10, check_latents=True))
+
+
+def test_the_snapshot_shares_the_docs_name_are_where_a_study_training_saves():
+    budget = 3200
+    assert [100 * s / budget for s in averaging.snapshot_steps(averaging.SNAPSHOTS, budget)] \
+        == list(averaging.SNAPSHOT_PCTS)
