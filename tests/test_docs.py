@@ -146,14 +146,14 @@ def test_files_the_code_names_exist():
     assert not missing, missing
 
 
-# A measured number in the docs' prose: a percentage, "N of M" or "N points". Each one carries a
+# A measured number in the docs' prose: a percentage, "N of M", "N/M" or "N points". Each one carries a
 # pointer: the cell it quotes (sync_doc_tables' quote, or a file as an earlier commit holds it), or,
 # for a number that is not measured (a criterion, a setting, a rule's threshold), the constant of
 # the code that holds it ('fixed:'). So no number is typed by hand. Code, the synced table blocks,
 # text quoted whole (the claims table's cells) and the claim a table row states (its first two
 # cells: the number and the paper's words) are not measured here.
 MEASURED = re.compile(r"(?<![\w.\-])(?<!bootstrap )(?<!Wilson )(\d+(?:\.\d+)?)"
-                      r"(?:%(?! (?:interval|bootstrap|Wilson))| of \d| points)")
+                      r"(?:%(?! (?:interval|bootstrap|Wilson))| of \d| points|/\d)")
 POINTER = re.compile(r"<!-- (?:= |fixed: ).*?-->", re.S)
 
 
@@ -176,6 +176,7 @@ def test_the_unpointed_number_check_catches_them():
     csv = "results/cpu/tables/starts.csv?task=wiping&model=act&kind=starts#tsr"
     assert unpointed_numbers("ACT succeeds in 85% of its starts") == ["ACT succeeds in 85%"]
     assert len(unpointed_numbers("12 of 50 starts, 20 points apart")) == 2
+    assert len(unpointed_numbers("7/39 rollouts, 1/log(i+1) weights, results/cpu/seed1/x")) == 1
     assert not unpointed_numbers("a [95% interval] on each cell")  # an interval's level
     assert not unpointed_numbers("ci_lo, ci_hi (bootstrap 95% over the sets; Wilson 95%)")
     assert not unpointed_numbers(f"ACT succeeds in 85<!-- = {csv} -->% of `a 10% tail` starts")
