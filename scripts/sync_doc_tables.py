@@ -38,18 +38,20 @@ The value is a literal: a number, or a dict, list or tuple of them, one of which
 number, or equal it as a percentage (0.9 for 90).
 The docs are README.md and every docs/*.md.
 reproduce_all.sh runs this after 05_tables.py for the default cpu run directory.
-Usage: .venv/bin/python scripts/sync_doc_tables.py [--check]
+`--problems DOC ...` writes nothing and lists what the tests would fail on in those docs' numbers
+(doc_problems): numbers typed without a pointer, broken or stale pointers, wrong fixed numbers.
+Usage: .venv/bin/python scripts/sync_doc_tables.py [--check | --problems README.md docs/*.md]
 """
 
 from __future__ import annotations
 
 import functools
-from urllib.parse import unquote
 import io
 import re
 import subprocess
 import sys
 from pathlib import Path
+from urllib.parse import unquote
 
 ROOT = Path(__file__).resolve().parent.parent
 BLOCK = re.compile(r"(<!-- table: (?P<path>[^ ]+) -->\n)(?P<body>.*?)(<!-- end table -->)", re.S)
@@ -57,6 +59,15 @@ CELL = r"<!-- = (?P<path>[^?#\s]+)\?(?P<query>[^#\s]*)#(?P<col>(?:sum:|item:)?\w
 QUOTE = re.compile(r"(?P<num>[-+−]?\d+(?:\.\d+)?)(?P<pct>%?)" + CELL)
 TEXT = re.compile(r"(?P<stars>\*\*?)(?P<text>[^*\n]+)(?P=stars)" + CELL)
 FIXED = re.compile(r"(?P<num>[-+−]?\d+(?:\.\d+)?)<!-- fixed: (?P<path>[^:\s]+):(?P<name>\w+) -->")
+# A measured number in the docs' prose: a percentage, "N of M", "N/M" or "N points". Each one carries a
+# pointer: the cell it quotes (a QUOTE, or a file as an earlier commit holds it), or, for a number
+# that is not measured (a criterion, a setting, a rule's threshold), the constant of the code that
+# holds it (FIXED). So no number is typed by hand. Code, the synced table blocks, text quoted whole
+# (the claims table's cells) and the claim a table row states (its first two cells: the number and
+# the paper's words) are not measured here.
+MEASURED = re.compile(r"(?<![\w.\-])(?<!bootstrap )(?<!Wilson )(\d+(?:\.\d+)?)"
+                      r"(?:%(?! (?:interval|bootstrap|Wilson))| of \d| points|/\d)")
+POINTER = re.compile(r"<!-- (?:= |fixed: ).*?-->", re.S)
 
 
 @functools.lru_cache(maxsize=None)
@@ -98,12 +109,19 @@ def _records(path: str):
                          for r in json.loads(read_text(path))])
 
 
+@functools.lru_cache(maxsize=None)
+def _frame(path: str):
+    """A quoted file as a frame of text cells, parsed once (the frames filtered from it are new ones)."""
+    import pandas as pd
+    return (_records(path) if path.endswith(".json")
+            else pd.read_csv(io.StringIO(read_text(path)), dtype=str, keep_default_na=False))
+
+
 def matching_rows(path: str, query: str):
     """The rows of a CSV (or claims.json) whose columns equal every key=value of the query, as text;
     ValueError when the file lacks a key's column."""
     import pandas as pd
-    frame = (_records(path) if path.endswith(".json")
-             else pd.read_csv(io.StringIO(read_text(path)), dtype=str, keep_default_na=False))
+    frame = _frame(path)
     for key, want in (kv.split("=", 1) for kv in query.split("&") if kv):
         want = unquote(want)
         if key not in frame.columns:
@@ -116,14 +134,19 @@ def matching_rows(path: str, query: str):
     return frame
 
 
+def _column(path: str, query: str, col: str):
+    """The column `col` of the rows matching the query; ValueError when no row matches."""
+    frame = matching_rows(path, query)
+    if not len(frame) or col not in frame.columns:
+        raise ValueError(f"no row of {path} matches {query!r} with a column {col!r}")
+    return frame[col]
+
+
 def quoted_cell(path: str, query: str, col: str) -> str:
     """The text of the cell a doc quotes (QUOTE, TEXT); ValueError when no row matches."""
     if col.startswith("sum:"):
         return repr(quoted_value(path, query, col))
-    frame = matching_rows(path, query)
-    if not len(frame) or col not in frame.columns:
-        raise ValueError(f"no row of {path} matches {query!r} with a column {col!r}")
-    return str(frame.iloc[0][col])
+    return str(_column(path, query, col).iloc[0])
 
 
 def tally(cell: str, kind: str) -> int:
@@ -146,14 +169,11 @@ def quoted_value(path: str, query: str, col: str) -> float:
     if not col.startswith("sum:"):
         return float(quoted_cell(path, query, col))
     col, _, kind = col[len("sum:"):].partition("/")
-    frame = matching_rows(path, query)
-    if not len(frame) or col not in frame.columns:
-        raise ValueError(f"no row of {path} matches {query!r} with a column {col!r}")
+    cells = _column(path, query, col)
     if kind:
         kind = unquote(kind.replace("_", " "))
-        return float(sum(tally(c, kind) for c in frame[col]))
-    return float(sum({"True": 1.0, "False": 0.0}.get(c) if c in ("True", "False") else float(c)
-                     for c in frame[col]))
+        return float(sum(tally(c, kind) for c in cells))
+    return float(sum(1.0 if c == "True" else 0.0 if c == "False" else float(c) for c in cells))
 
 
 def fixed_values(path: str, name: str) -> list[float]:
@@ -164,7 +184,7 @@ def fixed_values(path: str, name: str) -> list[float]:
     for node in tree.body:
         targets = (node.targets if isinstance(node, ast.Assign)
                    else [node.target] if isinstance(node, ast.AnnAssign) else [])
-        for i, t in enumerate(targets):
+        for t in targets:
             elts = t.elts if isinstance(t, ast.Tuple) else [t]
             for j, e in enumerate(elts):
                 if isinstance(e, ast.Name) and e.id == name:
@@ -204,6 +224,41 @@ def format_like(quoted: str, value: float) -> str:
     return text if not quoted.startswith("+") or value < 0 else "+" + text
 
 
+def unpointed_numbers(text: str) -> list[str]:
+    """The measured numbers (MEASURED) of a doc's prose that carry no pointer, each with the 30
+    characters before it."""
+    text = TEXT.sub("<!-- = -->", BLOCK.sub("", text))  # a whole pointer: the next step reads it
+    text = re.sub(r"^\|[^|\n]*\|[^|\n]*\|", "|", text, flags=re.M)
+    text = re.sub(r"```.*?```|`[^`]*`|<!--.*?-->", lambda m: "<!--" if POINTER.fullmatch(m.group(0)) else "",
+                  text, flags=re.S)
+    return [text[max(0, m.start() - 30):m.end()].replace("\n", " ") for m in MEASURED.finditer(text)
+            if not text.startswith("<!--", m.end(1))]
+
+
+def doc_problems(text: str) -> list[str]:
+    """Everything tests/test_docs.py would fail on in one doc's numbers, as lines: numbers without a
+    pointer, broken pointers, quoted numbers and texts that differ from their cells, and fixed numbers
+    that differ from their constants."""
+    out = [f"no pointer: ...{x}" for x in unpointed_numbers(text)]
+    for pattern, read, field in ((QUOTE, quoted_value, "num"), (TEXT, quoted_cell, "text")):
+        for m in pattern.finditer(text):
+            if not committed(m.group("path")):
+                continue
+            try:
+                cell = read(m.group("path"), m.group("query"), m.group("col"))
+            except Exception as e:  # noqa: BLE001 - a broken pointer is reported, not raised
+                out.append(f"broken pointer {m.group(0)}: {e}")
+                continue
+            cell = format_like(m.group("num"), cell) if field == "num" else cell
+            if cell != m.group(field):
+                out.append(f"stale: {m.group(0)} (the cell says {cell!r})")
+    try:
+        out += [f"fixed number differs from its constant: {x}" for x in stale_fixed(text)]
+    except Exception as e:  # noqa: BLE001
+        out.append(f"broken fixed mark: {e}")
+    return out
+
+
 def doc_files() -> list[Path]:
     return [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 
@@ -227,7 +282,19 @@ def synced(text: str) -> str:
     return TEXT.sub(quote_text, QUOTE.sub(quote, BLOCK.sub(fill, text)))
 
 
+def report(paths: list[str]) -> int:
+    """--problems: each named doc's doc_problems, and 1 where any doc has one."""
+    bad = 0
+    for arg in paths:
+        found = doc_problems(Path(arg).read_text())
+        bad += len(found)
+        print(f"{arg}: {len(found)} problem(s)", *found, sep="\n  ")
+    return 1 if bad else 0
+
+
 def main() -> int:
+    if "--problems" in sys.argv:
+        return report(sys.argv[sys.argv.index("--problems") + 1:])
     stale = []
     for doc in doc_files():
         text = doc.read_text()

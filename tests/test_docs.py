@@ -146,49 +146,29 @@ def test_files_the_code_names_exist():
     assert not missing, missing
 
 
-# A measured number in the docs' prose: a percentage, "N of M", "N/M" or "N points". Each one carries a
-# pointer: the cell it quotes (sync_doc_tables' quote, or a file as an earlier commit holds it), or,
-# for a number that is not measured (a criterion, a setting, a rule's threshold), the constant of
-# the code that holds it ('fixed:'). So no number is typed by hand. Code, the synced table blocks,
-# text quoted whole (the claims table's cells) and the claim a table row states (its first two
-# cells: the number and the paper's words) are not measured here.
-MEASURED = re.compile(r"(?<![\w.\-])(?<!bootstrap )(?<!Wilson )(\d+(?:\.\d+)?)"
-                      r"(?:%(?! (?:interval|bootstrap|Wilson))| of \d| points|/\d)")
-POINTER = re.compile(r"<!-- (?:= |fixed: ).*?-->", re.S)
-
-
-def unpointed_numbers(text: str) -> list[str]:
-    text = sync.TEXT.sub("<!-- = -->", sync.BLOCK.sub("", text))  # a whole pointer: the next step reads it
-    text = re.sub(r"^\|[^|\n]*\|[^|\n]*\|", "|", text, flags=re.M)
-    text = re.sub(r"```.*?```|`[^`]*`|<!--.*?-->", lambda m: "<!--" if POINTER.fullmatch(m.group(0)) else "",
-                  text, flags=re.S)
-    return [text[max(0, m.start() - 30):m.end()].replace("\n", " ") for m in MEASURED.finditer(text)
-            if not text.startswith("<!--", m.end(1))]
-
-
 def test_the_docs_type_no_measured_number_by_hand():
-    found = {doc.name: unpointed_numbers(doc.read_text()) for doc in sync.doc_files()}
+    found = {doc.name: sync.unpointed_numbers(doc.read_text()) for doc in sync.doc_files()}
     found = {k: v for k, v in found.items() if v}
     assert not found, f"numbers without a pointer: {found}"
 
 
 def test_the_unpointed_number_check_catches_them():
     csv = "results/cpu/tables/starts.csv?task=wiping&model=act&kind=starts#tsr"
-    assert unpointed_numbers("ACT succeeds in 85% of its starts") == ["ACT succeeds in 85%"]
-    assert len(unpointed_numbers("12 of 50 starts, 20 points apart")) == 2
-    assert len(unpointed_numbers("7/39 rollouts, 1/log(i+1) weights, results/cpu/seed1/x")) == 1
-    assert not unpointed_numbers("a [95% interval] on each cell")  # an interval's level
-    assert not unpointed_numbers("ci_lo, ci_hi (bootstrap 95% over the sets; Wilson 95%)")
-    assert not unpointed_numbers(f"ACT succeeds in 85<!-- = {csv} -->% of `a 10% tail` starts")
-    assert not unpointed_numbers(f"```\n90% in a code block\n```\n(reached 3<!-- = {csv} --> of 50)")
-    assert not unpointed_numbers(f"| 8 | all at TSR ≥ 90% | *TSR ACT 59.0% [42.9, 74.0]*<!-- = {csv} --> |")
-    assert unpointed_numbers("| 8 | all at TSR ≥ 90% | 59.0% |") == ["| 59.0%"]
+    assert sync.unpointed_numbers("ACT succeeds in 85% of its starts") == ["ACT succeeds in 85%"]
+    assert len(sync.unpointed_numbers("12 of 50 starts, 20 points apart")) == 2
+    assert len(sync.unpointed_numbers("7/39 rollouts, 1/log(i+1) weights, results/cpu/seed1/x")) == 1
+    assert not sync.unpointed_numbers("a [95% interval] on each cell")  # an interval's level
+    assert not sync.unpointed_numbers("ci_lo, ci_hi (bootstrap 95% over the sets; Wilson 95%)")
+    assert not sync.unpointed_numbers(f"ACT succeeds in 85<!-- = {csv} -->% of `a 10% tail` starts")
+    assert not sync.unpointed_numbers(f"```\n90% in a code block\n```\n(reached 3<!-- = {csv} --> of 50)")
+    assert not sync.unpointed_numbers(f"| 8 | all at TSR ≥ 90% | *TSR ACT 59.0% [42.9, 74.0]*<!-- = {csv} --> |")
+    assert sync.unpointed_numbers("| 8 | all at TSR ≥ 90% | 59.0% |") == ["| 59.0%"]
     # a quoted text hides no prose after it
-    found = unpointed_numbers(f"*verdict*<!-- = {csv} --> then 12% of them, 3<!-- = {csv} -->")
+    found = sync.unpointed_numbers(f"*verdict*<!-- = {csv} --> then 12% of them, 3<!-- = {csv} -->")
     assert len(found) == 1 and found[0].endswith("then 12%")
     fixed = "<!-- fixed: common/evaluate/metrics.py:SEEDS_WITHIN_PTS -->"
-    assert not unpointed_numbers(f"the seeds lie within 20{fixed} points")
-    assert unpointed_numbers("the seeds lie within 20<!-- a note --> points")  # not a pointer
+    assert not sync.unpointed_numbers(f"the seeds lie within 20{fixed} points")
+    assert sync.unpointed_numbers("the seeds lie within 20<!-- a note --> points")  # not a pointer
 
 
 def test_fixed_numbers_equal_their_constants():
@@ -214,3 +194,14 @@ def test_a_wrong_fixed_number_and_a_sum_are_read_right():
     assert len(rows) == 3
     assert sync.quoted_value("results/cpu/tables/demos_seeds.csv", "case=person&model=act",
                              "sum:successes") == sum(float(x) for x in rows["successes"])
+
+
+def test_the_problems_report_names_each_kind():
+    csv = "results/cpu/tables/starts.csv?task=wiping&model=act&kind=starts"
+    good = sync.format_like("1", sync.quoted_value(csv.split("?")[0], csv.split("?")[1], "successes"))
+    fixed = "<!-- fixed: common/evaluate/metrics.py:SEEDS_WITHIN_PTS -->"
+    assert not sync.doc_problems(f"{good}<!-- = {csv}#successes --> of 50, within 20{fixed} points")
+    found = sync.doc_problems(f"{int(good) + 1}<!-- = {csv}#successes --> of 50, 12% by hand, "
+                              f"within 25{fixed} points, 3<!-- = {csv}#no_such_column -->")
+    kinds = ["no pointer", "stale", "broken pointer", "fixed number differs from its constant"]
+    assert len(found) == len(kinds) and all(line.startswith(k) for line, k in zip(found, kinds))
