@@ -51,13 +51,15 @@ def rollout_files(commit: str, run_dir: str) -> list[str]:
     return sorted(f for f in out.stdout.split() if f.endswith("/rollouts.csv") and "/pilots/" not in f)
 
 
-def read_at(commit: str, path: str) -> pd.DataFrame | None:
+def read_at(commit: str, path: str, **kw) -> pd.DataFrame | None:
+    """A csv as `commit` holds it (None where it does not); kw go to pd.read_csv."""
     out = git("show", f"{commit}:{path}")
-    return None if out.returncode else pd.read_csv(io.StringIO(out.stdout))
+    return None if out.returncode else pd.read_csv(io.StringIO(out.stdout), **kw)
 
 
-def read_in(root: Path, path: str) -> pd.DataFrame | None:
-    return pd.read_csv(root / path) if (root / path).exists() else None
+def read_in(root: Path, path: str, **kw) -> pd.DataFrame | None:
+    """A csv in another clone's working tree (None where it has none)."""
+    return pd.read_csv(root / path, **kw) if (root / path).exists() else None
 
 
 def flips(before: str, after: str, run_dir: str, after_dir: Path | None = None) -> pd.DataFrame:
@@ -93,10 +95,10 @@ def cells(before: str, after_dir: Path, tables: str) -> pd.DataFrame:
     listed = git("ls-tree", "-r", "--name-only", before, tables).stdout.split()
     rows = []
     for path in sorted(f for f in listed if f.endswith(".csv")):
-        if not (after_dir / path).exists():
+        text = dict(dtype=str, keep_default_na=False)
+        a, b = read_at(before, path, **text), read_in(after_dir, path, **text)
+        if b is None:
             continue
-        a = pd.read_csv(io.StringIO(git("show", f"{before}:{path}").stdout), dtype=str, keep_default_na=False)
-        b = pd.read_csv(after_dir / path, dtype=str, keep_default_na=False)
         if a.shape != b.shape or list(a.columns) != list(b.columns):
             rows.append(dict(table=Path(path).name, numeric=0, numeric_differ=0, max_abs_diff=float("nan"),
                              text_differ=int(max(a.size, b.size)), same_shape=False))
