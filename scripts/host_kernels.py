@@ -1,0 +1,253 @@
+"""Which of this host's CPU-dispatched numpy and OpenBLAS kernels reach the simulation: each
+numpy call the 2 ms loop makes, and the demonstrations themselves, under the host's own kernels
+and under each library's baseline kernels.
+
+numpy picks vector kernels for some functions at run time by the CPU (X86_V3 = AVX2, X86_V4 =
+AVX-512 on x86), and OpenBLAS, which computes its matrix products, picks a core type. A function
+whose result depends on that choice makes the simulation's last bits depend on the CPU; the
+bilateral loop amplifies them. This script measures, on the host it runs on:
+
+- function rows: each numpy call of the simulation's step (the controller's friction model and
+  matrix-vector product, the operator's strokes and noise filter, the grasp frame), evaluated in a
+  child process on fixed inputs under each setting; `same` is whether its output has the same bits
+  as under the host's default kernels;
+- collection rows: `01_collect.py` (cpu profile, seed 0) of each task under each setting,
+  compared file by file with the default run: episodes whose arrays differ, the largest
+  difference of the recorded state, and the reference trials whose features differ; and the
+  default run's reference features and the demos' tracking statistics against the committed
+  collection's (the host that trained the committed weights; the episodes are not committed).
+
+Settings: default (the host's kernels), numpy_baseline (NPY_DISABLE_CPU_FEATURES = every dispatch
+target the host supports, so numpy runs its baseline kernels) and openblas_baseline
+(OPENBLAS_CORETYPE=Prescott, OpenBLAS's SSE3 kernels). A setting that changes nothing on this host
+can still differ on another CPU (AVX-512 kernels cannot run here); what the rows show is which
+functions have kernels that round differently.
+
+Outputs: TABLES/host_kernels.{csv,md}
+Usage:   .venv/bin/python scripts/host_kernels.py [--tables results/cpu/tables] [--jobs 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from common.evaluate import tables  # noqa: E402
+from common.io import StageError, machine, run_stage, write_csv, write_text  # noqa: E402
+
+TASKS = ("wiping", "pick_and_place")
+COLUMNS = ["kind", "name", "setting", "same", "n", "n_differ", "max_abs_diff", "host"]
+COMMITTED = ROOT / "results" / "cpu" / "data"  # the committed collection: its reference features
+PRESCOTT = "Prescott"  # OpenBLAS's SSE3 core type: its baseline kernels on any x86-64
+
+
+def numpy_kernels() -> tuple[list[str], list[str]]:
+    """numpy's baseline and the dispatch targets this CPU supports, e.g. (['X86_V2'], ['X86_V3'])."""
+    from numpy._core._multiarray_umath import __cpu_baseline__, __cpu_dispatch__, __cpu_features__
+    return list(__cpu_baseline__), [t for t in __cpu_dispatch__ if __cpu_features__.get(t)]
+
+
+def settings() -> dict[str, dict[str, str]]:
+    """The environment each setting adds to a child process."""
+    _, found = numpy_kernels()
+    out = {"default": {}}
+    if found:  # a host with no dispatch target already runs numpy's baseline kernels
+        out["numpy_baseline"] = {"NPY_DISABLE_CPU_FEATURES": " ".join(found)}
+    if platform.machine().lower() in ("x86_64", "amd64"):  # Prescott is an x86 core type
+        out["openblas_baseline"] = {"OPENBLAS_CORETYPE": PRESCOTT}
+    return out
+
+
+def probe_outputs() -> dict[str, np.ndarray]:
+    """Each numpy call of the simulation's step on fixed inputs (the shapes the loop uses)."""
+    rng = np.random.default_rng(0)
+    x = rng.normal(0.0, 3.0, size=20000)
+    one = x[:500]
+    m_pair, m_one = rng.normal(size=(64, 96)), rng.normal(size=(32, 72))  # bilateral / rollout controller
+    rot, jac = rng.normal(size=(3, 3)), rng.normal(size=(3, 7))
+    return {
+        "tanh, array (bilateral.Controller.model_torque: the friction model)": np.tanh(x),
+        "tanh, one value": np.array([np.tanh(v) for v in one]),
+        "matmul 64x96 @ 96 (bilateral.Controller.step, the pair)":
+            np.concatenate([m_pair @ x[i:i + 96] for i in range(0, 9600, 96)]),
+        "matmul 32x72 @ 72 (bilateral.Controller.step, the follower alone)":
+            np.concatenate([m_one @ x[i:i + 72] for i in range(0, 7200, 72)]),
+        "matmul 3x3 (robot / simulator: the grasp frame)":
+            np.concatenate([rot.T @ x[i:i + 3] for i in range(0, 1500, 3)]),
+        "matmul 3x7 and 7x3 (scripted_operator: the Jacobians)":
+            np.concatenate([np.concatenate([jac @ x[i:i + 7], jac.T @ x[i:i + 3]]) for i in range(0, 3500, 7)]),
+        "sin, one value (scripted_operator: the strokes)": np.array([np.sin(v) for v in one]),
+        "cos, one value (scripted_operator: the strokes)": np.array([np.cos(v) for v in one]),
+        "exp, one value (scripted_operator: the noise filter)": np.array([np.exp(v / 3) for v in one]),
+        "exp, array (scripted_operator: the timing draws)": np.exp(x / 3),
+        "sqrt, mean, abs (features)": np.array([np.sqrt(np.mean(np.abs(x[:k]))) for k in range(1, 500)]),
+    }
+
+
+def probe() -> dict[str, str]:
+    return {k: hashlib.sha256(np.ascontiguousarray(v, dtype=float).tobytes()).hexdigest()
+            for k, v in probe_outputs().items()}
+
+
+def child_env(extra: dict[str, str]) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k not in ("NPY_DISABLE_CPU_FEATURES", "OPENBLAS_CORETYPE")}
+    env.update(OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MUJOCO_GL=env.get("MUJOCO_GL", "egl"),
+               PYTHONPATH=str(ROOT))
+    env.update(extra)
+    return env
+
+
+def run_probe(extra: dict[str, str]) -> dict[str, str]:
+    out = subprocess.run([sys.executable, __file__, "--probe"], env=child_env(extra), capture_output=True,
+                         text=True, cwd=ROOT)
+    if out.returncode:
+        raise StageError(f"the probe failed under {extra or 'the default kernels'}: {out.stderr.strip()[-400:]}")
+    return json.loads(out.stdout)
+
+
+def collect(extra: dict[str, str], run_dir: Path, task: str) -> Path:
+    cmd = [sys.executable, str(ROOT / "01_collect.py"), "--task", task, "--run-dir", str(run_dir),
+           "--profile", "cpu", "--seed", "0"]
+    out = subprocess.run(cmd, env=child_env(extra), capture_output=True, text=True, cwd=ROOT)
+    if out.returncode:
+        raise StageError(f"01_collect.py --task {task} failed under {extra or 'the default kernels'}: "
+                         f"{out.stderr.strip()[-400:]}")
+    return run_dir / "data" / task
+
+
+def compare_collections(a: Path, b: Path) -> dict:
+    """Episode files of two collections of one task: how many differ in any array, the largest
+    |difference| of the recorded state, and the reference trials whose feature differs."""
+    files = sorted(p.relative_to(a) for p in a.rglob("*.npz"))
+    if not files:
+        raise StageError(f"no episodes under {a}")
+    differ, worst = 0, 0.0
+    for rel in files:
+        if not (b / rel).exists():
+            raise StageError(f"{b / rel} is missing: the two collections do not hold the same episodes")
+        with np.load(a / rel) as x, np.load(b / rel) as y:
+            same = x.files == y.files and all(np.array_equal(x[k], y[k]) for k in x.files)
+            if not same:
+                differ += 1
+                if x["state"].shape == y["state"].shape:
+                    worst = max(worst, float(np.max(np.abs(x["state"].astype(float) - y["state"]))))
+                else:
+                    worst = float("inf")
+    ref_n, ref_differ = features_differ(a / "reference" / "features.csv", b / "reference" / "features.csv")
+    return {"n": len(files), "n_differ": differ, "max_abs_diff": worst, "ref_n": ref_n,
+            "ref_differ": ref_differ}
+
+
+def features_differ(a: Path, b: Path) -> tuple[int, int]:
+    """Two reference features.csv files: their trials, and how many differ in any number."""
+    fa, fb = pd.read_csv(a), pd.read_csv(b)
+    if fa.shape != fb.shape:
+        raise StageError(f"{a} and {b} do not hold the same trials")
+    num = fa.select_dtypes("number").columns
+    return len(fa), int((~np.isclose(fa[num], fb[num], rtol=0, atol=0, equal_nan=True)).any(axis=1).sum())
+
+
+def host() -> str:
+    """The CPU, torch's and numpy's kernels, e.g. "AMD EPYC; torch 2.13.0+cpu (AVX2); numpy 2.4.6
+    (baseline X86_V2, dispatching X86_V3)"."""
+    baseline, found = numpy_kernels()
+    return (f"{machine()}; numpy {np.__version__} (baseline {' '.join(baseline)}, dispatching "
+            f"{' '.join(found) or 'nothing more'})")
+
+
+def tracking_differ(a: Path, b: Path) -> tuple[int, int]:
+    """Two tracking.json files (the collection's tracking statistics over its successful demos):
+    their numbers, and how many differ."""
+    ta, tb = json.loads(a.read_text()), json.loads(b.read_text())
+    if ta.keys() != tb.keys():
+        raise StageError(f"{a} and {b} do not hold the same statistics")
+    return len(ta), sum(ta[k] != tb[k] for k in ta)
+
+
+def measure(jobs: int) -> pd.DataFrame:
+    sets = settings()
+    hashes = {name: run_probe(extra) for name, extra in sets.items()}
+    rows = []
+    for name in sets:
+        if name == "default":
+            continue
+        for fn, h in hashes[name].items():
+            rows.append(dict(kind="function", name=fn, setting=name, same=h == hashes["default"][fn],
+                             n=1, n_differ=int(h != hashes["default"][fn]), max_abs_diff=np.nan))
+    with tempfile.TemporaryDirectory(prefix="host_kernels_") as tmp:
+        work = [(name, task) for name in sets for task in TASKS]
+        with ThreadPoolExecutor(max_workers=jobs) as pool:
+            done = dict(zip(work, pool.map(lambda w: collect(sets[w[0]], Path(tmp) / w[0], w[1]), work)))
+        for task in TASKS:  # this host's collection against the committed one (the training host's)
+            committed = COMMITTED / task / "reference" / "features.csv"
+            if committed.exists():
+                n, k = features_differ(committed, done[("default", task)] / "reference" / "features.csv")
+                rows.append(dict(kind="collection", name=f"{task}: reference features",
+                                 setting="default, against the committed collection", same=k == 0, n=n,
+                                 n_differ=k, max_abs_diff=np.nan))
+            committed = COMMITTED / task / "tracking.json"
+            if committed.exists():
+                n, k = tracking_differ(committed, done[("default", task)] / "tracking.json")
+                rows.append(dict(kind="collection", name=f"{task}: tracking statistics of the demos",
+                                 setting="default, against the committed collection", same=k == 0, n=n,
+                                 n_differ=k, max_abs_diff=np.nan))
+        for name, task in work:
+            if name == "default":
+                continue
+            c = compare_collections(done[("default", task)], done[(name, task)])
+            rows.append(dict(kind="collection", name=f"{task}: episodes", setting=name,
+                             same=c["n_differ"] == 0, n=c["n"], n_differ=c["n_differ"],
+                             max_abs_diff=c["max_abs_diff"]))
+            rows.append(dict(kind="collection", name=f"{task}: reference features", setting=name,
+                             same=c["ref_differ"] == 0, n=c["ref_n"], n_differ=c["ref_differ"],
+                             max_abs_diff=np.nan))
+    return pd.DataFrame(rows, columns=COLUMNS[:-1]).assign(host=host())
+
+
+def markdown(df: pd.DataFrame) -> str:
+    head = ["kind", "what", "setting", "same bits as the host's kernels?", "differing (of)",
+            "largest |state difference|"]
+    rows = [[r.kind, r.name, r.setting, "yes" if r.same else "no", f"{r.n_differ} of {r.n}",
+             "" if np.isnan(r.max_abs_diff) else f"{r.max_abs_diff:.3g}"] for r in df.itertuples()]
+    return tables.markdown(
+        "Which CPU-dispatched kernels reach the simulation on this host", head, rows,
+        f"Generated by scripts/host_kernels.py on {df['host'].iloc[0]}. Settings: numpy_baseline sets "
+        f"NPY_DISABLE_CPU_FEATURES to every numpy dispatch target this CPU supports (numpy's "
+        f"baseline kernels); openblas_baseline sets OPENBLAS_CORETYPE={PRESCOTT}. Function rows: "
+        f"each numpy call of the 2 ms loop on fixed inputs, against the same call under the host's "
+        f"kernels. Collection rows: 01_collect.py (cpu profile, seed 0) of each task, episode by "
+        f"episode; the state difference is in the recorded float32 state.")
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tables", type=Path, default=Path("results/cpu/tables"))
+    ap.add_argument("--jobs", type=int, default=2, help="collections run at once (default 2)")
+    ap.add_argument("--probe", action="store_true", help=argparse.SUPPRESS)  # the child's mode
+    a = ap.parse_args(argv)
+    if a.probe:
+        print(json.dumps(probe()))
+        return
+    if a.jobs < 1:
+        raise StageError(f"--jobs must be at least 1, got {a.jobs}")
+    df = measure(a.jobs)
+    write_csv(a.tables / "host_kernels.csv", df)
+    write_text(a.tables / "host_kernels.md", markdown(df))
+    print((a.tables / "host_kernels.md").read_text())
+
+
+if __name__ == "__main__":
+    run_stage(main)

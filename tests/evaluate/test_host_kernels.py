@@ -1,0 +1,78 @@
+"""scripts/host_kernels.py: the comparison of two collections, the child-process probe, and the
+committed table's markdown (the measurement itself depends on the host and is not repeated)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from common.io import StageError, load_script
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def mod():
+    return load_script(ROOT / "scripts" / "host_kernels.py", "host_kernels")
+
+
+def _collection(root: Path, state: np.ndarray, feature: float) -> Path:
+    for rel in ("demos/episode_0000.npz", "demos/episode_0001.npz", "reference/physical/episode_0000.npz"):
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        np.savez(root / rel, state=state if rel.endswith("0001.npz") else np.zeros((4, 3), np.float32),
+                 success=np.bool_(True))
+    pd.DataFrame(dict(directive=["physical", "physical"], level=[0.0, 0.0], trial=[0, 1],
+                      success=[True, True], failure_reason=[np.nan, np.nan],
+                      feature=[1.0, feature])).to_csv(root / "reference" / "features.csv", index=False)
+    return root
+
+
+def test_two_collections_are_compared_file_by_file(mod, tmp_path):
+    base = np.zeros((4, 3), np.float32)
+    a = _collection(tmp_path / "a", base, 2.0)
+    same = mod.compare_collections(a, _collection(tmp_path / "b", base, 2.0))
+    assert same == dict(n=3, n_differ=0, max_abs_diff=0.0, ref_n=2, ref_differ=0)
+    moved = base.copy()
+    moved[2, 1] = np.float32(0.25)
+    other = mod.compare_collections(a, _collection(tmp_path / "c", moved, 2.0 + 1e-12))
+    assert other == dict(n=3, n_differ=1, max_abs_diff=0.25, ref_n=2, ref_differ=1)
+    (tmp_path / "c" / "demos" / "episode_0000.npz").unlink()
+    with pytest.raises(StageError, match="missing"):
+        mod.compare_collections(a, tmp_path / "c")
+    with pytest.raises(StageError, match="no episodes"):
+        mod.compare_collections(tmp_path / "empty", a)
+
+
+def test_tracking_statistics_are_compared_number_by_number(mod, tmp_path):
+    (tmp_path / "a.json").write_text('{"x": 0.1, "y": 2.0}')
+    (tmp_path / "b.json").write_text('{"x": 0.1, "y": 2.0000000001}')
+    assert mod.tracking_differ(tmp_path / "a.json", tmp_path / "b.json") == (2, 1)
+    (tmp_path / "c.json").write_text('{"x": 0.1}')
+    with pytest.raises(StageError, match="same statistics"):
+        mod.tracking_differ(tmp_path / "a.json", tmp_path / "c.json")
+
+
+def test_the_probe_in_a_child_under_the_default_kernels_equals_the_probe_here(mod):
+    here = mod.probe()
+    assert mod.run_probe({}) == here
+    assert any(k.startswith("tanh") for k in here) and any(k.startswith("matmul 64x96") for k in here)
+
+
+def test_the_settings_name_only_kernels_this_host_has(mod):
+    sets = mod.settings()
+    assert sets["default"] == {}
+    _, found = mod.numpy_kernels()
+    assert ("numpy_baseline" in sets) == bool(found)
+    if found:
+        assert sets["numpy_baseline"]["NPY_DISABLE_CPU_FEATURES"].split() == found
+
+
+def test_the_committed_markdown_is_the_committed_csv(mod):
+    csv = ROOT / "results" / "cpu" / "tables" / "host_kernels.csv"
+    df = pd.read_csv(csv)
+    assert list(df.columns) == mod.COLUMNS and df["host"].nunique() == 1
+    assert (df["same"] == (df["n_differ"] == 0)).all() and (df["n_differ"] <= df["n"]).all()
+    assert mod.markdown(df) == (csv.with_suffix(".md")).read_text()
