@@ -49,7 +49,7 @@ from common.evaluate import tables  # noqa: E402
 from common.io import StageError, machine, run_stage, write_csv, write_text  # noqa: E402
 
 TASKS = ("wiping", "pick_and_place")
-COLUMNS = ["kind", "name", "setting", "same", "n", "n_differ", "max_abs_diff", "host"]
+COLUMNS = ["kind", "task", "what", "setting", "same", "n", "n_differ", "max_abs_diff", "failed", "where", "host"]
 COMMITTED = ROOT / "results" / "cpu" / "data"  # the committed collection: its reference features
 PRESCOTT = "Prescott"  # OpenBLAS's SSE3 core type: its baseline kernels on any x86-64
 
@@ -71,6 +71,28 @@ def settings() -> dict[str, dict[str, str]]:
     return out
 
 
+# Each probed call: what it computes and where the simulation makes it.
+FUNCTIONS = {
+    "tanh": "tanh of an array: bilateral.Controller.model_torque, the friction model",
+    "tanh_one": "tanh of one value",
+    "matmul_pair": "64x96 matrix times vector: bilateral.Controller.step, the bilateral pair",
+    "matmul_follower": "32x72 matrix times vector: bilateral.Controller.step, the follower alone",
+    "matmul_frame": "3x3 matrix times vector: robot / simulator, the grasp frame",
+    "matmul_jacobians": "3x7 and 7x3 matrices times vectors: scripted_operator, the Jacobians",
+    "sin_one": "sin of one value: scripted_operator, the strokes",
+    "cos_one": "cos of one value: scripted_operator, the strokes",
+    "exp_one": "exp of one value: scripted_operator, the noise filter",
+    "exp": "exp of an array: scripted_operator, the timing draws",
+    "features": "sqrt, mean and abs: the features",
+}
+# What a collection row compares.
+COMPARED = {
+    "episodes": "every array of every episode file (demos and reference trials)",
+    "reference_features": "the reference trials' features (reference/features.csv)",
+    "tracking": "the demos' tracking statistics (tracking.json)",
+}
+
+
 def probe_outputs() -> dict[str, np.ndarray]:
     """Each numpy call of the simulation's step on fixed inputs (the shapes the loop uses)."""
     rng = np.random.default_rng(0)
@@ -79,21 +101,21 @@ def probe_outputs() -> dict[str, np.ndarray]:
     m_pair, m_one = rng.normal(size=(64, 96)), rng.normal(size=(32, 72))  # bilateral / rollout controller
     rot, jac = rng.normal(size=(3, 3)), rng.normal(size=(3, 7))
     return {
-        "tanh, array (bilateral.Controller.model_torque: the friction model)": np.tanh(x),
-        "tanh, one value": np.array([np.tanh(v) for v in one]),
-        "matmul 64x96 @ 96 (bilateral.Controller.step, the pair)":
+        "tanh": np.tanh(x),
+        "tanh_one": np.array([np.tanh(v) for v in one]),
+        "matmul_pair":
             np.concatenate([m_pair @ x[i:i + 96] for i in range(0, 9600, 96)]),
-        "matmul 32x72 @ 72 (bilateral.Controller.step, the follower alone)":
+        "matmul_follower":
             np.concatenate([m_one @ x[i:i + 72] for i in range(0, 7200, 72)]),
-        "matmul 3x3 (robot / simulator: the grasp frame)":
+        "matmul_frame":
             np.concatenate([rot.T @ x[i:i + 3] for i in range(0, 1500, 3)]),
-        "matmul 3x7 and 7x3 (scripted_operator: the Jacobians)":
+        "matmul_jacobians":
             np.concatenate([np.concatenate([jac @ x[i:i + 7], jac.T @ x[i:i + 3]]) for i in range(0, 3500, 7)]),
-        "sin, one value (scripted_operator: the strokes)": np.array([np.sin(v) for v in one]),
-        "cos, one value (scripted_operator: the strokes)": np.array([np.cos(v) for v in one]),
-        "exp, one value (scripted_operator: the noise filter)": np.array([np.exp(v / 3) for v in one]),
-        "exp, array (scripted_operator: the timing draws)": np.exp(x / 3),
-        "sqrt, mean, abs (features)": np.array([np.sqrt(np.mean(np.abs(x[:k]))) for k in range(1, 500)]),
+        "sin_one": np.array([np.sin(v) for v in one]),
+        "cos_one": np.array([np.cos(v) for v in one]),
+        "exp_one": np.array([np.exp(v / 3) for v in one]),
+        "exp": np.exp(x / 3),
+        "features": np.array([np.sqrt(np.mean(np.abs(x[:k]))) for k in range(1, 500)]),
     }
 
 
@@ -130,15 +152,17 @@ def collect(extra: dict[str, str], run_dir: Path, task: str) -> Path:
 
 def compare_collections(a: Path, b: Path) -> dict:
     """Episode files of two collections of one task: how many differ in any array, the largest
-    |difference| of the recorded state, and the reference trials whose feature differs."""
+    |difference| of the recorded state, how many of the second's failed, and the reference trials
+    whose feature differs."""
     files = sorted(p.relative_to(a) for p in a.rglob("*.npz"))
     if not files:
         raise StageError(f"no episodes under {a}")
-    differ, worst = 0, 0.0
+    differ, worst, failed = 0, 0.0, 0
     for rel in files:
         if not (b / rel).exists():
             raise StageError(f"{b / rel} is missing: the two collections do not hold the same episodes")
         with np.load(a / rel) as x, np.load(b / rel) as y:
+            failed += int(not bool(y["success"]))
             same = x.files == y.files and all(np.array_equal(x[k], y[k]) for k in x.files)
             if not same:
                 differ += 1
@@ -147,8 +171,8 @@ def compare_collections(a: Path, b: Path) -> dict:
                 else:
                     worst = float("inf")
     ref_n, ref_differ = features_differ(a / "reference" / "features.csv", b / "reference" / "features.csv")
-    return {"n": len(files), "n_differ": differ, "max_abs_diff": worst, "ref_n": ref_n,
-            "ref_differ": ref_differ}
+    return {"n": len(files), "n_differ": differ, "max_abs_diff": worst, "failed": failed,
+            "ref_n": ref_n, "ref_differ": ref_differ}
 
 
 def features_differ(a: Path, b: Path) -> tuple[int, int]:
@@ -181,55 +205,55 @@ def measure(jobs: int) -> pd.DataFrame:
     sets = settings()
     hashes = {name: run_probe(extra) for name, extra in sets.items()}
     rows = []
+
+    def row(kind, task, what, setting, n, n_differ, max_abs_diff=np.nan, failed=np.nan):
+        rows.append(dict(kind=kind, task=task, what=what, setting=setting, same=n_differ == 0, n=n,
+                         n_differ=n_differ, max_abs_diff=max_abs_diff, failed=failed,
+                         where=(FUNCTIONS if kind == "function" else COMPARED)[what]))
+
     for name in sets:
-        if name == "default":
-            continue
-        for fn, h in hashes[name].items():
-            rows.append(dict(kind="function", name=fn, setting=name, same=h == hashes["default"][fn],
-                             n=1, n_differ=int(h != hashes["default"][fn]), max_abs_diff=np.nan))
+        if name != "default":
+            for fn, h in hashes[name].items():
+                row("function", "", fn, name, 1, int(h != hashes["default"][fn]))
     with tempfile.TemporaryDirectory(prefix="host_kernels_") as tmp:
         work = [(name, task) for name in sets for task in TASKS]
         with ThreadPoolExecutor(max_workers=jobs) as pool:
             done = dict(zip(work, pool.map(lambda w: collect(sets[w[0]], Path(tmp) / w[0], w[1]), work)))
         for task in TASKS:  # this host's collection against the committed one (the training host's)
-            committed = COMMITTED / task / "reference" / "features.csv"
-            if committed.exists():
-                n, k = features_differ(committed, done[("default", task)] / "reference" / "features.csv")
-                rows.append(dict(kind="collection", name=f"{task}: reference features",
-                                 setting="default, against the committed collection", same=k == 0, n=n,
-                                 n_differ=k, max_abs_diff=np.nan))
-            committed = COMMITTED / task / "tracking.json"
-            if committed.exists():
-                n, k = tracking_differ(committed, done[("default", task)] / "tracking.json")
-                rows.append(dict(kind="collection", name=f"{task}: tracking statistics of the demos",
-                                 setting="default, against the committed collection", same=k == 0, n=n,
-                                 n_differ=k, max_abs_diff=np.nan))
+            here = done[("default", task)]
+            if (COMMITTED / task / "reference" / "features.csv").exists():
+                row("collection", task, "reference_features", "committed",
+                    *features_differ(COMMITTED / task / "reference" / "features.csv",
+                                     here / "reference" / "features.csv"))
+            if (COMMITTED / task / "tracking.json").exists():
+                row("collection", task, "tracking", "committed",
+                    *tracking_differ(COMMITTED / task / "tracking.json", here / "tracking.json"))
         for name, task in work:
-            if name == "default":
-                continue
-            c = compare_collections(done[("default", task)], done[(name, task)])
-            rows.append(dict(kind="collection", name=f"{task}: episodes", setting=name,
-                             same=c["n_differ"] == 0, n=c["n"], n_differ=c["n_differ"],
-                             max_abs_diff=c["max_abs_diff"]))
-            rows.append(dict(kind="collection", name=f"{task}: reference features", setting=name,
-                             same=c["ref_differ"] == 0, n=c["ref_n"], n_differ=c["ref_differ"],
-                             max_abs_diff=np.nan))
+            if name != "default":
+                c = compare_collections(done[("default", task)], done[(name, task)])
+                row("collection", task, "episodes", name, c["n"], c["n_differ"], c["max_abs_diff"],
+                    c["failed"])
+                row("collection", task, "reference_features", name, c["ref_n"], c["ref_differ"])
     return pd.DataFrame(rows, columns=COLUMNS[:-1]).assign(host=host())
 
 
 def markdown(df: pd.DataFrame) -> str:
-    head = ["kind", "what", "setting", "same bits as the host's kernels?", "differing (of)",
-            "largest |state difference|"]
-    rows = [[r.kind, r.name, r.setting, "yes" if r.same else "no", f"{r.n_differ} of {r.n}",
-             "" if np.isnan(r.max_abs_diff) else f"{r.max_abs_diff:.3g}"] for r in df.itertuples()]
+    head = ["kind", "task", "what", "setting", "same bits?", "differing (of)", "largest |state difference|",
+            "episodes failed", "where"]
+    rows = [[r.kind, "" if pd.isna(r.task) else r.task, r.what, r.setting, "yes" if r.same else "no",
+             f"{r.n_differ} of {r.n}", "" if np.isnan(r.max_abs_diff) else f"{r.max_abs_diff:.3g}",
+             "" if np.isnan(r.failed) else f"{r.failed:.0f}", r.where]
+            for r in df.itertuples()]
     return tables.markdown(
         "Which CPU-dispatched kernels reach the simulation on this host", head, rows,
-        f"Generated by scripts/host_kernels.py on {df['host'].iloc[0]}. Settings: numpy_baseline sets "
-        f"NPY_DISABLE_CPU_FEATURES to every numpy dispatch target this CPU supports (numpy's "
-        f"baseline kernels); openblas_baseline sets OPENBLAS_CORETYPE={PRESCOTT}. Function rows: "
-        f"each numpy call of the 2 ms loop on fixed inputs, against the same call under the host's "
-        f"kernels. Collection rows: 01_collect.py (cpu profile, seed 0) of each task, episode by "
-        f"episode; the state difference is in the recorded float32 state.")
+        f"Generated by scripts/host_kernels.py on {df['host'].iloc[0]}. Settings, each against the "
+        f"host's own kernels: numpy_baseline sets NPY_DISABLE_CPU_FEATURES to every numpy dispatch "
+        f"target this CPU supports (numpy's baseline kernels); openblas_baseline sets "
+        f"OPENBLAS_CORETYPE={PRESCOTT} (OpenBLAS's SSE3 kernels); committed compares this host's "
+        f"collection under its own kernels with the committed collection, made on the host that "
+        f"trained the committed weights. Function rows: each numpy call of the 2 ms loop on fixed "
+        f"inputs. Collection rows: 01_collect.py (cpu profile, seed 0) of each task, file by file; "
+        f"the state difference is in the recorded float32 state.")
 
 
 def main(argv=None) -> None:

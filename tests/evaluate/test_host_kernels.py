@@ -19,11 +19,11 @@ def mod():
     return load_script(ROOT / "scripts" / "host_kernels.py", "host_kernels")
 
 
-def _collection(root: Path, state: np.ndarray, feature: float) -> Path:
+def _collection(root: Path, state: np.ndarray, feature: float, success: bool = True) -> Path:
     for rel in ("demos/episode_0000.npz", "demos/episode_0001.npz", "reference/physical/episode_0000.npz"):
         (root / rel).parent.mkdir(parents=True, exist_ok=True)
         np.savez(root / rel, state=state if rel.endswith("0001.npz") else np.zeros((4, 3), np.float32),
-                 success=np.bool_(True))
+                 success=np.bool_(success or not rel.endswith("0001.npz")))
     pd.DataFrame(dict(directive=["physical", "physical"], level=[0.0, 0.0], trial=[0, 1],
                       success=[True, True], failure_reason=[np.nan, np.nan],
                       feature=[1.0, feature])).to_csv(root / "reference" / "features.csv", index=False)
@@ -34,11 +34,13 @@ def test_two_collections_are_compared_file_by_file(mod, tmp_path):
     base = np.zeros((4, 3), np.float32)
     a = _collection(tmp_path / "a", base, 2.0)
     same = mod.compare_collections(a, _collection(tmp_path / "b", base, 2.0))
-    assert same == dict(n=3, n_differ=0, max_abs_diff=0.0, ref_n=2, ref_differ=0)
+    assert same == dict(n=3, n_differ=0, max_abs_diff=0.0, failed=0, ref_n=2, ref_differ=0)
     moved = base.copy()
     moved[2, 1] = np.float32(0.25)
     other = mod.compare_collections(a, _collection(tmp_path / "c", moved, 2.0 + 1e-12))
-    assert other == dict(n=3, n_differ=1, max_abs_diff=0.25, ref_n=2, ref_differ=1)
+    assert other == dict(n=3, n_differ=1, max_abs_diff=0.25, failed=0, ref_n=2, ref_differ=1)
+    failing = mod.compare_collections(a, _collection(tmp_path / "d", base, 2.0, success=False))
+    assert failing["failed"] == 1 and failing["n_differ"] == 1 and failing["max_abs_diff"] == 0.0
     (tmp_path / "c" / "demos" / "episode_0000.npz").unlink()
     with pytest.raises(StageError, match="missing"):
         mod.compare_collections(a, tmp_path / "c")
@@ -58,7 +60,7 @@ def test_tracking_statistics_are_compared_number_by_number(mod, tmp_path):
 def test_the_probe_in_a_child_under_the_default_kernels_equals_the_probe_here(mod):
     here = mod.probe()
     assert mod.run_probe({}) == here
-    assert any(k.startswith("tanh") for k in here) and any(k.startswith("matmul 64x96") for k in here)
+    assert set(here) == set(mod.FUNCTIONS)
 
 
 def test_the_settings_name_only_kernels_this_host_has(mod):
