@@ -139,3 +139,44 @@ def test_weighting_rows_pair_each_weighting_with_its_trainings():
     assert [(r["weighting"], r["successes"], r["on_arc"], r["between"]) for r in got] == [("invlog", 3, 4, 1),
                                                                                         ("none", 1, 2, 0)]
     assert got[0]["share"] == pytest.approx(0.25)
+
+
+def test_committed_tables_follow_from_the_committed_places_in_any_clone():
+    """Without the traces (a clone): the committed summary, per-training table and markdown are what
+    the script makes of the committed placements.csv; every row's place is what `where` says of the
+    position its azimuth and radius give back; and every rollout row's outcome is its job's
+    committed rollouts.csv row on the same start."""
+    from common import sweep
+    from common.evaluate import results
+    mod = _script()
+    committed = ROOT / "results" / "cpu" / "tables"
+    df = pd.read_csv(committed / "placements.csv", keep_default_na=False)
+    assert list(df.columns) == mod.COLUMNS and len(df) > 1000
+    summ, trainings = mod.summary(df), mod.per_training(df)
+    assert mod.markdown(summ, trainings) == (committed / "placements.md").read_text()
+    pd.testing.assert_frame_equal(summ, pd.read_csv(committed / "placements_summary.csv"), check_dtype=False)
+    pd.testing.assert_frame_equal(trainings, pd.read_csv(committed / "placements_trainings.csv"), check_dtype=False)
+
+    az, radius = np.radians(df["azimuth_deg"].to_numpy()), df["radius_mm"].to_numpy() / 1000.0
+    again = pd.DataFrame([mod.where(xy) for xy in np.c_[radius * np.cos(az), radius * np.sin(az)]])
+    for col in ("nearest_level", "inside", "place"):
+        assert (again[col].to_numpy() == df[col].to_numpy()).all(), col
+    np.testing.assert_allclose(again["cheb_mm"], df["cheb_mm"], atol=1e-6)
+
+    rolled = df[df["source"] == "rollout"]
+    checked = 0
+    for experiment in mod.EXPERIMENTS:
+        for job in sweep.load_experiment(experiment)[1]:
+            p = job.params
+            if p["task"] != mod.TASK:
+                continue
+            mine = rolled[(rolled["experiment"] == experiment) & (rolled["case"] == p["case"])
+                          & (rolled["model"] == p["model"]) & (rolled["seed"] == int(p["seed"]))]
+            rec = results.read_rollouts(job.job_dir, mod.TASK, p["model"])
+            rec = rec[rec["kind"] == "starts"].set_index("seed")
+            assert len(mine) == len(rec) > 0, (experiment, job.job_dir)
+            assert (rec.loc[mine["start"], "success"].to_numpy() == mine["success"].to_numpy()).all()
+            reasons = rec.loc[mine["start"], "failure_reason"].fillna("").to_numpy()
+            assert (reasons == mine["failure_reason"].to_numpy()).all()
+            checked += len(mine)
+    assert checked == len(rolled)
