@@ -50,7 +50,7 @@ from common.io import StageError, machine, run_stage, write_csv, write_text  # n
 
 TASKS = ("wiping", "pick_and_place")
 COLUMNS = ["kind", "task", "what", "setting", "same", "n", "n_differ", "max_abs_diff", "failed", "where", "host"]
-COMMITTED = ROOT / "results" / "cpu" / "data"  # the committed collection: its reference features
+COMMITTED = ROOT / "results" / "cpu" / "data"  # the committed collection (its features and tracking)
 PRESCOTT = "Prescott"  # OpenBLAS's SSE3 core type: its baseline kernels on any x86-64
 
 
@@ -147,6 +147,7 @@ def collect(extra: dict[str, str], run_dir: Path, task: str) -> Path:
     if out.returncode:
         raise StageError(f"01_collect.py --task {task} failed under {extra or 'the default kernels'}: "
                          f"{out.stderr.strip()[-400:]}")
+    print(f"host_kernels: collected {task} under {run_dir.name}", flush=True)
     return run_dir / "data" / task
 
 
