@@ -24,7 +24,11 @@ can still differ on another CPU (AVX-512 kernels cannot run here); what the rows
 functions have kernels that round differently.
 
 Outputs: TABLES/host_kernels.{csv,md}
+With --check it only collects under the host's kernels and compares that with the committed
+collection, for a user asking whether their CPU computes the committed bits; it writes nothing.
+
 Usage:   .venv/bin/python scripts/host_kernels.py [--tables results/cpu/tables] [--jobs 2]
+         .venv/bin/python scripts/host_kernels.py --check
 """
 
 from __future__ import annotations
@@ -202,9 +206,11 @@ def tracking_differ(a: Path, b: Path) -> tuple[int, int]:
     return len(ta), sum(ta[k] != tb[k] for k in ta)
 
 
-def measure(jobs: int) -> pd.DataFrame:
-    sets = settings()
-    hashes = {name: run_probe(extra) for name, extra in sets.items()}
+def measure(jobs: int, sets: dict[str, dict[str, str]] | None = None) -> pd.DataFrame:
+    """The table's rows under `sets` (default: every setting of this host; {'default': {}} gives
+    only the committed rows)."""
+    sets = settings() if sets is None else sets
+    hashes = {name: run_probe(extra) for name, extra in sets.items()} if len(sets) > 1 else {}
     rows = []
 
     def row(kind, task, what, setting, n, n_differ, max_abs_diff=np.nan, failed=np.nan):
@@ -257,10 +263,31 @@ def markdown(df: pd.DataFrame) -> str:
         f"the state difference is in the recorded float32 state.")
 
 
+def check(jobs: int) -> int:
+    """Does this host's collection equal the committed one? Prints the rows and a verdict; 0 if
+    every compared number is the same, 1 if not."""
+    df = measure(jobs, {"default": {}})
+    if df.empty:
+        raise StageError(f"no committed collection under {COMMITTED} to compare with")
+    for r in df.itertuples():
+        print(f"{r.task}, {COMPARED[r.what]}: {r.n_differ} of {r.n} differ")
+    if df["same"].all():
+        print(f"host_kernels: this host ({df['host'].iloc[0]}) collects the committed bits; "
+              "the rollouts of --from-checkpoints run on the same kernels and likely repeat the committed bits")
+        return 0
+    print(f"host_kernels: this host ({df['host'].iloc[0]}) collects other bits than the committed "
+          "host: expect the wiping features and MDEs of --from-checkpoints to move in their last digits, "
+          "and a retraining to give other weights (docs/RESULTS.md, The run)")
+    return 1
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tables", type=Path, default=Path("results/cpu/tables"))
     ap.add_argument("--jobs", type=int, default=2, help="collections run at once (default 2)")
+    ap.add_argument("--check", action="store_true",
+                    help="only collect under this host's kernels and compare with the committed collection "
+                         "(about 1 min); writes nothing, exits 1 where they differ")
     ap.add_argument("--probe", action="store_true", help=argparse.SUPPRESS)  # the child's mode
     a = ap.parse_args(argv)
     if a.probe:
@@ -268,6 +295,8 @@ def main(argv=None) -> None:
         return
     if a.jobs < 1:
         raise StageError(f"--jobs must be at least 1, got {a.jobs}")
+    if a.check:
+        sys.exit(check(a.jobs))
     df = measure(a.jobs)
     write_csv(a.tables / "host_kernels.csv", df)
     write_text(a.tables / "host_kernels.md", markdown(df))

@@ -78,3 +78,17 @@ def test_the_committed_markdown_is_the_committed_csv(mod):
     assert list(df.columns) == mod.COLUMNS and df["host"].nunique() == 1
     assert (df["same"] == (df["n_differ"] == 0)).all() and (df["n_differ"] <= df["n"]).all()
     assert mod.markdown(df) == (csv.with_suffix(".md")).read_text()
+
+
+def test_check_passes_only_where_every_committed_number_is_the_same(mod, monkeypatch, capsys):
+    def frame(n_differ):
+        return pd.DataFrame([dict(kind="collection", task="wiping", what="tracking", setting="committed",
+                                  same=n_differ == 0, n=6, n_differ=n_differ, max_abs_diff=np.nan,
+                                  failed=np.nan, where="", host="a CPU")])
+    monkeypatch.setattr(mod, "measure", lambda jobs, sets: frame(0))
+    assert mod.check(1) == 0 and "collects the committed bits" in capsys.readouterr().out
+    monkeypatch.setattr(mod, "measure", lambda jobs, sets: frame(2))
+    assert mod.check(1) == 1 and "2 of 6 differ" in capsys.readouterr().out
+    monkeypatch.setattr(mod, "measure", lambda jobs, sets: frame(0).iloc[:0])
+    with pytest.raises(StageError, match="no committed collection"):
+        mod.check(1)
