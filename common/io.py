@@ -48,10 +48,39 @@ def default_run_dir(profile: str) -> Path:
     return Path("results") / profile
 
 
+def numpy_dispatch() -> list[str]:
+    """The targets of numpy's run-time dispatch that this CPU supports (beyond numpy's baseline),
+    e.g. ['X86_V3']; [] where this numpy build does not say."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    except ImportError:
+        return []
+    return [t for t in __cpu_dispatch__ if __cpu_features__.get(t)]
+
+
+def array_kernels() -> str:
+    """The vector kernels numpy and its OpenBLAS picked for this CPU, e.g. "numpy 2.4.6 (X86_V3);
+    OpenBLAS Haswell": the simulation's last bits depend on them (scripts/host_kernels.py). Parts
+    that this numpy build does not expose are left out."""
+    import ctypes
+
+    found = numpy_dispatch()
+    parts = [f"numpy {np.__version__} ({found[-1] if found else 'baseline'})"]
+    for lib in sorted((Path(np.__file__).parent.parent / "numpy.libs").glob("libscipy_openblas*.so*")):
+        try:
+            corename = ctypes.CDLL(str(lib)).scipy_openblas_get_corename64_
+        except (OSError, AttributeError):
+            continue
+        corename.restype = ctypes.c_char_p
+        parts.append(f"OpenBLAS {corename().decode()}")
+        break
+    return "; ".join(parts)
+
+
 def machine() -> str:
-    """The CPU and the torch build a training ran on (its weights depend on them in the last bits,
-    and a closed loop can amplify those: docs/WEIGHTS.md "What a seed is made of"), e.g.
-    "AMD EPYC 9B14; torch 2.13.0+cpu (AVX512)"."""
+    """The CPU, the torch build and the array kernels a training ran on (its weights depend on
+    them in the last bits, and a closed loop can amplify those: docs/WEIGHTS.md "What a seed is
+    made of"), e.g. "AMD EPYC; torch 2.13.0+cpu (AVX2); numpy 2.4.6 (X86_V3); OpenBLAS Haswell"."""
     import platform
 
     import torch
@@ -64,7 +93,7 @@ def machine() -> str:
     except OSError:
         pass
     return (f"{cpu or platform.processor() or platform.machine()}; torch {torch.__version__} "
-            f"({torch.backends.cpu.get_cpu_capability()})")
+            f"({torch.backends.cpu.get_cpu_capability()}); {array_kernels()}")
 
 
 def git_revision() -> str:

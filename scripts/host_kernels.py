@@ -50,7 +50,7 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common.evaluate import tables  # noqa: E402
-from common.io import StageError, machine, run_stage, write_csv, write_text  # noqa: E402
+from common.io import StageError, machine, numpy_dispatch, run_stage, write_csv, write_text  # noqa: E402
 
 TASKS = ("wiping", "pick_and_place")
 COLUMNS = ["kind", "task", "what", "setting", "same", "n", "n_differ", "max_abs_diff", "failed", "where", "host"]
@@ -58,15 +58,9 @@ COMMITTED = ROOT / "results" / "cpu" / "data"  # the committed collection (its f
 PRESCOTT = "Prescott"  # OpenBLAS's SSE3 core type: its baseline kernels on any x86-64
 
 
-def numpy_kernels() -> tuple[list[str], list[str]]:
-    """numpy's baseline and the dispatch targets this CPU supports, e.g. (['X86_V2'], ['X86_V3'])."""
-    from numpy._core._multiarray_umath import __cpu_baseline__, __cpu_dispatch__, __cpu_features__
-    return list(__cpu_baseline__), [t for t in __cpu_dispatch__ if __cpu_features__.get(t)]
-
-
 def settings() -> dict[str, dict[str, str]]:
     """The environment each setting adds to a child process."""
-    _, found = numpy_kernels()
+    found = numpy_dispatch()
     out = {"default": {}}
     if found:  # a host with no dispatch target already runs numpy's baseline kernels
         out["numpy_baseline"] = {"NPY_DISABLE_CPU_FEATURES": " ".join(found)}
@@ -189,14 +183,6 @@ def features_differ(a: Path, b: Path) -> tuple[int, int]:
     return len(fa), int((~np.isclose(fa[num], fb[num], rtol=0, atol=0, equal_nan=True)).any(axis=1).sum())
 
 
-def host() -> str:
-    """The CPU, torch's and numpy's kernels, e.g. "AMD EPYC; torch 2.13.0+cpu (AVX2); numpy 2.4.6
-    (baseline X86_V2, dispatching X86_V3)"."""
-    baseline, found = numpy_kernels()
-    return (f"{machine()}; numpy {np.__version__} (baseline {' '.join(baseline)}, dispatching "
-            f"{' '.join(found) or 'nothing more'})")
-
-
 def tracking_differ(a: Path, b: Path) -> tuple[int, int]:
     """Two tracking.json files (the collection's tracking statistics over its successful demos):
     their numbers, and how many differ."""
@@ -241,7 +227,7 @@ def measure(jobs: int, sets: dict[str, dict[str, str]] | None = None) -> pd.Data
                 row("collection", task, "episodes", name, c["n"], c["n_differ"], c["max_abs_diff"],
                     c["failed"])
                 row("collection", task, "reference_features", name, c["ref_n"], c["ref_differ"])
-    return pd.DataFrame(rows, columns=COLUMNS[:-1]).assign(host=host())
+    return pd.DataFrame(rows, columns=COLUMNS[:-1]).assign(host=machine())
 
 
 def markdown(df: pd.DataFrame) -> str:

@@ -66,7 +66,7 @@ def test_the_probe_in_a_child_under_the_default_kernels_equals_the_probe_here(mo
 def test_the_settings_name_only_kernels_this_host_has(mod):
     sets = mod.settings()
     assert sets["default"] == {}
-    _, found = mod.numpy_kernels()
+    found = mod.numpy_dispatch()
     assert ("numpy_baseline" in sets) == bool(found)
     if found:
         assert sets["numpy_baseline"]["NPY_DISABLE_CPU_FEATURES"].split() == found
@@ -92,3 +92,10 @@ def test_check_passes_only_where_every_committed_number_is_the_same(mod, monkeyp
     monkeypatch.setattr(mod, "measure", lambda jobs, sets: frame(0).iloc[:0])
     with pytest.raises(StageError, match="no committed collection"):
         mod.check(1)
+
+
+def test_the_machine_string_names_the_array_kernels():
+    from common.io import array_kernels, machine, numpy_dispatch
+    kernels = array_kernels()
+    assert machine().endswith("; " + kernels) and kernels.startswith(f"numpy {np.__version__} (")
+    assert (numpy_dispatch()[-1] if numpy_dispatch() else "baseline") in kernels
