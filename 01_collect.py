@@ -47,9 +47,9 @@ import pandas as pd
 from tqdm import tqdm
 
 from common import cli, paper
-from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
-                       folder_in_place, load_script, pyplot, run_stage, save_figure, write_csv,
-                       write_json, write_npz)
+from common.io import (PROFILES, StageError, array_kernels, check_choice, cpu_name, default_run_dir,
+                       ensure_writable_dir, folder_in_place, load_script, pyplot, run_stage, save_figure,
+                       write_csv, write_json, write_npz)
 from common.sim import scripted_operator as op, tasks
 from common.sim.demos import episode_file
 from common.sim.scripted_operator import run_demo
@@ -217,7 +217,7 @@ def _collect_into(cfg: Config, task: str, tmp: Path) -> dict:
             "n_reference_success": int(refs["success"].sum()) if len(refs) else 0,
             "habits": asdict(habits), "finger_friction_nm": float(sim.m.dof_frictionloss[7]),
             "sim_seconds": sim_s, "wall_seconds": wall, "real_time_factor": sim_s / wall,
-            "tracking": track}
+            "tracking": track, "machine": f"{cpu_name()}; {array_kernels()}"}
     write_json(tmp / "meta.json", meta)
     return meta
 

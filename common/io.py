@@ -81,19 +81,21 @@ def machine() -> str:
     """The CPU, the torch build and the array kernels a training ran on (its weights depend on
     them in the last bits, and a closed loop can amplify those: docs/WEIGHTS.md "What a seed is
     made of"), e.g. "AMD EPYC; torch 2.13.0+cpu (AVX2); numpy 2.4.6 (X86_V3); OpenBLAS Haswell"."""
-    import platform
-
     import torch
-    cpu = ""
+    return (f"{cpu_name()}; torch {torch.__version__} ({torch.backends.cpu.get_cpu_capability()}); "
+            f"{array_kernels()}")
+
+
+def cpu_name() -> str:
+    """The CPU's model name (/proc/cpuinfo), else what the platform says."""
+    import platform
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
+                return line.split(":", 1)[1].strip()
     except OSError:
         pass
-    return (f"{cpu or platform.processor() or platform.machine()}; torch {torch.__version__} "
-            f"({torch.backends.cpu.get_cpu_capability()}); {array_kernels()}")
+    return platform.processor() or platform.machine()
 
 
 def git_revision() -> str:

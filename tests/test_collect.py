@@ -159,6 +159,7 @@ def test_cli_smoke_collection_writes_design_files(tmp_path):
     meta = json.loads((base / "meta.json").read_text())
     assert meta["directives"] == ["physical", "temporal"]
     assert meta["profile"] == "smoke" and meta["seed"] == 0
+    assert f"numpy {np.__version__} (" in meta["machine"]  # the kernels the episodes' last bits depend on
     assert meta["control_period_s"] == pytest.approx(0.002) and meta["sample_period_s"] == pytest.approx(0.04)
     demos = sorted((base / "demos").glob("episode_*.npz"))
     assert demos and demos[0].name == "episode_0000.npz" and len(demos) == meta["n_demos"]
