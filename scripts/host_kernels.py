@@ -81,6 +81,7 @@ FUNCTIONS = {
     "cos_one": "cos of one value: scripted_operator, the strokes",
     "exp_one": "exp of one value: scripted_operator, the noise filter",
     "exp": "exp of an array: scripted_operator, the timing draws",
+    "arctan2_one": "arctan2 of one pair: scripted_operator, the base pan's posture",
     "features": "sqrt, mean and abs: the features",
 }
 # What a collection row compares.
@@ -113,6 +114,7 @@ def probe_outputs() -> dict[str, np.ndarray]:
         "cos_one": np.array([np.cos(v) for v in one]),
         "exp_one": np.array([np.exp(v / 3) for v in one]),
         "exp": np.exp(x / 3),
+        "arctan2_one": np.array([np.arctan2(u, v) for u, v in zip(one, x[500:1000])]),
         "features": np.array([np.sqrt(np.mean(np.abs(x[:k]))) for k in range(1, 500)]),
     }
 
@@ -246,7 +248,9 @@ def markdown(df: pd.DataFrame) -> str:
         f"collection under its own kernels with the committed collection, made on the host that "
         f"trained the committed weights. Function rows: each numpy call of the 2 ms loop on fixed "
         f"inputs. Collection rows: 01_collect.py (cpu profile, seed 0) of each task, file by file; "
-        f"the state difference is in the recorded float32 state.")
+        f"the state difference is in the recorded float32 state. A call that keeps its bits here can "
+        f"still round otherwise on a CPU with kernels this one lacks (numpy's float64 exp, for one, "
+        f"has an AVX-512 kernel of its own).")
 
 
 def check(jobs: int) -> int:
