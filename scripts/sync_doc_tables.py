@@ -59,14 +59,15 @@ CELL = r"<!-- = (?P<path>[^?#\s]+)\?(?P<query>[^#\s]*)#(?P<col>(?:sum:|item:)?\w
 QUOTE = re.compile(r"(?P<num>[-+−]?\d+(?:\.\d+)?)(?P<pct>%?)" + CELL)
 TEXT = re.compile(r"(?P<stars>\*\*?)(?P<text>[^*\n]+)(?P=stars)" + CELL)
 FIXED = re.compile(r"(?P<num>[-+−]?\d+(?:\.\d+)?)<!-- fixed: (?P<path>[^:\s]+):(?P<name>\w+) -->")
-# A measured number in the docs' prose: a percentage, "N of M", "N/M" or "N points". Each one carries a
-# pointer: the cell it quotes (a QUOTE, or a file as an earlier commit holds it), or, for a number
-# that is not measured (a criterion, a setting, a rule's threshold), the constant of the code that
-# holds it (FIXED). So no number is typed by hand. Code, the synced table blocks, text quoted whole
+# A measured number in the docs' prose: a percentage, "N of M", "N/M", "N points", "N mm" or
+# "N nats". Each one carries a pointer: the cell it quotes (a QUOTE, or a file as an earlier commit
+# holds it), or, for a number that is not measured (a criterion, a setting, a rule's threshold), the
+# constant of the code that holds it (FIXED; a length in metres may be written in mm). So no number
+# of these kinds is typed by hand; other units (s, rad, N m) are not read yet. Code, the synced table blocks, text quoted whole
 # (the claims table's cells) and the claim a table row states (its first two cells: the number and
 # the paper's words) are not measured here.
 MEASURED = re.compile(r"(?<![\w.\-])(?<!bootstrap )(?<!Wilson )(\d+(?:\.\d+)?)"
-                      r"(?:%(?! (?:interval|bootstrap|Wilson))| of \d| points|/\d)")
+                      r"(?:%(?! (?:interval|bootstrap|Wilson))| of \d| points|/\d| mm\b| nats\b)")
 POINTER = re.compile(r"<!-- (?:= |fixed: ).*?-->", re.S)
 
 
@@ -207,9 +208,11 @@ def fixed_values(path: str, name: str) -> list[float]:
 
 
 def fixed_ok(num: str, path: str, name: str) -> bool:
-    """A fixed number (FIXED) equals its constant, or the constant as a percentage."""
+    """A fixed number (FIXED) equals its constant, the constant as a percentage, or a constant in
+    metres written in millimetres."""
     x = float(num.replace("−", "-"))
-    return any(abs(x - v) < 1e-9 or abs(x - 100 * v) < 1e-6 for v in fixed_values(path, name))
+    return any(abs(x - v) < 1e-9 or abs(x - 100 * v) < 1e-6 or abs(x - 1000 * v) < 1e-6
+               for v in fixed_values(path, name))
 
 
 def stale_fixed(text: str) -> list[str]:

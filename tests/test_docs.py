@@ -169,6 +169,8 @@ def test_the_unpointed_number_check_catches_them():
     fixed = "<!-- fixed: common/evaluate/metrics.py:SEEDS_WITHIN_PTS -->"
     assert not sync.unpointed_numbers(f"the seeds lie within 20{fixed} points")
     assert sync.unpointed_numbers("the seeds lie within 20<!-- a note --> points")  # not a pointer
+    assert len(sync.unpointed_numbers("it closes 12–37 mm above, with 2.41 nats of KL")) == 2
+    assert not sync.unpointed_numbers("2 mmol, 3 nautical miles, 12<!-- = " + csv + " --> mm")
 
 
 def test_fixed_numbers_equal_their_constants():
@@ -185,6 +187,8 @@ def test_a_wrong_fixed_number_and_a_sum_are_read_right():
     assert not sync.stale_fixed(f"within 20{fixed} points")
     assert sync.stale_fixed(f"within 25{fixed} points") == [f"25{fixed}"]
     assert sync.fixed_ok("90", "common/evaluate/claims.py", "PP_HIGH_TSR")
+    assert sync.fixed_ok("60", "common/sim/robot.py", "FINGER_LENGTH")  # 0.060 m, written in mm
+    assert not sync.fixed_ok("61", "common/sim/robot.py", "FINGER_LENGTH")
     assert sync.tally("block missed 25; gripper opened mid-air 1; block missed 2", "block missed") == 27
     assert sync.tally("", "block missed") == 0
     seeds = "results/cpu/tables/results_seeds.csv"
