@@ -77,20 +77,26 @@ def where(xy) -> dict:
                 cheb_mm=1000.0 * cheb[near], inside=bool(inside), place=place)
 
 
+def start_records(experiment: str, run_dir: Path | None = None):
+    """(job, its rollouts.csv rows of kind 'starts') for every finished pick-and-place job of one
+    experiment: what the committed records hold, traces or not."""
+    _, jobs = sweep.load_experiment(experiment, {"run_dir": str(run_dir)} if run_dir else None)
+    for job in jobs:
+        if job.params["task"] != TASK:
+            continue
+        df = results.read_rollouts(job.job_dir, TASK, job.params["model"])
+        df = None if df is None else df[df["kind"] == "starts"]
+        if df is not None and not df.empty:
+            yield job, df
+
+
 def job_rows(experiment: str, run_dir: Path | None = None) -> list[dict]:
     """The rows of every finished pick-and-place job of one experiment: its rollouts on the
     development starts, and the demos once per case (its jobs collect the same demos). A finished
     job whose traces are gone is an error."""
-    _, jobs = sweep.load_experiment(experiment, {"run_dir": str(run_dir)} if run_dir else None)
     rows, demos_read = [], set()
-    for job in jobs:
+    for job, df in start_records(experiment, run_dir):
         p = job.params
-        if p["task"] != TASK:
-            continue
-        df = results.read_rollouts(job.job_dir, TASK, p["model"])
-        df = None if df is None else df[df["kind"] == "starts"]
-        if df is None or df.empty:
-            continue
         head = dict(experiment=experiment, case=p["case"], model=p["model"], seed=int(p["seed"]))
         base = job.job_dir / "rollouts" / TASK / p["model"]
         for r in df.itertuples():

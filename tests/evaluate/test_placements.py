@@ -146,8 +146,6 @@ def test_committed_tables_follow_from_the_committed_places_in_any_clone():
     the script makes of the committed placements.csv; every row's place is what `where` says of the
     position its azimuth and radius give back; and every rollout row's outcome is its job's
     committed rollouts.csv row on the same start."""
-    from common import sweep
-    from common.evaluate import results
     mod = _script()
     committed = ROOT / "results" / "cpu" / "tables"
     df = pd.read_csv(committed / "placements.csv", keep_default_na=False)
@@ -166,14 +164,11 @@ def test_committed_tables_follow_from_the_committed_places_in_any_clone():
     rolled = df[df["source"] == "rollout"]
     checked = 0
     for experiment in mod.EXPERIMENTS:
-        for job in sweep.load_experiment(experiment)[1]:
+        for job, rec in mod.start_records(experiment):
             p = job.params
-            if p["task"] != mod.TASK:
-                continue
             mine = rolled[(rolled["experiment"] == experiment) & (rolled["case"] == p["case"])
                           & (rolled["model"] == p["model"]) & (rolled["seed"] == int(p["seed"]))]
-            rec = results.read_rollouts(job.job_dir, mod.TASK, p["model"])
-            rec = rec[rec["kind"] == "starts"].set_index("seed")
+            rec = rec.set_index("seed")
             assert len(mine) == len(rec) > 0, (experiment, job.job_dir)
             assert (rec.loc[mine["start"], "success"].to_numpy() == mine["success"].to_numpy()).all()
             reasons = rec.loc[mine["start"], "failure_reason"].fillna("").to_numpy()
