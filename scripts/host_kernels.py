@@ -132,21 +132,22 @@ def child_env(extra: dict[str, str]) -> dict[str, str]:
     return env
 
 
-def run_probe(extra: dict[str, str]) -> dict[str, str]:
-    out = subprocess.run([sys.executable, __file__, "--probe"], env=child_env(extra), capture_output=True,
-                         text=True, cwd=ROOT)
+def run_child(args: list[str], extra: dict[str, str], what: str) -> str:
+    """A Python child process under one setting's environment; its stdout, or a one-line error."""
+    out = subprocess.run([sys.executable, *args], env=child_env(extra), capture_output=True, text=True,
+                         cwd=ROOT)
     if out.returncode:
-        raise StageError(f"the probe failed under {extra or 'the default kernels'}: {out.stderr.strip()[-400:]}")
-    return json.loads(out.stdout)
+        raise StageError(f"{what} failed under {extra or 'the default kernels'}: {out.stderr.strip()[-400:]}")
+    return out.stdout
+
+
+def run_probe(extra: dict[str, str]) -> dict[str, str]:
+    return json.loads(run_child([__file__, "--probe"], extra, "the probe"))
 
 
 def collect(extra: dict[str, str], run_dir: Path, task: str) -> Path:
-    cmd = [sys.executable, str(ROOT / "01_collect.py"), "--task", task, "--run-dir", str(run_dir),
-           "--profile", "cpu", "--seed", "0"]
-    out = subprocess.run(cmd, env=child_env(extra), capture_output=True, text=True, cwd=ROOT)
-    if out.returncode:
-        raise StageError(f"01_collect.py --task {task} failed under {extra or 'the default kernels'}: "
-                         f"{out.stderr.strip()[-400:]}")
+    run_child([str(ROOT / "01_collect.py"), "--task", task, "--run-dir", str(run_dir), "--profile", "cpu",
+               "--seed", "0"], extra, f"01_collect.py --task {task}")
     print(f"host_kernels: collected {task} under {run_dir.name}", flush=True)
     return run_dir / "data" / task
 

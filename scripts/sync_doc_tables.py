@@ -63,9 +63,9 @@ FIXED = re.compile(r"(?P<num>[-+−]?\d+(?:\.\d+)?)<!-- fixed: (?P<path>[^:\s]+)
 # "N nats". Each one carries a pointer: the cell it quotes (a QUOTE, or a file as an earlier commit
 # holds it), or, for a number that is not measured (a criterion, a setting, a rule's threshold), the
 # constant of the code that holds it (FIXED; a length in metres may be written in mm). So no number
-# of these kinds is typed by hand; other units (s, rad, N m) are not read yet. Code, the synced table blocks, text quoted whole
-# (the claims table's cells) and the claim a table row states (its first two cells: the number and
-# the paper's words) are not measured here.
+# of these kinds is typed by hand; other units (s, rad, N m) are not read yet. Code, the synced
+# table blocks, text quoted whole (the claims table's cells) and the claim a table row states (its
+# first two cells: the number and the paper's words) are not measured here.
 MEASURED = re.compile(r"(?<![\w.\-])(?<!bootstrap )(?<!Wilson )(\d+(?:\.\d+)?)"
                       r"(?:%(?! (?:interval|bootstrap|Wilson))| of \d| points|/\d| mm\b| nats\b)")
 POINTER = re.compile(r"<!-- (?:= |fixed: ).*?-->", re.S)
