@@ -41,7 +41,8 @@ from common.sim.demos import episode_paths  # noqa: E402
 
 ORDER = ("cvae_lstm", "cvae_lstm_proposed", "act", "act_proposed")
 SPAN_S = 1.0  # the window: this long before and after the first closing
-LAGS_S = np.arange(0.0, 0.4001, 0.004)
+LAG_STEP_S = 0.004  # the lag search's resolution (s)
+LAGS_S = np.arange(0.0, 0.4001, LAG_STEP_S)
 ARM = slice(0, 7)
 
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import pytest
+
 from common.io import load_script
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -171,6 +173,33 @@ def test_the_unpointed_number_check_catches_them():
     assert sync.unpointed_numbers("the seeds lie within 20<!-- a note --> points")  # not a pointer
     assert len(sync.unpointed_numbers("it closes 12–37 mm above, with 2.41 nats of KL")) == 2
     assert not sync.unpointed_numbers("2 mmol, 3 nautical miles, 12<!-- = " + csv + " --> mm")
+    # the settings' units: a step budget, a control period, a rate, epochs
+    assert len(sync.unpointed_numbers("3200 steps of 2 ms at 25 Hz, 1 step, 5000 epochs")) == 5
+    assert not sync.unpointed_numbers("2 msec, 3 stepsize, 4 Hzx, 40<!-- once: scripts/bench --> ms")
+
+
+def test_settings_point_at_constants_experiments_and_benchmarks():
+    paper = "common/paper.py"
+    # a constant computed from earlier ones (LEARNING_PERIOD_S = CONTROL_PERIOD_S * DOWNSAMPLE),
+    # written in ms and as a frequency
+    assert sync.fixed_values(paper, "LEARNING_PERIOD_S") == [0.04]
+    assert sync.fixed_ok("40", paper, "LEARNING_PERIOD_S") and sync.fixed_ok("25", paper, "LEARNING_PERIOD_S")
+    assert not sync.fixed_ok("20", paper, "LEARNING_PERIOD_S")
+    # an experiment's key, every value it takes; a factor after the name
+    assert sync.fixed_ok("92", "experiments/ablation_latent.toml", "steps")
+    assert not sync.fixed_ok("93", "experiments/ablation_latent.toml", "steps")
+    assert sync.fixed_ok("320", "03_train.py", "CPU_STEPS", "/10")
+    assert sync.fixed_ok("6400", "03_train.py", "CPU_STEPS", "*2")
+    assert not sync.fixed_ok("3200", "03_train.py", "CPU_STEPS", "/10")
+    assert sync.stale_fixed("at 321<!-- fixed: 03_train.py:CPU_STEPS/10 --> steps")
+    with pytest.raises(ValueError, match="no key"):
+        sync.fixed_values("experiments/ablation_latent.toml", "no_such_key")
+    with pytest.raises(ValueError, match="assigns no constant"):
+        sync.fixed_values(paper, "NO_SUCH_CONSTANT")
+    # a figure measured once names what measured it, which must exist
+    assert not sync.doc_problems("1.2<!-- once: scripts/bench/bench_models.py --> ms")
+    found = sync.doc_problems("1.2<!-- once: scripts/bench/no_such_bench.py --> ms")
+    assert len(found) == 1 and found[0].startswith("once mark names no file")
 
 
 def test_fixed_numbers_equal_their_constants():
@@ -178,6 +207,8 @@ def test_fixed_numbers_equal_their_constants():
     for doc in sync.doc_files():
         text = doc.read_text()
         assert not sync.stale_fixed(text), f"{doc.name}: {sync.stale_fixed(text)}"
+        missing = [m.group(0) for m in sync.ONCE.finditer(text) if not (ROOT / m.group("path")).exists()]
+        assert not missing, f"{doc.name}: once marks name no file: {missing}"
         n += len(sync.FIXED.findall(text))
     assert n >= 10, "the docs mark (almost) no fixed number"
 
