@@ -15,7 +15,11 @@ bilateral loop amplifies them. This script measures, on the host it runs on:
   compared file by file with the default run: episodes whose arrays differ, the largest
   difference of the recorded state, and the reference trials whose features differ; and the
   default run's reference features and the demos' tracking statistics against the committed
-  collection's (the host that trained the committed weights; the episodes are not committed).
+  collection's (the host that trained the committed weights; the episodes are not committed);
+- rollout rows: `04_rollout.py` of the committed ACT weights (seed 0) on the first ROLLOUT_STARTS
+  independent starts of each task, under each setting against the default run, and the default
+  run against the committed `rollouts.csv` rows of the same starts: rollouts whose record differs
+  in any number, the largest difference, and outcomes (success, failure reason) that differ.
 
 Settings: default (the host's kernels), numpy_baseline (NPY_DISABLE_CPU_FEATURES = every dispatch
 target the host supports, so numpy runs its baseline kernels) and openblas_baseline
@@ -24,8 +28,9 @@ can still differ on another CPU (AVX-512 kernels cannot run here); what the rows
 functions have kernels that round differently.
 
 Outputs: TABLES/host_kernels.{csv,md}
-With --check it only collects under the host's kernels and compares that with the committed
-collection, for a user asking whether their CPU computes the committed bits; it writes nothing.
+With --check it only collects and rolls out under the host's kernels and compares both with the
+committed files, for a user asking whether their CPU computes the committed bits (in about 2 min
+instead of `--from-checkpoints`' 70); it writes nothing.
 
 Usage:   .venv/bin/python scripts/host_kernels.py [--tables results/cpu/tables] [--jobs 2]
          .venv/bin/python scripts/host_kernels.py --check
@@ -53,8 +58,12 @@ from common.evaluate import tables  # noqa: E402
 from common.io import StageError, machine, numpy_dispatch, run_stage, write_csv, write_text  # noqa: E402
 
 TASKS = ("wiping", "pick_and_place")
-COLUMNS = ["kind", "task", "what", "setting", "same", "n", "n_differ", "max_abs_diff", "failed", "where", "host"]
+COLUMNS = ["kind", "task", "what", "setting", "same", "n", "n_differ", "max_abs_diff", "failed", "outcomes_differ",
+           "where", "host"]
 COMMITTED = ROOT / "results" / "cpu" / "data"  # the committed collection (its features and tracking)
+CHECKPOINTS = ROOT / "results" / "cpu"  # the committed weights and their rollouts (run dir of 04_rollout)
+ROLLOUT_MODEL = "act"  # the model whose rollouts are compared (its decoder is the larger network)
+ROLLOUT_STARTS = 10  # the first independent starts of the committed 50 (each its own seed)
 PRESCOTT = "Prescott"  # OpenBLAS's SSE3 core type: its baseline kernels on any x86-64
 
 
@@ -89,6 +98,8 @@ COMPARED = {
     "episodes": "every array of every episode file (demos and reference trials)",
     "reference_features": "the reference trials' features (reference/features.csv)",
     "tracking": "the demos' tracking statistics (tracking.json)",
+    "starts": f"04_rollout.py: {ROLLOUT_MODEL}'s committed weights on the first {ROLLOUT_STARTS} "
+              "independent starts (rollouts.csv)",
 }
 
 
@@ -152,6 +163,39 @@ def collect(extra: dict[str, str], run_dir: Path, task: str) -> Path:
     return run_dir / "data" / task
 
 
+def roll_out(extra: dict[str, str], out: Path, task: str) -> Path:
+    """The committed ACT weights rolled out on the first ROLLOUT_STARTS starts into `out`."""
+    run_child([str(ROOT / "04_rollout.py"), "--run-dir", str(CHECKPOINTS), "--rollouts-dir", str(out),
+               "--task", task, "--model", ROLLOUT_MODEL, "--starts", str(ROLLOUT_STARTS), "--sets", "0",
+               "--no-chunking", "--no-videos"], extra, f"04_rollout.py --task {task}")
+    print(f"host_kernels: rolled out {task} under {out.parent.name}", flush=True)
+    return out / task / ROLLOUT_MODEL / "rollouts.csv"
+
+
+def compare_rollouts(a: Path, b: Path) -> dict:
+    """Two rollouts.csv files' independent starts, matched by trial (the first's starts that the
+    second has): how many differ in any number or text, the largest |difference| of a number, and
+    how many outcomes (success, failure reason) differ."""
+    fa, fb = (pd.read_csv(p) for p in (a, b))
+    fa, fb = (f[f["kind"] == "starts"].set_index("trial").sort_index() for f in (fa, fb))
+    fa = fa.loc[fa.index.isin(fb.index)]
+    if fa.empty or list(fa.columns) != list(fb.columns):
+        raise StageError(f"{a} and {b} do not hold the same starts")
+    fb = fb.loc[fa.index]
+    num = [c for c in fa.columns if pd.api.types.is_numeric_dtype(fa[c]) and pd.api.types.is_numeric_dtype(fb[c])]
+    text = [c for c in fa.columns if c not in num and c != "trace"]
+    xa, xb = fa[num].to_numpy(float), fb[num].to_numpy(float)
+    moved = ~np.isclose(xa, xb, rtol=0, atol=0, equal_nan=True)
+    def words(f, cols):  # text cells, a missing one as "" (a column of no text reads as float NaN)
+        return f[cols].astype(str).fillna("")
+
+    differ = moved.any(axis=1) | (words(fa, text) != words(fb, text)).any(axis=1).to_numpy()
+    outcome = (words(fa, ["success", "failure_reason"]) != words(fb, ["success", "failure_reason"])).any(axis=1)
+    return {"n": len(fa), "n_differ": int(differ.sum()),
+            "max_abs_diff": float(np.nanmax(np.where(moved, np.abs(xa - xb), 0.0))) if num else 0.0,
+            "outcomes_differ": int(outcome.sum())}
+
+
 def compare_collections(a: Path, b: Path) -> dict:
     """Episode files of two collections of one task: how many differ in any array, the largest
     |difference| of the recorded state, how many of the second's failed, and the reference trials
@@ -202,10 +246,10 @@ def measure(jobs: int, sets: dict[str, dict[str, str]] | None = None) -> pd.Data
     hashes = {name: run_probe(extra) for name, extra in sets.items()} if len(sets) > 1 else {}
     rows = []
 
-    def row(kind, task, what, setting, n, n_differ, max_abs_diff=np.nan, failed=np.nan):
+    def row(kind, task, what, setting, n, n_differ, max_abs_diff=np.nan, failed=np.nan, outcomes_differ=np.nan):
         rows.append(dict(kind=kind, task=task, what=what, setting=setting, same=n_differ == 0, n=n,
                          n_differ=n_differ, max_abs_diff=max_abs_diff, failed=failed,
-                         where=(FUNCTIONS if kind == "function" else COMPARED)[what]))
+                         outcomes_differ=outcomes_differ, where=(FUNCTIONS if kind == "function" else COMPARED)[what]))
 
     for name in sets:
         if name != "default":
@@ -213,8 +257,17 @@ def measure(jobs: int, sets: dict[str, dict[str, str]] | None = None) -> pd.Data
                 row("function", "", fn, name, 1, int(h != hashes["default"][fn]))
     with tempfile.TemporaryDirectory(prefix="host_kernels_") as tmp:
         work = [(name, task) for name in sets for task in TASKS]
+
+        def run(w):  # one setting's collection or rollouts of one task
+            stage, name, task = w
+            if stage == "collect":
+                return collect(sets[name], Path(tmp) / name, task)
+            return roll_out(sets[name], Path(tmp) / name / "rollouts", task)
+        jobs_all = [(stage, name, task) for stage in ("collect", "roll_out") for name, task in work]
         with ThreadPoolExecutor(max_workers=jobs) as pool:
-            done = dict(zip(work, pool.map(lambda w: collect(sets[w[0]], Path(tmp) / w[0], w[1]), work)))
+            results = dict(zip(jobs_all, pool.map(run, jobs_all)))
+        done = {(name, task): results[("collect", name, task)] for name, task in work}
+        rolled = {(name, task): results[("roll_out", name, task)] for name, task in work}
         for task in TASKS:  # this host's collection against the committed one (the training host's)
             here = done[("default", task)]
             if (COMMITTED / task / "reference" / "features.csv").exists():
@@ -230,15 +283,27 @@ def measure(jobs: int, sets: dict[str, dict[str, str]] | None = None) -> pd.Data
                 row("collection", task, "episodes", name, c["n"], c["n_differ"], c["max_abs_diff"],
                     c["failed"])
                 row("collection", task, "reference_features", name, c["ref_n"], c["ref_differ"])
+        for task in TASKS:  # this host's rollouts against the committed ones, then each setting's
+            committed = CHECKPOINTS / "rollouts" / task / ROLLOUT_MODEL / "rollouts.csv"
+            if committed.exists():
+                c = compare_rollouts(committed, rolled[("default", task)])
+                row("rollout", task, "starts", "committed", c["n"], c["n_differ"], c["max_abs_diff"],
+                    outcomes_differ=c["outcomes_differ"])
+            for name in sets:
+                if name != "default":
+                    c = compare_rollouts(rolled[("default", task)], rolled[(name, task)])
+                    row("rollout", task, "starts", name, c["n"], c["n_differ"], c["max_abs_diff"],
+                        outcomes_differ=c["outcomes_differ"])
     return pd.DataFrame(rows, columns=COLUMNS[:-1]).assign(host=machine())
 
 
 def markdown(df: pd.DataFrame) -> str:
-    head = ["kind", "task", "what", "setting", "same bits?", "differing (of)", "largest |state difference|",
-            "episodes failed", "where"]
+    head = ["kind", "task", "what", "setting", "same bits?", "differing (of)", "largest |difference|",
+            "episodes failed", "outcomes differing", "where"]
     rows = [[r.kind, "" if pd.isna(r.task) else r.task, r.what, r.setting, "yes" if r.same else "no",
              f"{r.n_differ} of {r.n}", "" if np.isnan(r.max_abs_diff) else f"{r.max_abs_diff:.3g}",
-             "" if np.isnan(r.failed) else f"{r.failed:.0f}", r.where]
+             "" if np.isnan(r.failed) else f"{r.failed:.0f}",
+             "" if np.isnan(r.outcomes_differ) else f"{r.outcomes_differ:.0f}", r.where]
             for r in df.itertuples()]
     return tables.markdown(
         "Which CPU-dispatched kernels reach the simulation on this host", head, rows,
@@ -249,25 +314,32 @@ def markdown(df: pd.DataFrame) -> str:
         f"collection under its own kernels with the committed collection, made on the host that "
         f"trained the committed weights. Function rows: each numpy call of the 2 ms loop on fixed "
         f"inputs. Collection rows: 01_collect.py (cpu profile, seed 0) of each task, file by file; "
-        f"the state difference is in the recorded float32 state. A call that keeps its bits here can "
+        f"the difference is in the recorded float32 state. Rollout rows: 04_rollout.py of the "
+        f"committed {ROLLOUT_MODEL} weights on the first {ROLLOUT_STARTS} independent starts of each task, "
+        f"record by record (committed: against the committed rollouts.csv); the difference is the "
+        f"largest of any recorded number (a feature, a grasp height). A call that keeps its bits here can "
         f"still round otherwise on a CPU with kernels this one lacks (numpy's float64 exp, for one, "
         f"has an AVX-512 kernel of its own).")
 
 
 def check(jobs: int) -> int:
-    """Does this host's collection equal the committed one? Prints the rows and a verdict; 0 if
+    """Does this host collect and roll out the committed bits? Prints the rows and a verdict; 0 if
     every compared number is the same, 1 if not."""
     df = measure(jobs, {"default": {}})
     if df.empty:
-        raise StageError(f"no committed collection under {COMMITTED} to compare with")
+        raise StageError(f"no committed collection or rollouts under {CHECKPOINTS} to compare with")
     for r in df.itertuples():
-        print(f"{r.task}, {COMPARED[r.what]}: {r.n_differ} of {r.n} differ")
+        flips = "" if np.isnan(r.outcomes_differ) else f", {r.outcomes_differ:.0f} outcome(s)"
+        print(f"{r.task}, {COMPARED[r.what]}: {r.n_differ} of {r.n} differ{flips}")
+    host = df["host"].iloc[0]
     if df["same"].all():
-        print(f"host_kernels: this host ({df['host'].iloc[0]}) collects the committed bits; "
-              "the rollouts of --from-checkpoints run on the same kernels and likely repeat the committed bits")
+        print(f"host_kernels: this host ({host}) collects and rolls out the committed bits; "
+              "--from-checkpoints should reproduce the committed tables byte for byte")
         return 0
-    print(f"host_kernels: this host ({df['host'].iloc[0]}) collects other bits than the committed "
-          "host: expect the wiping features and MDEs of --from-checkpoints to move in their last digits, "
+    rolled = df[df["kind"] == "rollout"]
+    print(f"host_kernels: this host ({host}) computes other bits than the committed host "
+          f"({rolled['outcomes_differ'].sum():.0f} of {rolled['n'].sum():.0f} rollout outcomes differ): "
+          "expect the wiping features and MDEs of --from-checkpoints to move in their last digits, "
           "and a retraining to give other weights (docs/RESULTS.md, The run)")
     return 1
 
@@ -275,10 +347,10 @@ def check(jobs: int) -> int:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tables", type=Path, default=Path("results/cpu/tables"))
-    ap.add_argument("--jobs", type=int, default=2, help="collections run at once (default 2)")
+    ap.add_argument("--jobs", type=int, default=2, help="collections and rollouts run at once (default 2)")
     ap.add_argument("--check", action="store_true",
-                    help="only collect under this host's kernels and compare with the committed collection "
-                         "(about 1 min); writes nothing, exits 1 where they differ")
+                    help="only collect and roll out under this host's kernels and compare with the committed "
+                         "files (about 2 min); writes nothing, exits 1 where they differ")
     ap.add_argument("--probe", action="store_true", help=argparse.SUPPRESS)  # the child's mode
     a = ap.parse_args(argv)
     if a.probe:

@@ -1,5 +1,6 @@
-"""scripts/host_kernels.py: the comparison of two collections, the child-process probe, and the
-committed table's markdown (the measurement itself depends on the host and is not repeated)."""
+"""scripts/host_kernels.py: the comparison of two collections and of two rollout records, the
+child-process probe, and the committed table's markdown (the measurement itself depends on the
+host and is not repeated)."""
 
 from __future__ import annotations
 
@@ -57,6 +58,30 @@ def test_tracking_statistics_are_compared_number_by_number(mod, tmp_path):
         mod.tracking_differ(tmp_path / "a.json", tmp_path / "c.json")
 
 
+def _rollouts(path: Path, feature: float = 1.5, success: bool = True, trials=(0, 1, 2)) -> Path:
+    rows = [dict(task="wiping", model="act", kind="starts", trial=i, seed=10 + i, success=success or i != 1,
+                 failure_reason=np.nan if success or i != 1 else "eraser not grasped",
+                 feature_temporal=feature if i == 1 else 12.0, grasp_jaw_mm=np.nan, trace=f"traces/start_{i}.npz")
+            for i in trials]
+    rows.append(dict(rows[0], kind="grid"))  # another kind's row, not compared
+    pd.DataFrame(rows).to_csv(path, index=False)
+    return path
+
+
+def test_two_rollout_records_are_compared_start_by_start(mod, tmp_path):
+    a = _rollouts(tmp_path / "a.csv")
+    assert mod.compare_rollouts(a, _rollouts(tmp_path / "b.csv")) == dict(
+        n=3, n_differ=0, max_abs_diff=0.0, outcomes_differ=0)
+    moved = mod.compare_rollouts(a, _rollouts(tmp_path / "c.csv", feature=1.5 + 2 ** -20))
+    assert moved == dict(n=3, n_differ=1, max_abs_diff=2 ** -20, outcomes_differ=0)
+    flipped = mod.compare_rollouts(a, _rollouts(tmp_path / "d.csv", success=False))
+    assert flipped["outcomes_differ"] == 1 and flipped["n_differ"] == 1
+    # the committed 50 against this host's first starts: only the starts both hold
+    assert mod.compare_rollouts(a, _rollouts(tmp_path / "e.csv", trials=(0, 1)))["n"] == 2
+    with pytest.raises(StageError, match="same starts"):
+        mod.compare_rollouts(a, _rollouts(tmp_path / "f.csv", trials=(5,)))
+
+
 def test_the_probe_in_a_child_under_the_default_kernels_equals_the_probe_here(mod):
     here = mod.probe()
     assert mod.run_probe({}) == here
@@ -84,13 +109,18 @@ def test_check_passes_only_where_every_committed_number_is_the_same(mod, monkeyp
     def frame(n_differ):
         return pd.DataFrame([dict(kind="collection", task="wiping", what="tracking", setting="committed",
                                   same=n_differ == 0, n=6, n_differ=n_differ, max_abs_diff=np.nan,
-                                  failed=np.nan, where="", host="a CPU")])
+                                  failed=np.nan, outcomes_differ=np.nan, where="", host="a CPU"),
+                             dict(kind="rollout", task="wiping", what="starts", setting="committed",
+                                  same=True, n=10, n_differ=0, max_abs_diff=0.0, failed=np.nan,
+                                  outcomes_differ=0, where="", host="a CPU")])
     monkeypatch.setattr(mod, "measure", lambda jobs, sets: frame(0))
-    assert mod.check(1) == 0 and "collects the committed bits" in capsys.readouterr().out
+    assert mod.check(1) == 0 and "collects and rolls out the committed bits" in capsys.readouterr().out
     monkeypatch.setattr(mod, "measure", lambda jobs, sets: frame(2))
-    assert mod.check(1) == 1 and "2 of 6 differ" in capsys.readouterr().out
+    out = mod.check(1), capsys.readouterr().out
+    assert out[0] == 1 and "2 of 6 differ" in out[1] and "0 outcome(s)" in out[1]
+    assert "(0 of 10 rollout outcomes differ)" in out[1]
     monkeypatch.setattr(mod, "measure", lambda jobs, sets: frame(0).iloc[:0])
-    with pytest.raises(StageError, match="no committed collection"):
+    with pytest.raises(StageError, match="no committed collection or rollouts"):
         mod.check(1)
 
 
