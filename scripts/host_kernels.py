@@ -29,8 +29,8 @@ functions have kernels that round differently.
 
 Outputs: TABLES/host_kernels.{csv,md}
 With --check it only collects and rolls out under the host's kernels and compares both with the
-committed files, for a user asking whether their CPU computes the committed bits (in about 2 min
-instead of `--from-checkpoints`' 70); it writes nothing.
+committed files, for a user asking whether their CPU computes the committed bits (in about a
+minute, against `--from-checkpoints`' 70); it writes nothing.
 
 Usage:   .venv/bin/python scripts/host_kernels.py [--tables results/cpu/tables] [--jobs 2]
          .venv/bin/python scripts/host_kernels.py --check
@@ -186,6 +186,7 @@ def compare_rollouts(a: Path, b: Path) -> dict:
     text = [c for c in fa.columns if c not in num and c != "trace"]
     xa, xb = fa[num].to_numpy(float), fb[num].to_numpy(float)
     moved = ~np.isclose(xa, xb, rtol=0, atol=0, equal_nan=True)
+
     def words(f, cols):  # text cells, a missing one as "" (a column of no text reads as float NaN)
         return f[cols].astype(str).fillna("")
 
@@ -350,7 +351,7 @@ def main(argv=None) -> None:
     ap.add_argument("--jobs", type=int, default=2, help="collections and rollouts run at once (default 2)")
     ap.add_argument("--check", action="store_true",
                     help="only collect and roll out under this host's kernels and compare with the committed "
-                         "files (about 2 min); writes nothing, exits 1 where they differ")
+                         "files (about 1 min); writes nothing, exits 1 where they differ")
     ap.add_argument("--probe", action="store_true", help=argparse.SUPPRESS)  # the child's mode
     a = ap.parse_args(argv)
     if a.probe:
