@@ -59,10 +59,12 @@ def numpy_dispatch() -> list[str]:
 
 
 def array_kernels() -> str:
-    """The vector kernels numpy and its OpenBLAS picked for this CPU, e.g. "numpy 2.4.6 (X86_V3);
-    OpenBLAS Haswell": the simulation's last bits depend on them (scripts/host_kernels.py). Parts
-    that this numpy build does not expose are left out."""
+    """The vector kernels numpy, its OpenBLAS and the C library's libm picked for this CPU, e.g.
+    "numpy 2.4.6 (X86_V3); OpenBLAS Haswell; glibc 2.36 (FMA)": the simulation's last bits depend
+    on them (scripts/host_kernels.py; glibc's libm runs its FMA code where the CPU has FMA and
+    AVX2). Parts that this numpy build or C library does not expose are left out."""
     import ctypes
+    import platform
 
     found = numpy_dispatch()
     parts = [f"numpy {np.__version__} ({found[-1] if found else 'baseline'})"]
@@ -74,13 +76,19 @@ def array_kernels() -> str:
         corename.restype = ctypes.c_char_p
         parts.append(f"OpenBLAS {corename().decode()}")
         break
+    libc, version = platform.libc_ver()
+    if libc == "glibc" and version:
+        cpuinfo = Path("/proc/cpuinfo")
+        flags = set(cpuinfo.read_text().split()) if cpuinfo.exists() else set()
+        parts.append(f"glibc {version} ({'FMA' if {'fma', 'avx2'} <= flags else 'no FMA'})")
     return "; ".join(parts)
 
 
 def machine() -> str:
     """The CPU, the torch build and the array kernels a training ran on (its weights depend on
     them in the last bits, and a closed loop can amplify those: docs/WEIGHTS.md "What a seed is
-    made of"), e.g. "AMD EPYC; torch 2.13.0+cpu (AVX2); numpy 2.4.6 (X86_V3); OpenBLAS Haswell"."""
+    made of"), e.g. "AMD EPYC; torch 2.13.0+cpu (AVX2); numpy 2.4.6 (X86_V3); OpenBLAS Haswell;
+    glibc 2.36 (FMA)"."""
     import torch
     return (f"{cpu_name()}; torch {torch.__version__} ({torch.backends.cpu.get_cpu_capability()}); "
             f"{array_kernels()}")

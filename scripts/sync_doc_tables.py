@@ -220,6 +220,7 @@ def _toml_values(data, name: str) -> list:
     return out
 
 
+@functools.lru_cache(maxsize=None)
 def fixed_values(path: str, name: str) -> list[float]:
     """The numbers a constant holds: a module-level constant of a Python file (a literal: a number,
     or a dict, list or tuple of them, or arithmetic on the file's earlier constants), or every value

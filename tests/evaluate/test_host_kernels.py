@@ -97,6 +97,21 @@ def test_the_settings_name_only_kernels_this_host_has(mod):
         assert sets["numpy_baseline"]["NPY_DISABLE_CPU_FEATURES"].split() == found
 
 
+def test_the_glibc_mask_reaches_libm_where_the_cpu_has_fma(mod):
+    """numpy's float64 exp has no vector kernel of its own below AVX-512: it calls glibc's libm,
+    whose FMA variant the mask turns off (on a CPU with FMA; without it the mask changes nothing)."""
+    sets = mod.settings()
+    if "glibc_baseline" not in sets:
+        pytest.skip("not glibc >= 2.33 on x86-64")
+    cpuinfo = Path("/proc/cpuinfo")
+    if not cpuinfo.exists() or " fma" not in cpuinfo.read_text():
+        pytest.skip("no FMA: glibc runs its SSE2 libm already")
+    masked, here = mod.run_probe(sets["glibc_baseline"]), mod.probe()
+    if "AVX512F" in mod.numpy_dispatch():
+        pytest.skip("numpy's own AVX-512 exp runs here, not libm's")
+    assert masked["exp"] != here["exp"] and masked["tanh"] == here["tanh"]  # tanh: numpy's own kernel
+
+
 def test_the_committed_markdown_is_the_committed_csv(mod):
     csv = ROOT / "results" / "cpu" / "tables" / "host_kernels.csv"
     df = pd.read_csv(csv)
@@ -129,3 +144,6 @@ def test_the_machine_string_names_the_array_kernels():
     kernels = array_kernels()
     assert machine().endswith("; " + kernels) and kernels.startswith(f"numpy {np.__version__} (")
     assert (numpy_dispatch()[-1] if numpy_dispatch() else "baseline") in kernels
+    import platform
+    if platform.libc_ver()[0] == "glibc":  # glibc's libm picks FMA code at load time too
+        assert f"; glibc {platform.libc_ver()[1]} (" in kernels
