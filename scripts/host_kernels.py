@@ -174,6 +174,12 @@ def collect(extra: dict[str, str], run_dir: Path, task: str) -> Path:
     return run_dir / "data" / task
 
 
+def moved(a, b) -> np.ndarray:
+    """Where two arrays of numbers differ at all (NaN against NaN is no difference)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return (a != b) & ~(np.isnan(a) & np.isnan(b))
+
+
 def roll_out(extra: dict[str, str], out: Path, task: str) -> Path:
     """The committed ACT weights rolled out on the first ROLLOUT_STARTS starts into `out`."""
     run_child([str(ROOT / "04_rollout.py"), "--run-dir", str(CHECKPOINTS), "--rollouts-dir", str(out),
@@ -196,15 +202,15 @@ def compare_rollouts(a: Path, b: Path) -> dict:
     num = [c for c in fa.columns if pd.api.types.is_numeric_dtype(fa[c]) and pd.api.types.is_numeric_dtype(fb[c])]
     text = [c for c in fa.columns if c not in num and c != "trace"]
     xa, xb = fa[num].to_numpy(float), fb[num].to_numpy(float)
-    moved = ~np.isclose(xa, xb, rtol=0, atol=0, equal_nan=True)
+    changed = moved(xa, xb)
 
     def words(f, cols):  # text cells, a missing one as "" (a column of no text reads as float NaN)
         return f[cols].astype(str).fillna("")
 
-    differ = moved.any(axis=1) | (words(fa, text) != words(fb, text)).any(axis=1).to_numpy()
+    differ = changed.any(axis=1) | (words(fa, text) != words(fb, text)).any(axis=1).to_numpy()
     outcome = (words(fa, ["success", "failure_reason"]) != words(fb, ["success", "failure_reason"])).any(axis=1)
     return {"n": len(fa), "n_differ": int(differ.sum()),
-            "max_abs_diff": float(np.nanmax(np.where(moved, np.abs(xa - xb), 0.0))) if num else 0.0,
+            "max_abs_diff": float(np.nanmax(np.where(changed, np.abs(xa - xb), 0.0))) if num else 0.0,
             "outcomes_differ": int(outcome.sum())}
 
 
@@ -224,10 +230,8 @@ def compare_collections(a: Path, b: Path) -> dict:
             same = x.files == y.files and all(np.array_equal(x[k], y[k]) for k in x.files)
             if not same:
                 differ += 1
-                if x["state"].shape == y["state"].shape:
-                    worst = max(worst, float(np.max(np.abs(x["state"].astype(float) - y["state"]))))
-                else:
-                    worst = float("inf")
+                sa, sb = x["state"].astype(float), y["state"]
+                worst = max(worst, float(np.max(np.abs(sa - sb)))) if sa.shape == sb.shape else float("inf")
     ref_n, ref_differ = features_differ(a / "reference" / "features.csv", b / "reference" / "features.csv")
     return {"n": len(files), "n_differ": differ, "max_abs_diff": worst, "failed": failed,
             "ref_n": ref_n, "ref_differ": ref_differ}
@@ -239,7 +243,7 @@ def features_differ(a: Path, b: Path) -> tuple[int, int]:
     if fa.shape != fb.shape:
         raise StageError(f"{a} and {b} do not hold the same trials")
     num = fa.select_dtypes("number").columns
-    return len(fa), int((~np.isclose(fa[num], fb[num], rtol=0, atol=0, equal_nan=True)).any(axis=1).sum())
+    return len(fa), int(moved(fa[num], fb[num]).any(axis=1).sum())
 
 
 def tracking_differ(a: Path, b: Path) -> tuple[int, int]:
