@@ -119,6 +119,14 @@ def git_revision() -> str:
     return (rev or "unknown") + ("+dirty" if dirty else "")
 
 
+def git_show(commit: str, path: str) -> str | None:
+    """A repository file's text as `commit` holds it (a result kept from an earlier regeneration),
+    from the clone's history; None where the clone lacks that commit or the commit that file."""
+    root = Path(__file__).resolve().parent.parent
+    out = subprocess.run(["git", "-C", str(root), "show", f"{commit}:{path}"], capture_output=True, text=True)
+    return None if out.returncode else out.stdout
+
+
 def load_script(path: Path | str, name: str) -> Any:
     """A stage (01_collect.py ...) or a script of scripts/ as a module, which `import` cannot reach
     (a name that starts with a digit, a folder that is no package). Registered in sys.modules under

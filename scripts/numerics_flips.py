@@ -33,7 +33,7 @@ import pandas as pd
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from common.io import StageError, run_stage, write_csv  # noqa: E402
+from common.io import StageError, git_show, run_stage, write_csv  # noqa: E402
 
 # The columns that name a rollout: two commits' rows must agree on them, in order.
 KEYS = ["task", "model", "kind", "trial", "axis", "z1", "z2", "z3", "weighting", "seed", "init_set"]
@@ -53,8 +53,8 @@ def rollout_files(commit: str, run_dir: str) -> list[str]:
 
 def read_at(commit: str, path: str, **kw) -> pd.DataFrame | None:
     """A csv as `commit` holds it (None where it does not); kw go to pd.read_csv."""
-    out = git("show", f"{commit}:{path}")
-    return None if out.returncode else pd.read_csv(io.StringIO(out.stdout), **kw)
+    text = git_show(commit, path)
+    return None if text is None else pd.read_csv(io.StringIO(text), **kw)
 
 
 def read_in(root: Path, path: str, **kw) -> pd.DataFrame | None:

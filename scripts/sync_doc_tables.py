@@ -55,12 +55,13 @@ from __future__ import annotations
 import functools
 import io
 import re
-import subprocess
 import sys
 from pathlib import Path
 from urllib.parse import unquote
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from common.io import git_show  # noqa: E402
 BLOCK = re.compile(r"(<!-- table: (?P<path>[^ ]+) -->\n)(?P<body>.*?)(<!-- end table -->)", re.S)
 CELL = r"<!-- = (?P<path>[^?#\s]+)\?(?P<query>[^#\s]*)#(?P<col>(?:sum:|item:)?\w+(?:/[\w%]+)?) -->"
 QUOTE = re.compile(r"(?P<num>[-+−]?\d+(?:\.\d+)?)(?P<pct>%?)" + CELL)
@@ -94,18 +95,16 @@ def read_text(path: str) -> str:
     if "@" not in path:
         return (ROOT / path).read_text()
     path, commit = path.split("@", 1)
-    return subprocess.run(["git", "-C", str(ROOT), "show", f"{commit}:{path}"], check=True,
-                          capture_output=True, text=True).stdout
+    text = git_show(commit, path)
+    if text is None:
+        raise FileNotFoundError(f"{path} as commit {commit} holds it: not in this clone's history")
+    return text
 
 
 @functools.lru_cache(maxsize=None)
 def committed(path: str) -> bool:
     """Whether a quoted file can be read: a 'path@commit' needs that commit in the clone's history."""
-    if "@" not in path:
-        return True
-    path, commit = path.split("@", 1)
-    return subprocess.run(["git", "-C", str(ROOT), "cat-file", "-e", f"{commit}:{path}"],
-                          capture_output=True).returncode == 0
+    return "@" not in path or git_show(*reversed(path.split("@", 1))) is not None
 
 
 def _records(path: str):

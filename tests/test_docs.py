@@ -202,6 +202,16 @@ def test_settings_point_at_constants_experiments_and_benchmarks():
     assert len(found) == 1 and found[0].startswith("once mark names no file")
 
 
+def test_a_file_is_read_as_an_earlier_commit_holds_it():
+    from common.io import git_show
+    if git_show("HEAD", "README.md") is None:
+        pytest.skip("not a git clone")
+    assert git_show("HEAD", "README.md").startswith("# ")
+    assert git_show("HEAD", "no/such/file.md") is None
+    assert git_show("0" * 40, "README.md") is None  # a commit this clone lacks
+    assert sync.committed("README.md") and not sync.committed("README.md@" + "0" * 40)
+
+
 def test_fixed_numbers_equal_their_constants():
     n = 0
     for doc in sync.doc_files():
