@@ -37,8 +37,9 @@ the code that holds it, and the sync and the test fail where the constant's valu
 The value is a literal (a number, or a dict, list or tuple of them) or arithmetic on the file's
 earlier constants, or, in an experiment's TOML file, every value of a key:
     92<!-- fixed: experiments/ablation_latent.toml:steps --> steps
-One of its numbers must equal the number, or equal it as a percentage (0.9 for 90), in mm or ms
-(0.002 for 2), or as a frequency (0.04 s for 25 Hz). A factor after the name scales it:
+One of its numbers must equal the number (a number with decimals may round it to them), or equal
+it as a percentage (0.9 for 90), in mm or ms (0.002 for 2), or as a frequency (0.04 s for 25 Hz).
+A factor after the name scales it:
     320<!-- fixed: 03_train.py:CPU_STEPS/10 --> steps
 A figure measured once and not regenerated (a benchmark's, a one-off study's) names the script
 that measured it or the file it was computed from, which must exist:
@@ -225,6 +226,7 @@ def fixed_values(path: str, name: str) -> list[float]:
     or a dict, list or tuple of them, or arithmetic on the file's earlier constants), or every value
     of a key of a TOML file (an experiment's setting); ValueError when there is no such constant."""
     import ast
+    import math
     import operator
     if path.endswith(".toml"):
         import tomllib
@@ -235,11 +237,17 @@ def fixed_values(path: str, name: str) -> list[float]:
     ops = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
     env: dict[str, object] = {}
 
-    def value(node):  # a literal, a name bound above, or + - * / of them
+    def value(node):  # a literal, a name bound above, np.pi, + - * / of them, tuples of them
         if isinstance(node, ast.Name) and node.id in env:
             return env[node.id]
+        if isinstance(node, ast.Attribute) and ast.unparse(node) in ("np.pi", "math.pi"):
+            return math.pi
         if isinstance(node, ast.BinOp) and type(node.op) in ops:
             return ops[type(node.op)](value(node.left), value(node.right))
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+            return -value(node.operand)
+        if isinstance(node, (ast.Tuple, ast.List)):
+            return tuple(value(e) for e in node.elts)
         return ast.literal_eval(node)
 
     for node in ast.parse((ROOT / path).read_text()).body:
@@ -268,12 +276,15 @@ def fixed_values(path: str, name: str) -> list[float]:
 def fixed_ok(num: str, path: str, name: str, op: str | None = None) -> bool:
     """A fixed number (FIXED) equals its constant (times or divided by `op`, e.g. '/10'), the
     constant as a percentage, a constant in metres or seconds written in millimetres or
-    milliseconds, or a period in seconds written as its frequency in Hz."""
+    milliseconds, or a period in seconds written as its frequency in Hz; a number with decimals may
+    round it to them (4.817 for 4.81710873)."""
     x = float(num.replace("−", "-"))
+    decimals = len(num.split(".")[1]) if "." in num else 0
     k = float(op[1:]) if op else 1.0
     values = [v * k if op and op[0] == "*" else v / k for v in fixed_values(path, name)]
-    return any(abs(x - v) < 1e-9 or abs(x - 100 * v) < 1e-6 or abs(x - 1000 * v) < 1e-6
-               or (v and abs(x - 1 / v) < 1e-6) for v in values)
+    shown = [w for v in values for w in (v, 100 * v, 1000 * v, 1 / v if v else None) if w is not None]
+    return any(abs(x - w) < 1e-6 * max(1.0, abs(w)) or (decimals and abs(x - round(w, decimals)) < 1e-9)
+               for w in shown)
 
 
 def stale_fixed(text: str) -> list[str]:

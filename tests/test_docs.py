@@ -196,6 +196,13 @@ def test_settings_point_at_constants_experiments_and_benchmarks():
         sync.fixed_values("experiments/ablation_latent.toml", "no_such_key")
     with pytest.raises(ValueError, match="assigns no constant"):
         sync.fixed_values(paper, "NO_SUCH_CONSTANT")
+    # the robot's published numbers: a tuple of rows with np.pi-based ranges, and a constant the
+    # doc rounds to its decimals (an integer is never a rounding)
+    robot = "common/sim/robot.py"
+    joints = sync.fixed_values(robot, "JOINTS")
+    assert 0.041 in joints and any(abs(v + 157 * 3.141592653589793 / 180) < 1e-12 for v in joints)
+    assert sync.fixed_ok("4.817", robot, "MAX_JOINT_SPEED") and not sync.fixed_ok("4.818", robot, "MAX_JOINT_SPEED")
+    assert not sync.fixed_ok("5", robot, "MAX_JOINT_SPEED")
     # a figure measured once names what measured it, which must exist
     assert not sync.doc_problems("1.2<!-- once: scripts/bench/bench_models.py --> ms")
     found = sync.doc_problems("1.2<!-- once: scripts/bench/no_such_bench.py --> ms")
