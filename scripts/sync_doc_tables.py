@@ -39,7 +39,7 @@ earlier constants, or, in an experiment's TOML file, every value of a key:
     92<!-- fixed: experiments/ablation_latent.toml:steps --> steps
 One of its numbers must equal the number (a number with decimals may round it to them), or equal
 it as a percentage (0.9 for 90), in mm or ms (0.002 for 2), or as a frequency (0.04 s for 25 Hz).
-A factor after the name scales it:
+An index picks one row of a table of rows (`JOINTS[3]`), and a factor after the name scales it:
     320<!-- fixed: 03_train.py:CPU_STEPS/10 --> steps
 A figure measured once and not regenerated (a benchmark's, a one-off study's) names the script
 that measured it or the file it was computed from, which must exist:
@@ -67,7 +67,7 @@ BLOCK = re.compile(r"(<!-- table: (?P<path>[^ ]+) -->\n)(?P<body>.*?)(<!-- end t
 CELL = r"<!-- = (?P<path>[^?#\s]+)\?(?P<query>[^#\s]*)#(?P<col>(?:sum:|item:)?\w+(?:/[\w%]+)?) -->"
 QUOTE = re.compile(r"(?P<num>[-+−]?\d+(?:\.\d+)?)(?P<pct>%?)" + CELL)
 TEXT = re.compile(r"(?P<stars>\*\*?)(?P<text>[^*\n]+)(?P=stars)" + CELL)
-FIXED = re.compile(r"(?P<num>[-+−]?\d+(?:\.\d+)?)<!-- fixed: (?P<path>[^:\s]+):(?P<name>\w+)"
+FIXED = re.compile(r"(?P<num>[-+−]?\d+(?:\.\d+)?)<!-- fixed: (?P<path>[^:\s]+):(?P<name>\w+(?:\[\d+\])*)"
                    r"(?P<op>[*/]\d+(?:\.\d+)?)? -->")
 # A number in the docs' prose that a result or a setting gives: a percentage, "N of M", "N/M",
 # "N points", "N mm", "N nats", and the settings' units "N ms", "N Hz", "N steps" and "N epochs".
@@ -228,6 +228,7 @@ def fixed_values(path: str, name: str) -> list[float]:
     import ast
     import math
     import operator
+    name, *index = name.replace("]", "").split("[")  # JOINTS[3]: one row of a table of rows
     if path.endswith(".toml"):
         import tomllib
         found = _toml_values(tomllib.loads((ROOT / path).read_text()), name)
@@ -269,7 +270,12 @@ def fixed_values(path: str, name: str) -> list[float]:
                         raise ValueError(f"{path}:{name} is not a literal") from None
                     continue
                 if e.id == name:
-                    return _flat(env[e.id])
+                    found = env[e.id]
+                    for i in index:
+                        if not isinstance(found, (tuple, list)) or int(i) >= len(found):
+                            raise ValueError(f"{path}:{name} has no item [{i}]")
+                        found = found[int(i)]
+                    return _flat(found)
     raise ValueError(f"{path} assigns no constant {name}")
 
 

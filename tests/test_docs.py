@@ -203,6 +203,10 @@ def test_settings_point_at_constants_experiments_and_benchmarks():
     assert 0.041 in joints and any(abs(v + 157 * 3.141592653589793 / 180) < 1e-12 for v in joints)
     assert sync.fixed_ok("4.817", robot, "MAX_JOINT_SPEED") and not sync.fixed_ok("4.818", robot, "MAX_JOINT_SPEED")
     assert not sync.fixed_ok("5", robot, "MAX_JOINT_SPEED")
+    # one row of the table of rows: joint 3's effort is 4 N m, joint 1's 10
+    assert sync.fixed_ok("4", robot, "JOINTS[2]") and not sync.fixed_ok("10", robot, "JOINTS[2]")
+    with pytest.raises(ValueError, match="no item"):
+        sync.fixed_values(robot, "JOINTS[9]")
     # a figure measured once names what measured it, which must exist
     assert not sync.doc_problems("1.2<!-- once: scripts/bench/bench_models.py --> ms")
     found = sync.doc_problems("1.2<!-- once: scripts/bench/no_such_bench.py --> ms")
