@@ -38,7 +38,8 @@ The value is a literal (a number, or a dict, list or tuple of them) or arithmeti
 earlier constants, or, in an experiment's TOML file, every value of a key:
     92<!-- fixed: experiments/ablation_latent.toml:steps --> steps
 One of its numbers must equal the number (a number with decimals may round it to them), or equal
-it as a percentage (0.9 for 90), in mm or ms (0.002 for 2), or as a frequency (0.04 s for 25 Hz).
+it as a percentage (0.9 for 90), in mm or ms (0.002 for 2), as a frequency (0.04 s for 25 Hz) or
+in degrees (an angle in radians).
 An index picks one row of a table of rows (`JOINTS[3]`), and a factor after the name scales it:
     320<!-- fixed: 03_train.py:CPU_STEPS/10 --> steps
 A figure measured once and not regenerated (a benchmark's, a one-off study's) names the script
@@ -55,6 +56,7 @@ from __future__ import annotations
 
 import functools
 import io
+import math
 import re
 import sys
 from pathlib import Path
@@ -282,13 +284,14 @@ def fixed_values(path: str, name: str) -> list[float]:
 def fixed_ok(num: str, path: str, name: str, op: str | None = None) -> bool:
     """A fixed number (FIXED) equals its constant (times or divided by `op`, e.g. '/10'), the
     constant as a percentage, a constant in metres or seconds written in millimetres or
-    milliseconds, or a period in seconds written as its frequency in Hz; a number with decimals may
-    round it to them (4.817 for 4.81710873)."""
+    milliseconds, a period in seconds written as its frequency in Hz, or an angle in radians written
+    in degrees; a number with decimals may round it to them (4.817 for 4.81710873)."""
     x = float(num.replace("−", "-"))
     decimals = len(num.split(".")[1]) if "." in num else 0
     k = float(op[1:]) if op else 1.0
     values = [v * k if op and op[0] == "*" else v / k for v in fixed_values(path, name)]
-    shown = [w for v in values for w in (v, 100 * v, 1000 * v, 1 / v if v else None) if w is not None]
+    shown = [w for v in values for w in (v, 100 * v, 1000 * v, 1 / v if v else None, math.degrees(v))
+             if w is not None]
     return any(abs(x - w) < 1e-6 * max(1.0, abs(w)) or (decimals and abs(x - round(w, decimals)) < 1e-9)
                for w in shown)
 

@@ -207,6 +207,9 @@ def test_settings_point_at_constants_experiments_and_benchmarks():
     assert sync.fixed_ok("4", robot, "JOINTS[2]") and not sync.fixed_ok("10", robot, "JOINTS[2]")
     with pytest.raises(ValueError, match="no item"):
         sync.fixed_values(robot, "JOINTS[9]")
+    # an angle in radians written in degrees: joint 1 turns ±157°, joint 4's limit is −2.775 rad
+    assert sync.fixed_ok("157", robot, "JOINTS[0]") and not sync.fixed_ok("161", robot, "JOINTS[3]")
+    assert sync.fixed_ok("−159.0", robot, "JOINTS[3]") and not sync.fixed_ok("−159", robot, "JOINTS[3]")
     # a figure measured once names what measured it, which must exist
     assert not sync.doc_problems("1.2<!-- once: scripts/bench/bench_models.py --> ms")
     found = sync.doc_problems("1.2<!-- once: scripts/bench/no_such_bench.py --> ms")
