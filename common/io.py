@@ -7,6 +7,7 @@ one-line message on stderr and exit status 2, with no traceback.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import shutil
@@ -78,8 +79,7 @@ def array_kernels() -> str:
         break
     libc, version = platform.libc_ver()
     if libc == "glibc" and version:
-        cpuinfo = Path("/proc/cpuinfo")
-        flags = set(cpuinfo.read_text().split()) if cpuinfo.exists() else set()
+        flags = set(_cpuinfo().split())
         parts.append(f"glibc {version} ({'FMA' if {'fma', 'avx2'} <= flags else 'no FMA'})")
     return "; ".join(parts)
 
@@ -94,15 +94,21 @@ def machine() -> str:
             f"{array_kernels()}")
 
 
+@functools.cache
+def _cpuinfo() -> str:
+    """/proc/cpuinfo's text ('' where there is none), read once."""
+    try:
+        return Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return ""
+
+
 def cpu_name() -> str:
     """The CPU's model name (/proc/cpuinfo), else what the platform says."""
     import platform
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
+    for line in _cpuinfo().splitlines():
+        if line.startswith("model name"):
+            return line.split(":", 1)[1].strip()
     return platform.processor() or platform.machine()
 
 

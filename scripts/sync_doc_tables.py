@@ -107,7 +107,11 @@ def read_text(path: str) -> str:
 @functools.lru_cache(maxsize=None)
 def committed(path: str) -> bool:
     """Whether a quoted file can be read: a 'path@commit' needs that commit in the clone's history."""
-    return "@" not in path or git_show(*reversed(path.split("@", 1))) is not None
+    try:
+        read_text(path)  # cached: the quote that follows reads the same text
+    except FileNotFoundError:
+        return False
+    return True
 
 
 def _records(path: str):
@@ -228,7 +232,6 @@ def fixed_values(path: str, name: str) -> list[float]:
     or a dict, list or tuple of them, or arithmetic on the file's earlier constants), or every value
     of a key of a TOML file (an experiment's setting); ValueError when there is no such constant."""
     import ast
-    import math
     import operator
     name, *index = name.replace("]", "").split("[")  # JOINTS[3]: one row of a table of rows
     if path.endswith(".toml"):
@@ -258,10 +261,10 @@ def fixed_values(path: str, name: str) -> list[float]:
                    else [node.target] if isinstance(node, ast.AnnAssign) and node.value else [])
         for t in targets:
             elts = t.elts if isinstance(t, ast.Tuple) else [t]
+            unpacked = isinstance(node.value, (ast.Tuple, ast.List)) and len(node.value.elts) == len(elts)
             for j, e in enumerate(elts):
                 if not isinstance(e, ast.Name):
                     continue
-                unpacked = isinstance(node.value, (ast.Tuple, ast.List)) and len(node.value.elts) == len(elts)
                 source = node.value if not isinstance(t, ast.Tuple) else node.value.elts[j] if unpacked else None
                 try:
                     if source is None:
@@ -290,10 +293,10 @@ def fixed_ok(num: str, path: str, name: str, op: str | None = None) -> bool:
     decimals = len(num.split(".")[1]) if "." in num else 0
     k = float(op[1:]) if op else 1.0
     values = [v * k if op and op[0] == "*" else v / k for v in fixed_values(path, name)]
-    shown = [w for v in values for w in (v, 100 * v, 1000 * v, 1 / v if v else None, math.degrees(v))
-             if w is not None]
-    return any(abs(x - w) < 1e-6 * max(1.0, abs(w)) or (decimals and abs(x - round(w, decimals)) < 1e-9)
-               for w in shown)
+    # (the value as written, its tolerance): the constant itself exactly, a conversion to 1e-6
+    shown = [(w, 1e-9 if w is v else 1e-6) for v in values
+             for w in (v, 100 * v, 1000 * v, 1 / v if v else None, math.degrees(v)) if w is not None]
+    return any(abs(x - w) < tol or (decimals and abs(x - round(w, decimals)) < 1e-9) for w, tol in shown)
 
 
 def stale_fixed(text: str) -> list[str]:
