@@ -131,7 +131,12 @@ fi
 stage "05_tables" $PY 05_tables.py --profile "$profile" --run-dir "$run_dir" \
     ${extra[@]+--extra-run-dirs "${extra[@]}"}
 if [ "$seeds" -gt 1 ]; then
-    # How far the seeds spread on the evaluation starts against interchangeable seeds (seconds).
+    # The same weights on the 50 development starts, a second set of starts for the spread
+    # (about 17 min on 2 cores; records made with the same weights are kept, so none on the
+    # committed weights), then how far the seeds spread on each set against interchangeable seeds.
+    if [ "$profile" != smoke ]; then
+        stage "dev_starts" $PY scripts/dev_starts.py --run-dir "$run_dir"
+    fi
     stage "seed_spread" $PY scripts/seed_spread.py --run-dir "$run_dir"
     # Every lever tried on that spread, one table and figure over the studies' committed tables.
     if [ -f "$run_dir/tables/weights_arms.csv" ]; then

@@ -718,8 +718,10 @@ CHOICES = {
                     "START_SPLITS): the evaluation starts, seeds 11000-11049 (04_rollout's EVAL_SEED0 "
                     "10000 + 1000 + i), which every committed table reads and on which nothing is "
                     "chosen; and the development starts, seeds 71000-71049 (DEV_SEED0 70000 + 1000 + "
-                    "i), on which every pilot and every choice is judged (scripts/weights_arms.py) "
-                    "and which no table of the pipeline reads. Both draw the start pose and object "
+                    "i), on which every pilot and every choice is judged (scripts/weights_arms.py); "
+                    "the pipeline reads them only to describe the seed spread a second time "
+                    "(scripts/dev_starts.py, tables/seed_spread.md's second table), never to "
+                    "choose. Both draw the start pose and object "
                     "offset from the same distribution (rollout.initial_conditions); the grid's "
                     "matched sets (10000-10007) and the chunking trials (10100-10109) are neither.",
     "claims": "'proposed higher TSR than baselines' = each proposed >= its baseline and one strictly "

@@ -7,13 +7,15 @@ independent starts), so each start is a block and each seed a treatment: Cochran
 whether the seeds' success rates differ beyond what the starts' outcomes allow. The permutation
 reading of the same null shuffles, start by start, which seed got which outcome (the starts'
 difficulty stays where it is), and gives (i) how often interchangeable seeds spread at least as
-far as measured, and (ii) how often they land within 20 points, the issue's criterion. Where the
-development starts of the same weights exist (the evaluated-weights study, the baselines on
-pick-and-place), the seeds' order on them is given beside: two independent sets of starts that
-rank the seeds alike say the spread belongs to the weights, not to the starts drawn.
+far as measured, and (ii) how often they land within 20 points, the issue's criterion. The same
+weights rolled out on the 50 development starts (scripts/dev_starts.py, which records each
+file's weights digest; a file whose weights are no longer the run's is left out) repeat the
+measurement on starts drawn independently of the first: two sets of starts that spread and rank
+the seeds alike say the spread belongs to the weights, not to the starts drawn. Both sets
+together (100 starts a seed) give each seed's TSR with half the starts' noise.
 
 Inputs:  DIR/rollouts/<task>/<model>/rollouts.csv, DIR/seeds/seed<k>/rollouts/... (kind starts),
-         DIR/pilots/weights/<task>_<model>_seed<k>/dev_starts/ema_03200.csv where present
+         DIR/dev_starts/<task>_<model>_seed<k>.csv where current
 Outputs: DIR/tables/seed_spread.{md,csv}
 Usage:   .venv/bin/python scripts/seed_spread.py [--run-dir results/cpu] [--permutations 20000]
 """
@@ -77,19 +79,24 @@ def permuted_ranges(x: np.ndarray, n_perm: int, rng: np.random.Generator) -> np.
     return tsr.max(1) - tsr.min(1)
 
 
-def dev_successes(run_dir: Path, task: str, model: str, seeds: list[int]) -> list[int] | None:
-    out = []
-    for s in seeds:
-        path = run_dir / "pilots" / "weights" / f"{task}_{model}_seed{s}" / "dev_starts" / "ema_03200.csv"
-        if not path.exists():
-            return None
-        out.append(int(pd.read_csv(path, keep_default_na=False)["success"].astype(str).eq("True").sum()))
-    return out
+def _spread(x: np.ndarray, n_perm: int, rng: np.random.Generator) -> dict:
+    """A (starts x seeds) success matrix's range, Cochran's Q and permutation null."""
+    tsr = 100.0 * x.mean(0)
+    observed = float(tsr.max() - tsr.min())
+    q, p = cochran_q(x)
+    perm = permuted_ranges(x, n_perm, rng)
+    return dict(successes=" ".join(str(int(v)) for v in x.sum(0)), range_pts=observed,
+                within_criterion=observed <= CRITERION,
+                discordant_starts=int(((x.sum(1) > 0) & (x.sum(1) < x.shape[1])).sum()),
+                cochran_q=q, p_cochran=p, p_perm_range=float((perm >= observed - 1e-9).mean()),
+                p_perm_within=float((perm <= CRITERION + 1e-9).mean()),
+                perm_range_median=float(np.median(perm)))
 
 
 def spread_rows(run_dir: Path, n_perm: int) -> pd.DataFrame:
     rows = []
     rng = np.random.default_rng(PERM_SEED)
+    rng_dev = np.random.default_rng(PERM_SEED + 1)  # its own stream: the evaluation starts' draws stay
     for task in paper.TASKS:
         for model in paper.MODELS:
             frame = outcomes(run_dir, task, model)
@@ -97,24 +104,20 @@ def spread_rows(run_dir: Path, n_perm: int) -> pd.DataFrame:
                 continue
             x = frame.to_numpy().astype(int)
             seeds = list(frame.columns)
-            tsr = 100.0 * x.mean(0)
-            observed = float(tsr.max() - tsr.min())
-            q, p = cochran_q(x)
-            perm = permuted_ranges(x, n_perm, rng)
-            dev = dev_successes(run_dir, task, model, seeds)
-            rows.append(dict(
-                task=task, model=model, seeds=" ".join(map(str, seeds)), n_starts=len(x),
-                successes=" ".join(str(int(v)) for v in x.sum(0)), range_pts=observed,
-                within_criterion=observed <= CRITERION,
-                discordant_starts=int(((x.sum(1) > 0) & (x.sum(1) < x.shape[1])).sum()),
-                cochran_q=q, p_cochran=p,
-                p_perm_range=float((perm >= observed - 1e-9).mean()),
-                p_perm_within=float((perm <= CRITERION + 1e-9).mean()),
-                perm_range_median=float(np.median(perm)),
-                dev_successes=" ".join(map(str, dev)) if dev else "",
-                same_order_dev=(bool((np.argsort(-np.array(dev), kind="stable")
-                                      == np.argsort(-x.sum(0), kind="stable")).all())
-                                if dev else None)))
+            row = dict(task=task, model=model, seeds=" ".join(map(str, seeds)), n_starts=len(x),
+                       **_spread(x, n_perm, rng))
+            dev = results.dev_outcomes(run_dir, task, model, seeds)
+            if dev is not None:
+                xd = dev.to_numpy().astype(int)
+                d = _spread(xd, n_perm, rng_dev)
+                both = 100.0 * (x.sum(0) + xd.sum(0)) / (len(x) + len(xd))
+                row.update({f"dev_{k}": v for k, v in d.items() if k != "discordant_starts"},
+                           same_order_dev=bool((np.argsort(-xd.sum(0), kind="stable")
+                                                == np.argsort(-x.sum(0), kind="stable")).all()),
+                           both_tsr=" ".join(f"{v:.0f}" for v in both),
+                           both_range_pts=float(both.max() - both.min()),
+                           both_within_criterion=bool(both.max() - both.min() <= CRITERION))
+            rows.append(row)
     if not rows:
         raise StageError(f"no seed runs' independent starts under {run_dir} (run with --seeds 3)")
     return pd.DataFrame(rows)
@@ -123,26 +126,38 @@ def spread_rows(run_dir: Path, n_perm: int) -> pd.DataFrame:
 def markdown(df: pd.DataFrame, n_perm: int) -> str:
     head = ["task", "model", "successes per seed (of 50)", "range (points)", f"within {CRITERION:.0f}?",
             "starts where seeds differ", "Cochran's Q (p)", "interchangeable seeds: P(range >= measured)",
-            f"P(range <= {CRITERION:.0f})", "median range", "development starts, same weights"]
-    rows = []
-    for r in df.itertuples():
-        rows.append([r.task, paper.MODEL_LABELS[r.model], r.successes.replace(" ", " / "),
-                     f"{r.range_pts:.0f}", "yes" if r.within_criterion else "no",
-                     str(r.discordant_starts),
-                     "--" if np.isnan(r.cochran_q) else f"{r.cochran_q:.1f} ({r.p_cochran:.3g})",
-                     f"{r.p_perm_range:.3g}", f"{r.p_perm_within:.2f}", f"{r.perm_range_median:.0f}",
-                     (r.dev_successes.replace(" ", " / ") + (" (same order)" if r.same_order_dev else
-                                                              " (another order)"))
-                     if r.dev_successes else ""])
-    return tables.markdown(
+            f"P(range <= {CRITERION:.0f})", "median range"]
+    rows = [[r.task, paper.MODEL_LABELS[r.model], r.successes.replace(" ", " / "),
+             f"{r.range_pts:.0f}", "yes" if r.within_criterion else "no", str(r.discordant_starts),
+             "--" if np.isnan(r.cochran_q) else f"{r.cochran_q:.1f} ({r.p_cochran:.3g})",
+             f"{r.p_perm_range:.3g}", f"{r.p_perm_within:.2f}", f"{r.perm_range_median:.0f}"]
+            for r in df.itertuples()]
+    text = tables.markdown(
         "How far the 3 training seeds spread on the 50 evaluation starts, against interchangeable seeds",
         head, rows,
         f"Generated by scripts/seed_spread.py from the rollouts of kind 'starts' of the main run and "
         f"its seed runs (the evaluated EMA weights). Every seed runs the same 50 starts; Cochran's Q "
         f"tests equal success rates with the starts as blocks. Interchangeable seeds: {n_perm} "
-        f"permutations of each start's outcomes between the seeds (permutation seed {PERM_SEED}). "
-        f"Development starts: the evaluated-weights study's rollouts of the same weights on 50 other "
-        f"starts (scripts/weights_arms.py), ranked against the evaluation starts.")
+        f"permutations of each start's outcomes between the seeds (permutation seed {PERM_SEED}).")
+    if "dev_successes" not in df or df["dev_successes"].isna().all():
+        return text
+    head = ["task", "model", "successes per seed (of 50)", "range (points)", f"within {CRITERION:.0f}?",
+            "Cochran's Q (p)", "interchangeable seeds: P(range >= measured)", "seeds in the same order?",
+            "both sets, 100 starts: TSR per seed (%)", "range (points)", f"within {CRITERION:.0f}?"]
+    rows = [[r.task, paper.MODEL_LABELS[r.model], r.dev_successes.replace(" ", " / "),
+             f"{r.dev_range_pts:.0f}", "yes" if r.dev_within_criterion else "no",
+             "--" if np.isnan(r.dev_cochran_q) else f"{r.dev_cochran_q:.1f} ({r.dev_p_cochran:.3g})",
+             f"{r.dev_p_perm_range:.3g}", "yes" if r.same_order_dev else "no",
+             r.both_tsr.replace(" ", " / "), f"{r.both_range_pts:.0f}",
+             "yes" if r.both_within_criterion else "no"]
+            for r in df.itertuples() if isinstance(r.dev_successes, str)]
+    return text + "\n" + tables.markdown(
+        "The same weights on the 50 development starts, and on both sets together", head, rows,
+        f"The evaluated weights of each seed rolled out on the 50 development starts "
+        f"(rollout.DEV_SEED0; scripts/dev_starts.py, one batch per training, each record with its "
+        f"weights' digest), drawn independently of the evaluation starts; no choice reads them. "
+        f"Same order: the seeds ranked alike on both sets. Both sets: each seed's TSR over its 100 "
+        f"starts. Interchangeable seeds: {n_perm} permutations (seed {PERM_SEED + 1}).")
 
 
 def main(argv=None) -> None:

@@ -24,7 +24,6 @@ Usage:   .venv/bin/python scripts/sweep.py weights_arms
 from __future__ import annotations
 
 import argparse
-import hashlib
 import sys
 import time
 from pathlib import Path
@@ -36,7 +35,7 @@ import torch
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper  # noqa: E402
-from common.evaluate import metrics, tables  # noqa: E402
+from common.evaluate import metrics, results, tables  # noqa: E402
 from common.evaluate.rollout import START_SPLITS, eval_numerics, run_batch, starts_specs  # noqa: E402
 from common.io import StageError, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
 from common.learn import averaging, models  # noqa: E402
@@ -45,14 +44,6 @@ PILOTS = "pilots/weights"  # under the run dir: one folder per (task, model, see
 # The rule (paper.CHOICES "evaluated_weights"): these models, this task, these seeds.
 RULE_TASK, RULE_MODELS, RULE_SEEDS = "pick_and_place", ("act", "cvae_lstm"), (0, 1, 2)
 RULE_MARGIN = 9  # successes out of 300: a simpler arm this close to the best is chosen instead
-
-
-def digest(state: dict) -> str:
-    h = hashlib.sha256()
-    for k in sorted(state):
-        h.update(k.encode())
-        h.update(state[k].detach().cpu().contiguous().numpy().tobytes())
-    return h.hexdigest()[:16]
 
 
 def _load(path: Path) -> dict:
@@ -97,7 +88,7 @@ def roll_dev_starts(job: Path, ckpt: dict, net, arm: str, step: int, state: dict
     JOB/dev_starts/<arm>_<step>.csv, one row per start; a file of the same weights' digest, rolled
     out under the same evaluation numerics (rollout.eval_numerics), is kept."""
     task, model = ckpt["task"], ckpt["model_name"]
-    path, dig, numerics = job / "dev_starts" / f"{arm}_{step:05d}.csv", digest(state), eval_numerics()
+    path, dig, numerics = job / "dev_starts" / f"{arm}_{step:05d}.csv", models.weights_digest(state), eval_numerics()
     if path.exists():
         old = pd.read_csv(path, keep_default_na=False)
         same_numerics = "eval_numerics" in old and (old["eval_numerics"] == numerics).all()  # older: float32
@@ -106,13 +97,10 @@ def roll_dev_starts(job: Path, ckpt: dict, net, arm: str, step: int, state: dict
     net.load_state_dict(state)
     specs = starts_specs(START_SPLITS["dev"])
     t0 = time.perf_counter()
-    results = run_batch(task, models.Policy(ckpt, net), specs)
-    rows = pd.DataFrame([dict(task=task, model=model, seed=int(ckpt["seed"]), arm=arm, step=step,
-                              budget=int(ckpt["budget"]), start=s.trial, start_seed=s.seed,
-                              success=not r["failure_reason"], failure_reason=r["failure_reason"],
-                              duration_s=round(r["duration_s"], 3), weights_digest=dig,
-                              eval_numerics=numerics)
-                         for s, r in zip(specs, results)])
+    out = run_batch(task, models.Policy(ckpt, net), specs)
+    rows = results.start_records(
+        specs, out, dict(task=task, model=model, seed=int(ckpt["seed"]), arm=arm, step=step,
+                         budget=int(ckpt["budget"])), dict(weights_digest=dig, eval_numerics=numerics))
     write_csv(path, rows)
     print(f"{job.name} {arm}@{step}: {int(rows['success'].sum())}/{len(rows)} development starts "
           f"({time.perf_counter() - t0:.0f} s)")

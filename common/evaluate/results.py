@@ -33,7 +33,7 @@ from common.learn.dataset import VAL_WINDOWS
 from common.learn.latents import latents_moved
 from common.io import StageError, read_json
 from common.paper import LATENT_AXES as AXES, TABLE_ROW_ORDER as ROW_ORDER, table_directives
-from common.evaluate.rollout import SWITCH_SCHEMES
+from common.evaluate.rollout import SWITCH_SCHEMES, eval_numerics
 
 PROPOSED = paper.PROPOSED_MODELS
 VARIANTS = ("raw", "oriented")
@@ -57,6 +57,60 @@ def seed_run_dirs(run_dir: Path) -> dict[int, Path]:
 def weights_path(run_dir: Path, task: str, model: str) -> Path:
     """The evaluated weights 03_train.py writes for (task, model) under a run."""
     return Path(run_dir) / "checkpoints" / task / model / "weights.pt"
+
+
+DEV_STARTS = "dev_starts"  # under the main run: the evaluated weights on the development starts
+
+
+def dev_starts_path(run_dir: Path, task: str, model: str, seed: int) -> Path:
+    """Where scripts/dev_starts.py keeps training seed `seed`'s 50 development-start records."""
+    return Path(run_dir) / DEV_STARTS / f"{task}_{model}_seed{seed}.csv"
+
+
+def evaluated_digest(run_dir: Path, task: str, model: str) -> str | None:
+    """models.weights_digest of the weights a (seed) run evaluates, or None where it has none."""
+    from common.learn import models  # torch: imported only where weights are read
+    path = weights_path(run_dir, task, model)
+    if not path.exists():
+        return None
+    return models.weights_digest(models.load_checkpoint(path)[0]["state_dict"])
+
+
+def start_records(specs: list, outcomes: list, before: dict, after: dict) -> pd.DataFrame:
+    """One row per independent start rolled out (rollout.starts_specs, run_batch's results): the
+    columns of `before`, the start and its outcome, then the columns of `after`."""
+    return pd.DataFrame([dict(**before, start=s.trial, start_seed=s.seed,
+                              success=not r["failure_reason"], failure_reason=r["failure_reason"],
+                              duration_s=round(r["duration_s"], 3), **after)
+                         for s, r in zip(specs, outcomes)])
+
+
+def current_dev_starts(path: Path, digest: str | None, numerics: str) -> pd.DataFrame | None:
+    """The development-start records at path if they were made with the weights of this digest
+    under these evaluation numerics (rollout.eval_numerics), else None."""
+    if digest is None or not Path(path).exists():
+        return None
+    rows = pd.read_csv(path, keep_default_na=False)
+    if len(rows) and (rows["weights_digest"] == digest).all() and (rows["eval_numerics"] == numerics).all():
+        return rows
+    return None
+
+
+def dev_outcomes(run_dir: Path, task: str, model: str, seeds: list[int]) -> pd.DataFrame | None:
+    """(start seed x training seed) success matrix on the development starts of the weights every
+    seed run evaluates now, or None unless every seed's records are current."""
+    cols = {}
+    for s in seeds:
+        run = seed_run_dir(run_dir, s)
+        rows = current_dev_starts(dev_starts_path(run_dir, task, model, s),
+                                  evaluated_digest(run, task, model), eval_numerics())
+        if rows is None:
+            return None
+        cols[s] = pd.Series(as_bool(rows["success"]), index=rows["start_seed"].to_numpy())
+    frame = pd.DataFrame(cols)
+    if frame.isna().any().any():
+        raise StageError(f"{task}/{model}: the seeds' development-start records hold different starts")
+    return frame.astype(bool)
 
 
 def warn(cfg, message: str) -> None:

@@ -19,6 +19,7 @@ Public API
 
 from __future__ import annotations
 
+import hashlib
 import warnings
 from pathlib import Path
 from typing import Any
@@ -273,6 +274,16 @@ REQUIRED_KEYS = ("format", "model_name", "task", "model_args", "state_dict", "co
 def save_checkpoint(path: Path, ckpt: dict) -> Path:
     """Write a checkpoint dict atomically (temporary name in the same folder, then rename)."""
     return write_atomic(path, lambda p: torch.save(ckpt, p))
+
+
+def weights_digest(state: dict) -> str:
+    """A short sha256 of a state dict's names and tensor bytes: which weights a record was made
+    with (the same weights give the same digest whatever file holds them)."""
+    h = hashlib.sha256()
+    for k in sorted(state):
+        h.update(k.encode())
+        h.update(state[k].detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()[:16]
 
 
 def load_checkpoint(path: Path, model_name: str | None = None, task: str | None = None,

@@ -69,6 +69,54 @@ def test_table_on_a_synthetic_run(tmp_path):
         ss.spread_rows(tmp_path / "nothing", 100)
 
 
+def _dev_records(tmp: Path, successes: dict[int, int], digest=lambda seed: f"w{seed}", n: int = 50):
+    from common.evaluate import results
+    from common.evaluate.rollout import eval_numerics
+    for seed, ok in successes.items():
+        path = results.dev_starts_path(tmp, "pick_and_place", "act", seed)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        pd.DataFrame(dict(task="pick_and_place", model="act", seed=seed, start=range(n),
+                          start_seed=range(71000, 71000 + n), success=[i < ok for i in range(n)],
+                          failure_reason=["" if i < ok else "block missed" for i in range(n)],
+                          weights_digest=digest(seed), eval_numerics=eval_numerics())).to_csv(path, index=False)
+
+
+def test_development_starts_table(tmp_path, monkeypatch):
+    """The same weights on the development starts: a second table, read only from records whose
+    weights digest is the one each seed run evaluates now."""
+    ss = _load("seed_spread")
+    from common.evaluate import results
+    monkeypatch.setattr(results, "evaluated_digest",
+                        lambda run, task, model: "w0" if run == tmp_path else f"w{run.name[4:]}")
+    _run(tmp_path, {0: 45, 1: 20, 2: 44})
+    _dev_records(tmp_path, {0: 43, 1: 21, 2: 40})
+    ss.main(["--run-dir", str(tmp_path), "--permutations", "500"])
+    r = pd.read_csv(tmp_path / "tables" / "seed_spread.csv").iloc[0]
+    assert r["dev_successes"] == "43 21 40" and r["dev_range_pts"] == pytest.approx(44.0)
+    assert not r["dev_within_criterion"] and r["same_order_dev"] and r["dev_p_perm_range"] < 0.01
+    assert r["both_tsr"] == "88 41 84" and r["both_range_pts"] == pytest.approx(47.0)
+    assert r["successes"] == "45 20 44"  # the evaluation starts' columns are as before
+    md = (tmp_path / "tables" / "seed_spread.md").read_text()
+    assert "The same weights on the 50 development starts" in md and "| 43 / 21 / 40 | 44 | no |" in md
+    # seed 1 retrained since its records were made: its digest differs, so no second table
+    _dev_records(tmp_path, {1: 21}, digest=lambda seed: "older")
+    ss.main(["--run-dir", str(tmp_path), "--permutations", "500"])
+    assert "dev_successes" not in pd.read_csv(tmp_path / "tables" / "seed_spread.csv")
+    assert "development starts" not in (tmp_path / "tables" / "seed_spread.md").read_text()
+
+
+def test_weights_digest_names_the_weights_not_the_file():
+    import torch
+    from common.learn import models
+    a = {"w": torch.arange(6.0).reshape(2, 3), "b": torch.zeros(2)}
+    same = {"b": torch.zeros(2), "w": torch.arange(6.0).reshape(2, 3).t().contiguous().t()}
+    assert models.weights_digest(a) == models.weights_digest(same)
+    moved = {"w": a["w"].clone(), "b": a["b"].clone()}
+    moved["w"][1, 2] = torch.nextafter(moved["w"][1, 2], torch.tensor(10.0))
+    assert models.weights_digest(moved) != models.weights_digest(a)
+    assert models.weights_digest({"v": a["w"], "b": a["b"]}) != models.weights_digest(a)
+
+
 def test_budget_rule(tmp_path):
     ba = _load("budget_arms")
 
