@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
+import torch
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -85,7 +86,6 @@ REPEAT = {"tasks": "task", "models": "model"}
 
 
 def main(argv=None) -> None:
-    import torch
     cfg = cli.parse(Config, argv, __doc__.splitlines()[0], repeat=REPEAT)
     runs = results.seed_run_dirs(cfg.run_dir)
     todo = [(t, m, s) for t in cfg.tasks for m in cfg.models

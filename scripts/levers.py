@@ -18,7 +18,7 @@ that no setting tried narrows what one training achieves:
   paper_protocol_proposed.csv  the same protocol for ACT (Proposed), seeds 0-2
   seed_factors.csv        3 weights seeds x 3 batch orders of the committed setting
   ensembles.csv           six ensembles of three trainings each (beyond the paper)
-  seed_spread.csv         the committed seeds on the evaluation starts, for reference
+  seed_spread.csv         the committed seeds on the development and the evaluation starts, for reference
 
 Rows with one training are left out (a range needs two). Every row but the last group is on the 50
 development starts (rollout.DEV_SEED0); the tables that chose anything chose on those. The
@@ -79,6 +79,7 @@ SIX_SEEDS = {
 PROTOCOL_CASES = {"paper": "the paper's protocol (batch 256, dropout 0.1), seeds 0-5"}
 PROPOSED_PROTOCOL_CASES = {"paper": "the paper's protocol (batch 256, dropout 0.1), seeds 0-2"}
 LATIN = ("E0", "E1", "E2", "F0", "F1", "F2")  # ensembles.py's two orthogonal Latin squares
+REFERENCE = "for reference: the committed weights"  # the weights every table evaluates, on either set of starts
 COLUMNS = ["group", "lever", "setting", "model", "trainings", "successes", "n", "range_pts", "within_criterion",
            "pooled_tsr", "lo", "hi", "share_within", "starts", "source"]
 
@@ -199,9 +200,14 @@ def lever_rows(run_dir: Path) -> tuple[pd.DataFrame, list[str]]:
     spread = _read(t, "seed_spread.csv", missing)
     if spread is not None:
         for r in spread.itertuples():
-            rows.append(_row("for reference: the committed tables", "committed", "the committed seeds 0-2", r.model,
-                             [f"s{s}" for s in str(r.seeds).split()], [int(v) for v in str(r.successes).split()],
-                             int(r.n_starts), "evaluation", "seed_spread.csv"))
+            seeds = [f"s{s}" for s in str(r.seeds).split()]
+            if isinstance(getattr(r, "dev_successes", None), str):  # scripts/dev_starts.py's records
+                rows.append(_row(REFERENCE, "committed_dev", "the committed seeds 0-2", r.model, seeds,
+                                 [int(v) for v in r.dev_successes.split()], int(r.dev_n_starts),
+                                 "development", "seed_spread.csv"))
+            rows.append(_row(REFERENCE, "committed", "the committed seeds 0-2", r.model, seeds,
+                             [int(v) for v in str(r.successes).split()], int(r.n_starts), "evaluation",
+                             "seed_spread.csv"))
     if not rows:
         raise StageError(f"levers: none of the sources is in {t} ({', '.join(missing)})")
     return pd.DataFrame(rows, columns=COLUMNS), missing

@@ -112,6 +112,7 @@ def spread_rows(run_dir: Path, n_perm: int) -> pd.DataFrame:
                 d = _spread(xd, n_perm, rng_dev)
                 both = 100.0 * (x.sum(0) + xd.sum(0)) / (len(x) + len(xd))
                 row.update({f"dev_{k}": v for k, v in d.items() if k != "discordant_starts"},
+                           dev_n_starts=len(xd),
                            same_order_dev=bool((np.argsort(-xd.sum(0), kind="stable")
                                                 == np.argsort(-x.sum(0), kind="stable")).all()),
                            both_tsr=" ".join(f"{v:.0f}" for v in both),
