@@ -9,12 +9,13 @@
 # 1..N-1 on the same data (DIR/seeds/seed<k>; experiments/seeds.toml through scripts/sweep.py, one
 # job per (seed, task), one per core at a time, one thread each) and adds tables/seeds.*: every
 # claim's verdict per seed and pooled over seeds x matched sets (and tables/starts.* each seed's
-# 50 evaluation starts and their pool); a long run (a (seed, task) job
+# 50 evaluation starts and their pool, tables/seed_spread.* how far the seeds spread on those starts
+# and on the 50 development starts, DIR/dev_starts/); a long run (a (seed, task) job
 # trains for about 50 min and rolls out for 5-12 min on one core, so about 2 h for --seeds 3 on 2
 # cores) that continues across invocations.
 # --from-checkpoints trains nothing: it uses the committed weights (checkpoints/*/*/weights.pt),
 # checks every latents.json against them (03_train.py --check-latents) and rolls out and tabulates
-# from them (about 30 min on 2 cores instead of about 75; with --seeds 3 about 1 h).
+# from them (about 30 min on 2 cores instead of about 75; with --seeds 3 about 70 min).
 # --ablation also runs the declared experiment experiments/ablation_latent.toml (13 trainings of the
 # proposed wiping models at about half the cpu budget, through scripts/sweep.py: which reading of the
 # losses the latents depend on, and the training protocol; about 50 min on 2 cores) and its table
