@@ -93,6 +93,8 @@ def cells(before: str, after_dir: Path, tables: str) -> pd.DataFrame:
     sides, how many differ and the largest absolute difference, and the other cells that differ (as
     text; a changed shape counts every cell)."""
     listed = git("ls-tree", "-r", "--name-only", before, tables).stdout.split()
+    if not any(f.endswith(".csv") for f in listed):
+        raise StageError(f"no table csv under {tables} at {before} (--tables names the committed tables' folder)")
     rows = []
     for path in sorted(f for f in listed if f.endswith(".csv")):
         text = dict(dtype=str, keep_default_na=False)

@@ -119,6 +119,42 @@ def find_window(env: dict, name: str, proc: subprocess.Popen, timeout_s: float =
     raise AssertionError(f"no {name!r} window: {out[-2000:] if out else 'timed out'}")
 
 
+@contextlib.contextmanager
+def viewer_client(argv: list[str], env: dict, settle_s: float = 1.0):
+    """`python argv...` as a viewer client under Xvfb (env from xvfb()): yields the process once
+    its window is up, `settle_s` later, and focused; killed if the test ends before it exits."""
+    proc = subprocess.Popen([sys.executable, *argv], env=env, cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        win = find_window(env, "MuJoCo", proc)
+        time.sleep(settle_s)
+        subprocess.run(["xdotool", "windowfocus", win], env=env, check=True)
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def press(env: dict, *keys: str, pause_s: float = 0.3) -> None:
+    """xdotool key presses, one after another, `pause_s` apart."""
+    for key in keys:
+        subprocess.run(["xdotool", "key", key], env=env, check=True)
+        time.sleep(pause_s)
+
+
+def screen(env: dict) -> bytes:
+    """The whole X screen as an XWD image."""
+    return subprocess.run(["xwd", "-root", "-silent"], env=env, capture_output=True, check=True).stdout
+
+
+def exited_cleanly(proc: subprocess.Popen, timeout_s: float = 60.0) -> str:
+    """The client's output once it has exited; AssertionError with its tail unless it exited 0."""
+    out = proc.communicate(timeout=timeout_s)[0]
+    assert proc.returncode == 0, out[-2000:]
+    return out
+
+
 def xwd_image(data: bytes):
     """An XWD screenshot (ZPixmap, 24 or 32 bits per pixel, masks ff0000/ff00/ff) as (H, W, 3)."""
     import numpy as np

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -17,8 +16,8 @@ import pytest
 
 from common.io import StageError, load_script
 from common.sim import robot, tasks
-from helpers import (NO_X_TOOLS, find_window, have_x_tools, one_line_error, run_stage,  # noqa: E402
-                     saved_screenshot, xvfb)
+from helpers import (NO_X_TOOLS, exited_cleanly, have_x_tools, one_line_error, press, run_stage,  # noqa: E402
+                     saved_screenshot, screen, viewer_client, xvfb)
 
 ROOT = Path(__file__).resolve().parents[1]
 dm = load_script(ROOT / "scripts" / "demonstrate.py", "demonstrate")
@@ -207,30 +206,14 @@ def test_real_keys_in_the_viewer_window_record_an_episode(tmp_path):
     The take cannot succeed in a second; it is kept with its reason, and the window stays up."""
     with xvfb() as env:
         env.pop("MUJOCO_GL")  # as a person starts it: 01_collect.py must leave GLFW to the viewer
-        proc = subprocess.Popen([sys.executable, str(ROOT / "01_collect.py"), "--operator", "person",
-                                 "--task", "wiping", "--run-dir", str(tmp_path), "--duration", "5",
-                                 "--plain-render"],
-                                env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                text=True)
-        try:
-            win = find_window(env, "MuJoCo", proc)
+        argv = [str(ROOT / "01_collect.py"), "--operator", "person", "--task", "wiping",
+                "--run-dir", str(tmp_path), "--duration", "5", "--plain-render"]
+        with viewer_client(argv, env) as proc:
+            press(env, "9", "Return", "Down", "Down")
             time.sleep(1.0)
-            subprocess.run(["xdotool", "windowfocus", win], env=env, check=True)
-            for key in ("9", "Return", "Down", "Down"):
-                subprocess.run(["xdotool", "key", key], env=env, check=True)
-                time.sleep(0.3)
-            time.sleep(1.0)
-            shot = subprocess.run(["xwd", "-root", "-silent"], env=env, capture_output=True,
-                                  check=True).stdout
-            for key in ("Return", "End"):
-                subprocess.run(["xdotool", "key", key], env=env, check=True)
-                time.sleep(0.3)
-            out = proc.communicate(timeout=60)[0]
-            assert proc.returncode == 0, out[-2000:]
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
+            shot = screen(env)
+            press(env, "Return", "End")
+            out = exited_cleanly(proc)
     saved_screenshot(shot, tmp_path / "screenshot.png")
     assert "1 takes saved, 0 successful (episode_0000)" in out
     ep = load(tmp_path / "data" / "wiping" / "demos" / "episode_0000.npz")

@@ -2,9 +2,6 @@
 steer, a scripted switch to "fast" shortens CVAE-LSTM (Proposed)'s wiping half-period, the headless
 outputs are written, and (under Xvfb) a key sent to the real viewer window changes z_cmd."""
 
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +10,7 @@ import pytest
 
 from common.sim import tasks
 from common.io import StageError, load_script
-from helpers import NO_X_TOOLS, find_window, have_x_tools, saved_screenshot, xvfb
+from helpers import NO_X_TOOLS, exited_cleanly, have_x_tools, press, saved_screenshot, screen, viewer_client, xvfb
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_DIR = ROOT / "results" / "cpu"
@@ -93,24 +90,12 @@ def test_headless_video_strip_and_reset(tmp_path):
 def test_live_window_under_xvfb(tmp_path):
     csv = tmp_path / "live.csv"
     with xvfb() as env:
-        proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "steer.py"), "--task", "wiping",
-                                 "--model", "cvae_lstm_proposed", f"--run-dir={RUN_DIR}",
-                                 "--duration", "5", "--csv", str(csv), "--plain-render"], env=env, cwd=ROOT,
-                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        try:
-            win = find_window(env, "MuJoCo", proc)
-            time.sleep(2.0)
-            subprocess.run(["xdotool", "windowfocus", win], env=env, check=True)
-            subprocess.run(["xdotool", "key", "9"], env=env, check=True)  # z1 (selected) -> strong
-            time.sleep(1.5)
-            shot = subprocess.run(["xwd", "-root", "-silent"], env=env, capture_output=True,
-                                  check=True).stdout
-            out = proc.communicate(timeout=60)[0]
-            assert proc.returncode == 0, out[-2000:]
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
+        argv = [str(ROOT / "scripts" / "steer.py"), "--task", "wiping", "--model", "cvae_lstm_proposed",
+                f"--run-dir={RUN_DIR}", "--duration", "5", "--csv", str(csv), "--plain-render"]
+        with viewer_client(argv, env, settle_s=2.0) as proc:
+            press(env, "9", pause_s=1.5)  # z1 (selected) -> strong
+            shot = screen(env)
+            exited_cleanly(proc)
     saved_screenshot(shot, tmp_path / "screenshot.png")
     df = pd.read_csv(csv)
     assert df.z1.iloc[0] == 0 and df.z1.iloc[-1] == -2  # strong, mirrored (orientation -1)
