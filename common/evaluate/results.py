@@ -101,9 +101,11 @@ def dev_outcomes(run_dir: Path, task: str, model: str, seeds: list[int]) -> pd.D
     seed run evaluates now, or None unless every seed's records are current."""
     cols = {}
     for s in seeds:
-        run = seed_run_dir(run_dir, s)
-        rows = current_dev_starts(dev_starts_path(run_dir, task, model, s),
-                                  evaluated_digest(run, task, model), eval_numerics())
+        path = dev_starts_path(run_dir, task, model, s)
+        if not path.exists():  # before the digest: reading the weights costs a checkpoint load
+            return None
+        rows = current_dev_starts(path, evaluated_digest(seed_run_dir(run_dir, s), task, model),
+                                  eval_numerics())
         if rows is None:
             return None
         cols[s] = pd.Series(as_bool(rows["success"]), index=rows["start_seed"].to_numpy())
