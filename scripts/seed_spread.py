@@ -111,13 +111,13 @@ def spread_rows(run_dir: Path, n_perm: int) -> pd.DataFrame:
                 xd = dev.to_numpy().astype(int)
                 d = _spread(xd, n_perm, rng_dev)
                 both = 100.0 * (x.sum(0) + xd.sum(0)) / (len(x) + len(xd))
+                both_range = float(both.max() - both.min())
                 row.update({f"dev_{k}": v for k, v in d.items() if k != "discordant_starts"},
                            dev_n_starts=len(xd),
                            same_order_dev=bool((np.argsort(-xd.sum(0), kind="stable")
                                                 == np.argsort(-x.sum(0), kind="stable")).all()),
                            both_tsr=" ".join(f"{v:.0f}" for v in both),
-                           both_range_pts=float(both.max() - both.min()),
-                           both_within_criterion=bool(both.max() - both.min() <= CRITERION))
+                           both_range_pts=both_range, both_within_criterion=both_range <= CRITERION)
             rows.append(row)
     if not rows:
         raise StageError(f"no seed runs' independent starts under {run_dir} (run with --seeds 3)")

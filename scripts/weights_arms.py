@@ -89,11 +89,9 @@ def roll_dev_starts(job: Path, ckpt: dict, net, arm: str, step: int, state: dict
     out under the same evaluation numerics (rollout.eval_numerics), is kept."""
     task, model = ckpt["task"], ckpt["model_name"]
     path, dig, numerics = job / "dev_starts" / f"{arm}_{step:05d}.csv", models.weights_digest(state), eval_numerics()
-    if path.exists():
-        old = pd.read_csv(path, keep_default_na=False)
-        same_numerics = "eval_numerics" in old and (old["eval_numerics"] == numerics).all()  # older: float32
-        if (old["weights_digest"] == dig).all() and same_numerics:
-            return old
+    old = results.current_dev_starts(path, dig, numerics)
+    if old is not None:
+        return old
     net.load_state_dict(state)
     specs = starts_specs(START_SPLITS["dev"])
     t0 = time.perf_counter()

@@ -87,11 +87,13 @@ def start_records(specs: list, outcomes: list, before: dict, after: dict) -> pd.
 
 def current_dev_starts(path: Path, digest: str | None, numerics: str) -> pd.DataFrame | None:
     """The development-start records at path if they were made with the weights of this digest
-    under these evaluation numerics (rollout.eval_numerics), else None."""
+    under these evaluation numerics (rollout.eval_numerics), else None. Records older than the
+    float64 evaluation have no eval_numerics column, and are not current."""
     if digest is None or not Path(path).exists():
         return None
     rows = pd.read_csv(path, keep_default_na=False)
-    if len(rows) and (rows["weights_digest"] == digest).all() and (rows["eval_numerics"] == numerics).all():
+    if (len(rows) and "eval_numerics" in rows and (rows["weights_digest"] == digest).all()
+            and (rows["eval_numerics"] == numerics).all()):
         return rows
     return None
 
