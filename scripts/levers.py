@@ -12,13 +12,15 @@ that no setting tried narrows what one training achieves:
   demos_seeds.csv         the demos study over seeds: the clean operator, habits left out, twice
                           the demos, the paper's batch, dropout, the leader target
   demos_seeds_confirm.csv the dropout rule's confirmation at fresh seeds 3-5
-  noise_confirm.csv       less gradient noise at fresh seeds 3-5: the paper's batch, a tenth of its lr
+  noise_confirm.csv       less gradient noise at fresh seeds 3-5: the paper's batch, a tenth of its lr,
+                          and the committed setting retrained here (b1_here, every model)
                           (and the settings trained at seeds 0-2 and again at 3-5, as six trainings)
   paper_protocol.csv      the paper's protocol (batch 256 with dropout 0.1) over six seeds 0-5
   paper_protocol_proposed.csv  the same protocol for ACT (Proposed), seeds 0-2
   seed_factors.csv        3 weights seeds x 3 batch orders of the committed setting
   ensembles.csv           six ensembles of three trainings each (beyond the paper)
   seed_spread.csv         the committed seeds on the development and the evaluation starts, for reference
+                          (and, with b1_here, each model's six float64 trainings of the committed setting)
 
 Rows with one training are left out (a range needs two). Every row but the last group is on the 50
 development starts (rollout.DEV_SEED0); the tables that chose anything chose on those. The
@@ -76,6 +78,10 @@ SIX_SEEDS = {
     "six_dropout01": ("dropout 0.1, seeds 0-5", "person_dropout01", ("demos_seeds_confirm.csv", "dropout01")),
     "six_batch256": ("the paper's batch of 256, seeds 0-5", "person_batch256", ("noise_confirm.csv", "batch256")),
 }
+# Every model's six trainings of the committed setting evaluated in float64 on the development
+# starts: the committed weights of seeds 0-2 (seed_spread.csv's dev columns, scripts/dev_starts.py)
+# and noise_confirm's b1_here, the same setting retrained here at seeds 3-5.
+SIX_F64 = ("six_f64", "the committed setting, seeds 0-5, all in float64", "b1_here")
 PROTOCOL_CASES = {"paper": "the paper's protocol (batch 256, dropout 0.1), seeds 0-5"}
 PROPOSED_PROTOCOL_CASES = {"paper": "the paper's protocol (batch 256, dropout 0.1), seeds 0-2"}
 LATIN = ("E0", "E1", "E2", "F0", "F1", "F2")  # ensembles.py's two orthogonal Latin squares
@@ -172,6 +178,22 @@ def lever_rows(run_dir: Path) -> tuple[pd.DataFrame, list[str]]:
             if len(sel) > 3 and sel["seed"].min() <= 2 < sel["seed"].max():  # trainings of both parts
                 rows.append(_row("six seeds: 0-2 and fresh 3-5", key, setting, model, [f"s{s}" for s in sel["seed"]],
                                  list(sel["successes"]), _n(sel), "development", f"demos_seeds.csv + {source}"))
+    spread = _read(t, "seed_spread.csv", missing)
+    if spread is not None and noise is not None:
+        key, setting, case = SIX_F64
+        for model in MODELS:
+            ref = spread[spread["model"] == model]
+            here = noise[(noise["case"] == case) & (noise["model"] == model)].sort_values("seed")
+            if len(ref) != 1 or not isinstance(ref.iloc[0].get("dev_successes"), str) or len(here) < 2:
+                continue
+            r = ref.iloc[0]
+            if int(r.dev_n_starts) != _n(here):
+                raise StageError(f"levers: {model}'s committed seeds rolled out {int(r.dev_n_starts)} development "
+                                 f"starts and noise_confirm's {case} {_n(here)}")
+            seeds = [int(v) for v in str(r.seeds).split()] + [int(v) for v in here["seed"]]
+            rows.append(_row("six seeds in float64: committed 0-2 and retrained 3-5", key, setting, model,
+                             [f"s{v}" for v in seeds], [int(v) for v in r.dev_successes.split()] + list(here["successes"]),
+                             _n(here), "development", "seed_spread.csv + noise_confirm.csv"))
     protocol = _read(t, "paper_protocol.csv", missing)
     if protocol is not None:
         _grouped(protocol, "case", PROTOCOL_CASES, "six seeds: the paper's protocol", "protocol",
@@ -197,7 +219,6 @@ def lever_rows(run_dir: Path) -> tuple[pd.DataFrame, list[str]]:
                 rows.append(_row("prediction ensembles (beyond the paper)", "ensembles", "6 ensembles of 3 trainings each",
                                  model, list(sel.index), list(sel["successes"]), _n(sel), "development",
                                  "ensembles.csv"))
-    spread = _read(t, "seed_spread.csv", missing)
     if spread is not None:
         for r in spread.itertuples():
             seeds = [f"s{s}" for s in str(r.seeds).split()]
@@ -237,7 +258,9 @@ def markdown(df: pd.DataFrame, missing: list[str]) -> str:
               "rows of ACT and CVAE-LSTM are the EMA arm's trainings and are shown once. Six seeds: one "
               "setting's trainings at seeds 0-2 (the demos study) and at the fresh seeds 3-5 (its "
               "confirmation) together; noise_confirm.csv's and paper_protocol.csv's were trained here and "
-              "evaluated in float64, the older studies' in float32 on the machines they ran on."
+              "evaluated in float64, the older studies' in float32 on the machines they ran on. Six seeds in float64: "
+              "the committed weights of seeds 0-2 (scripts/dev_starts.py) with the committed setting retrained "
+              "here at seeds 3-5, all evaluated in float64."
               + (f" Sources not found: {', '.join(missing)}." if missing else ""))
     return tables.markdown(caption, head, rows, footer)
 

@@ -166,10 +166,15 @@ def _column(path: str, query: str, col: str):
 
 
 def quoted_cell(path: str, query: str, col: str) -> str:
-    """The text of the cell a doc quotes (QUOTE, TEXT); ValueError when no row matches."""
+    """The text of the cell a doc quotes (QUOTE, TEXT); ValueError when no row matches, or more
+    than one does (a query that a table's new rows make ambiguous must not quote the first)."""
     if col.startswith("sum:"):
         return repr(quoted_value(path, query, col))
-    return str(_column(path, query, col).iloc[0])
+    cells = _column(path, query, col)
+    if len(cells) > 1:
+        raise ValueError(f"{len(cells)} rows of {path} match {query!r}: a quoted cell needs a query "
+                         f"that names one row (or a sum: column)")
+    return str(cells.iloc[0])
 
 
 def tally(cell: str, kind: str) -> int:

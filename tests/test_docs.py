@@ -251,6 +251,8 @@ def test_a_wrong_fixed_number_and_a_sum_are_read_right():
     assert sync.quoted_value(seeds, "task=wiping&model=act&metric=tsr", "item:values/2") == float(cell[2])
     rows = sync.matching_rows("results/cpu/tables/demos_seeds.csv", "case=person&model=act")
     assert len(rows) == 3
+    with pytest.raises(ValueError, match="3 rows"):  # one cell of three: the query must name one row
+        sync.quoted_value("results/cpu/tables/demos_seeds.csv", "case=person&model=act", "successes")
     assert sync.quoted_value("results/cpu/tables/demos_seeds.csv", "case=person&model=act",
                              "sum:successes") == sum(float(x) for x in rows["successes"])
 

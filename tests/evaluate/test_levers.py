@@ -81,6 +81,40 @@ def test_six_seeds_join_a_setting_at_seeds_0_2_with_its_fresh_seeds(tmp_path):
     assert "six_lr1e4" not in set(df["lever"]) and "six_committed" not in set(df["lever"])  # no such pair
 
 
+def test_six_float64_seeds_join_the_committed_weights_with_b1_here(tmp_path):
+    """Each model's committed weights on the development starts (seed_spread.csv's dev columns)
+    and the committed setting retrained here at seeds 3-5 (noise_confirm.csv's b1_here) make one
+    row over six trainings; a model without dev records, or whose starts differ, gets none or fails."""
+    lv = _load()
+    _arms(tmp_path)
+    t = tmp_path / "tables"
+    spread = [dict(task="pick_and_place", model="act", seeds="0 1 2", successes="36 34 13", n_starts=50,
+                   dev_successes="44 42 31", dev_n_starts=50),
+              dict(task="pick_and_place", model="cvae_lstm", seeds="0 1 2", successes="7 9 2", n_starts=50,
+                   dev_successes=float("nan"), dev_n_starts=float("nan")),  # no development-start records
+              dict(task="wiping", model="act", seeds="0 1 2", successes="50 50 50", n_starts=50,
+                   dev_successes="1 1 1", dev_n_starts=50)]  # another task: not read
+    pd.DataFrame(spread).to_csv(t / "seed_spread.csv", index=False)
+    here = [dict(case="b1_here", task="pick_and_place", model=m, seed=s, successes=v, n=50, failures="", val_rec=0.5)
+            for m, vals in (("act", (45, 17, 23)), ("cvae_lstm", (10, 11, 12))) for s, v in zip((3, 4, 5), vals)]
+    pd.DataFrame(here).to_csv(t / "noise_confirm.csv", index=False)
+    df, _ = lv.lever_rows(tmp_path)
+    six = df[df["lever"] == lv.SIX_F64[0]]
+    assert list(six["model"]) == ["act"]
+    row = six.iloc[0]
+    assert row["trainings"] == "s0 s1 s2 s3 s4 s5" and row["successes"] == "44 42 31 45 17 23"
+    assert row["range_pts"] == pytest.approx(56.0) and not row["within_criterion"]
+    assert row["pooled_tsr"] == pytest.approx(2 * (44 + 42 + 31 + 45 + 17 + 23) / 6)
+    assert row["share_within"] == pytest.approx(
+        metrics.chance_within([88.0, 84.0, 62.0, 90.0, 34.0, 46.0], lv.CRITERION))
+    # the retrained seeds alone keep their own row in the fresh-seeds group
+    assert df[(df["lever"] == "noise_b1_here") & (df["model"] == "cvae_lstm")].iloc[0]["successes"] == "10 11 12"
+    spread[0]["dev_n_starts"] = 40
+    pd.DataFrame(spread).to_csv(t / "seed_spread.csv", index=False)
+    with pytest.raises(StageError, match="development starts"):
+        lv.lever_rows(tmp_path)
+
+
 def test_paper_protocol_is_one_row_over_its_six_seeds(tmp_path):
     """paper_protocol.csv (experiments/paper_protocol.toml) gets its own row over its six
     trainings, with the share of 3 within the criterion; without the file it is named missing."""
