@@ -48,6 +48,7 @@ from common.evaluate import metrics, tables  # noqa: E402
 from common.io import StageError, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
 
 CRITERION = metrics.SEEDS_WITHIN_PTS  # points: "the 3 seeds' 50-start TSRs lie within 20 points"
+HALF = metrics.HALF_WIDTH_PTS  # points: the trainings a pooled TSR needs to be known to +-HALF (95%)
 TASK = "pick_and_place"
 MODELS = ("act", "cvae_lstm", "act_proposed", "cvae_lstm_proposed")
 
@@ -87,7 +88,7 @@ PROPOSED_PROTOCOL_CASES = {"paper": "the paper's protocol (batch 256, dropout 0.
 LATIN = ("E0", "E1", "E2", "F0", "F1", "F2")  # ensembles.py's two orthogonal Latin squares
 REFERENCE = "for reference: the committed weights"  # the weights every table evaluates, on either set of starts
 COLUMNS = ["group", "lever", "setting", "model", "trainings", "successes", "n", "range_pts", "within_criterion",
-           "pooled_tsr", "lo", "hi", "share_within", "starts", "source"]
+           "pooled_tsr", "lo", "hi", "share_within", "sd_pts", "trainings_for_half", "starts", "source"]
 
 
 def _row(group, lever, setting, model, trainings, successes, n, starts, source) -> dict:
@@ -96,10 +97,13 @@ def _row(group, lever, setting, model, trainings, successes, n, starts, source) 
     tsrs = 100.0 * y / n
     lo, hi = metrics.seed_interval(tsrs)
     rng = float(tsrs.max() - tsrs.min())
+    more = len(y) > 3  # the share and the sd of three trainings say too little to print
+    sd = float(np.std(tsrs, ddof=1)) if more else float("nan")
     return dict(group=group, lever=lever, setting=setting, model=model, trainings=" ".join(map(str, trainings)),
                 successes=" ".join(str(int(v)) for v in successes), n=int(n), range_pts=rng,
                 within_criterion=bool(rng <= CRITERION), pooled_tsr=float(tsrs.mean()), lo=lo, hi=hi,
-                share_within=metrics.chance_within(tsrs, CRITERION) if len(y) > 3 else float("nan"),
+                share_within=metrics.chance_within(tsrs, CRITERION) if more else float("nan"), sd_pts=sd,
+                trainings_for_half=metrics.trainings_for_halfwidth(sd, HALF) if more else float("nan"),
                 starts=starts, source=source)
 
 
@@ -237,13 +241,14 @@ def lever_rows(run_dir: Path) -> tuple[pd.DataFrame, list[str]]:
 def markdown(df: pd.DataFrame, missing: list[str]) -> str:
     head = ["group", "setting", "model", "successes per training (of 50)", "range (points)",
             f"within {CRITERION:.0f}?", "pooled TSR (%) [95% t over trainings]",
-            f"share of 3 within {CRITERION:.0f}", "starts"]
+            f"share of 3 within {CRITERION:.0f}", f"trainings for +-{HALF:.0f} (sd)", "starts"]
     rows = []
     for r in df.itertuples():
         rows.append([r.group, r.setting, paper.MODEL_LABELS[r.model], r.successes.replace(" ", " / "),
                      f"{r.range_pts:.0f}", "yes" if r.within_criterion else "no",
                      f"{r.pooled_tsr:.1f}{tables.interval_text(r.lo, r.hi, 1)}",
-                     "" if np.isnan(r.share_within) else f"{r.share_within:.2f}", r.starts])
+                     "" if np.isnan(r.share_within) else f"{r.share_within:.2f}",
+                     "" if np.isnan(r.sd_pts) else f"{r.trainings_for_half:.0f} ({r.sd_pts:.1f})", r.starts])
     dev = df[df["starts"] == "development"]
     within = int(dev["within_criterion"].sum())
     caption = ("Every setting trained more than once on pick-and-place: how far its trainings spread "
@@ -253,7 +258,9 @@ def markdown(df: pd.DataFrame, missing: list[str]) -> str:
               + " (it rolls nothing out). A training's successes on the 50 development starts "
               "(rollout.DEV_SEED0) unless the starts column says evaluation. Range: the largest minus the "
               "smallest TSR of the row's trainings. Share of 3 within: for rows of more than 3 trainings, "
-              "the share of every 3 of them within the criterion (metrics.chance_within). The pooled interval "
+              "the share of every 3 of them within the criterion (metrics.chance_within), and the trainings a "
+              f"pooled TSR would need for a 95% t interval of +-{HALF:.0f} points at their sd in points "
+              "(metrics.trainings_for_halfwidth; each training counted with its starts' noise). The pooled interval "
               "treats the training as the cluster (metrics.seed_interval). The demos study's committed-setting "
               "rows of ACT and CVAE-LSTM are the EMA arm's trainings and are shown once. Six seeds: one "
               "setting's trainings at seeds 0-2 (the demos study) and at the fresh seeds 3-5 (its "

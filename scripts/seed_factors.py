@@ -63,7 +63,6 @@ WEIGHT_SEEDS, BATCH_SEEDS = (0, 1, 2), (1, 2, 3)
 ALPHA, SHARE = 0.05, 0.5  # the reading's thresholds: p < ALPHA and a share >= SHARE of the total
 TWIN_DRAW = 5  # successes of 50 (10 points, half the issue's criterion): the twins' reading
 WITHIN = 10  # successes of 50: the issue's "3 seeds within 20 points"
-HALF_WIDTH_POINTS = 10.0  # beyond the reading: a pooled TSR known to +-10 points (95%)
 PERMUTATIONS, PERM_SEED = 20000, 0
 DEV_STARTS = {s.seed for s in starts_specs(START_SPLITS["dev"])}
 
@@ -251,7 +250,7 @@ def add_chances(summary: pd.DataFrame, cells: dict, tw: pd.DataFrame, twins: dic
         # points (half the criterion's 20), every measured training counted as one draw
         sd_points = 100.0 * float(np.std(every, ddof=1)) / n_starts if len(every) > 1 else np.nan
         row.update(sd_all_points=sd_points, trainings_for_half_width=(
-            metrics.trainings_for_halfwidth(sd_points, HALF_WIDTH_POINTS) if np.isfinite(sd_points)
+            metrics.trainings_for_halfwidth(sd_points, metrics.HALF_WIDTH_PTS) if np.isfinite(sd_points)
             else np.nan))
         for k, v in row.items():
             cols.setdefault(k, []).append(v)
@@ -269,14 +268,14 @@ def chances_text(summary: pd.DataFrame) -> str:
         f"within {WITHIN} of one another, {2 * WITHIN} points of 50)",
         ["model", "every 3 of the grid's trainings", "every 3 of the grid's and the twins' trainings",
          "sd of TSR over all of them (points)",
-         f"trainings for a 95% interval of +-{HALF_WIDTH_POINTS:.0f} points"],
+         f"trainings for a 95% interval of +-{metrics.HALF_WIDTH_PTS:.0f} points"],
         body,
         "The share of all 3-subsets of the measured trainings (the same data, protocol and "
         "development starts; each a training whose seeds or last bits differ) whose successes lie "
         "within the criterion: the chance that three such draws meet it, with the starts' noise "
         "included. The last two columns: the sd of the TSR over every measured training, and the "
         "fewest trainings whose pooled TSR would have a Student t 95% interval of "
-        f"+-{HALF_WIDTH_POINTS:.0f} points at that sd (metrics.trainings_for_halfwidth).")
+        f"+-{metrics.HALF_WIDTH_PTS:.0f} points at that sd (metrics.trainings_for_halfwidth).")
 
 
 def render(per_cell: pd.DataFrame, summary: pd.DataFrame, run_dir: Path,

@@ -109,6 +109,10 @@ def t_interval(values) -> tuple[float, float]:
 # of the 3 training seeds' 50-start TSRs at which one seed represents the model.
 SEEDS_WITHIN_PTS = 20.0
 
+# Beyond the criterion: how many trainings a TSR pooled over them needs to be known to +-HALF_WIDTH_PTS
+# points (a 95% Student t interval, trainings_for_halfwidth), at the spread the trainings showed.
+HALF_WIDTH_PTS = 10.0
+
 # The TSR each model is to reach on the 50 evaluation starts, in each seed (the same done-when):
 # stated in the docs, which name this constant; no table's verdict reads it.
 TSR_TARGETS = {"pick_and_place": 90.0, "wiping": 95.0}

@@ -105,8 +105,13 @@ def test_six_float64_seeds_join_the_committed_weights_with_b1_here(tmp_path):
     assert row["trainings"] == "s0 s1 s2 s3 s4 s5" and row["successes"] == "44 42 31 45 17 23"
     assert row["range_pts"] == pytest.approx(56.0) and not row["within_criterion"]
     assert row["pooled_tsr"] == pytest.approx(2 * (44 + 42 + 31 + 45 + 17 + 23) / 6)
-    assert row["share_within"] == pytest.approx(
-        metrics.chance_within([88.0, 84.0, 62.0, 90.0, 34.0, 46.0], lv.CRITERION))
+    tsrs = [88.0, 84.0, 62.0, 90.0, 34.0, 46.0]
+    assert row["share_within"] == pytest.approx(metrics.chance_within(tsrs, lv.CRITERION))
+    sd = float(pd.Series(tsrs).std())  # ddof 1
+    assert row["sd_pts"] == pytest.approx(sd) and row["trainings_for_half"] == metrics.trainings_for_halfwidth(sd, 10.0)
+    assert f"| {metrics.trainings_for_halfwidth(sd, 10.0)} ({sd:.1f}) |" in lv.markdown(df, [])
+    three = df[df["lever"] == "noise_b1_here"].iloc[0]  # three trainings: no share, sd or count printed
+    assert pd.isna(three["sd_pts"]) and pd.isna(three["trainings_for_half"]) and pd.isna(three["share_within"])
     # the retrained seeds alone keep their own row in the fresh-seeds group
     assert df[(df["lever"] == "noise_b1_here") & (df["model"] == "cvae_lstm")].iloc[0]["successes"] == "10 11 12"
     spread[0]["dev_n_starts"] = 40
