@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import sys
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,8 +33,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import cli, paper  # noqa: E402
 from common.evaluate import results  # noqa: E402
-from common.evaluate.rollout import START_SPLITS, eval_numerics, run_batch, starts_specs  # noqa: E402
-from common.io import StageError, check_choice, run_stage, write_csv  # noqa: E402
+from common.io import StageError, check_choice, run_stage  # noqa: E402
 from common.learn import models  # noqa: E402
 
 
@@ -44,20 +42,13 @@ def roll(run_dir: Path, task: str, model: str, seed: int) -> pd.DataFrame:
     records are current (the same weights' digest, the same evaluation numerics)."""
     ckpt, net = models.load_checkpoint(
         results.weights_path(results.seed_run_dir(run_dir, seed), task, model), model, task)
-    digest, numerics = models.weights_digest(ckpt["state_dict"]), eval_numerics()
     path = results.dev_starts_path(run_dir, task, model, seed)
-    old = results.current_dev_starts(path, digest, numerics)
-    if old is not None:
-        print(f"{path.name}: up to date ({int(results.as_bool(old['success']).sum())}/{len(old)})")
-        return old
-    specs = starts_specs(START_SPLITS["dev"])
-    t0 = time.perf_counter()
-    out = run_batch(task, models.Policy(ckpt, net), specs)
-    rows = results.start_records(specs, out, dict(task=task, model=model, seed=seed),
-                                 dict(weights_digest=digest, eval_numerics=numerics))
-    write_csv(path, rows)
-    print(f"{path.name}: {int(rows['success'].sum())}/{len(rows)} development starts "
-          f"({time.perf_counter() - t0:.0f} s)", flush=True)
+    rows, secs = results.roll_dev_starts(path, task, lambda: models.Policy(ckpt, net),
+                                         dict(task=task, model=model, seed=seed),
+                                         models.weights_digest(ckpt["state_dict"]))
+    done = int(results.as_bool(rows["success"]).sum())
+    print(f"{path.name}: " + (f"up to date ({done}/{len(rows)})" if secs is None else
+                              f"{done}/{len(rows)} development starts ({secs:.0f} s)"), flush=True)
     return rows
 
 

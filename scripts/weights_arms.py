@@ -25,10 +25,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import torch
 
@@ -36,7 +34,6 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper  # noqa: E402
 from common.evaluate import metrics, results, tables  # noqa: E402
-from common.evaluate.rollout import START_SPLITS, eval_numerics, run_batch, starts_specs  # noqa: E402
 from common.io import StageError, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
 from common.learn import averaging, models  # noqa: E402
 
@@ -88,20 +85,17 @@ def roll_dev_starts(job: Path, ckpt: dict, net, arm: str, step: int, state: dict
     JOB/dev_starts/<arm>_<step>.csv, one row per start; a file of the same weights' digest, rolled
     out under the same evaluation numerics (rollout.eval_numerics), is kept."""
     task, model = ckpt["task"], ckpt["model_name"]
-    path, dig, numerics = job / "dev_starts" / f"{arm}_{step:05d}.csv", models.weights_digest(state), eval_numerics()
-    old = results.current_dev_starts(path, dig, numerics)
-    if old is not None:
-        return old
-    net.load_state_dict(state)
-    specs = starts_specs(START_SPLITS["dev"])
-    t0 = time.perf_counter()
-    out = run_batch(task, models.Policy(ckpt, net), specs)
-    rows = results.start_records(
-        specs, out, dict(task=task, model=model, seed=int(ckpt["seed"]), arm=arm, step=step,
-                         budget=int(ckpt["budget"])), dict(weights_digest=dig, eval_numerics=numerics))
-    write_csv(path, rows)
-    print(f"{job.name} {arm}@{step}: {int(rows['success'].sum())}/{len(rows)} development starts "
-          f"({time.perf_counter() - t0:.0f} s)")
+
+    def policy():
+        net.load_state_dict(state)
+        return models.Policy(ckpt, net)
+
+    rows, secs = results.roll_dev_starts(
+        job / "dev_starts" / f"{arm}_{step:05d}.csv", task, policy,
+        dict(task=task, model=model, seed=int(ckpt["seed"]), arm=arm, step=step, budget=int(ckpt["budget"])),
+        models.weights_digest(state))
+    if secs is not None:
+        print(f"{job.name} {arm}@{step}: {int(rows['success'].sum())}/{len(rows)} development starts ({secs:.0f} s)")
     return rows
 
 
@@ -159,7 +153,7 @@ def rule_choice(final: pd.DataFrame) -> tuple[str | None, str]:
     n = int(sel[sel["arm"] == "last"]["n"].sum())
     chosen, best = choose(pooled)
     counts = ", ".join(f"{a} {pooled[a]}/{n}" for a in averaging.ARMS)
-    why = (f"the most successes" if chosen == best else
+    why = ("the most successes" if chosen == best else
            f"within {RULE_MARGIN} successes of {best}'s {pooled[best]}, and simpler")
     return chosen, (f"**Rule (paper.CHOICES \"evaluated_weights\"): chosen `{chosen}` "
                     f"({averaging.ARM_LABELS[chosen]}), {why}.** Development-start successes of "

@@ -278,19 +278,21 @@ def test_weights_arms_reuses_a_development_start_file_only_under_the_same_numeri
         def load_state_dict(self, state):
             pass
 
-    monkeypatch.setattr(wa, "run_batch", fake_batch)
+    from common.evaluate import rollout
+    numerics = rollout.eval_numerics()
+    monkeypatch.setattr(rollout, "run_batch", fake_batch)
     monkeypatch.setattr(wa.models, "Policy", lambda ckpt, net: None)
     ckpt = dict(task="pick_and_place", model_name="act", seed=0, budget=3200)
     state = {"w": torch.ones(3)}
     first = wa.roll_dev_starts(tmp_path, ckpt, Net(), "ema", 3200, state)
-    assert len(calls) == 1 and set(first["eval_numerics"]) == {wa.eval_numerics()}
+    assert len(calls) == 1 and set(first["eval_numerics"]) == {numerics}
     wa.roll_dev_starts(tmp_path, ckpt, Net(), "ema", 3200, state)
     assert len(calls) == 1  # the same weights and numerics: kept
     path = tmp_path / "dev_starts" / "ema_03200.csv"
     pd.read_csv(path).drop(columns="eval_numerics").to_csv(path, index=False)  # as before acf2fbc
     wa.roll_dev_starts(tmp_path, ckpt, Net(), "ema", 3200, state)
     assert len(calls) == 2
-    monkeypatch.setattr(wa, "eval_numerics", lambda: "float32 decoder, command grid 1e-05")
+    monkeypatch.setattr(rollout, "eval_numerics", lambda: "float32 decoder, command grid 1e-05")
     wa.roll_dev_starts(tmp_path, ckpt, Net(), "ema", 3200, state)
     assert len(calls) == 3
     wa.roll_dev_starts(tmp_path, ckpt, Net(), "ema", 3200, {"w": torch.zeros(3)})  # other weights

@@ -22,16 +22,17 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from common import paper
-from common.evaluate import metrics
+from common.evaluate import metrics, rollout
 from common.learn.dataset import VAL_WINDOWS
 from common.learn.latents import latents_moved
-from common.io import StageError, read_json
+from common.io import StageError, read_json, write_csv
 from common.paper import LATENT_AXES as AXES, TABLE_ROW_ORDER as ROW_ORDER, table_directives
 from common.evaluate.rollout import SWITCH_SCHEMES, eval_numerics
 
@@ -83,6 +84,23 @@ def start_records(specs: list, outcomes: list, before: dict, after: dict) -> pd.
                               success=not r["failure_reason"], failure_reason=r["failure_reason"],
                               duration_s=round(r["duration_s"], 3), **after)
                          for s, r in zip(specs, outcomes)])
+
+
+def roll_dev_starts(path: Path, task: str, make_policy, keys: dict, digest: str) -> tuple[pd.DataFrame, float | None]:
+    """The development-start records at path of the weights with this digest: kept where they
+    are current (current_dev_starts), else rolled out now, make_policy() on rollout's development
+    starts in one batch, and written (the columns of `keys`, each start and its outcome, the
+    digest and the numerics); with the seconds the rollout took, None where nothing rolled out."""
+    numerics = rollout.eval_numerics()
+    old = current_dev_starts(path, digest, numerics)
+    if old is not None:
+        return old, None
+    specs = rollout.starts_specs(rollout.START_SPLITS["dev"])
+    t0 = time.perf_counter()
+    rows = start_records(specs, rollout.run_batch(task, make_policy(), specs), keys,
+                         dict(weights_digest=digest, eval_numerics=numerics))
+    write_csv(path, rows)
+    return rows, time.perf_counter() - t0
 
 
 def current_dev_starts(path: Path, digest: str | None, numerics: str) -> pd.DataFrame | None:

@@ -36,11 +36,13 @@ def test_records_follow_the_evaluated_weights(tmp_path, monkeypatch):
     ds = load_script(ROOT / "scripts" / "dev_starts.py", "dev_starts")
     calls = []
 
+    run_batch = rollout.run_batch
+
     def short(task, policy, specs, **kw):  # two development starts, 1 s of closed loop
         calls.append(len(specs))
-        return rollout.run_batch(task, policy, specs[:2], horizon_s=1.0) * (len(specs) // 2)
+        return run_batch(task, policy, specs[:2], horizon_s=1.0) * (len(specs) // 2)
 
-    monkeypatch.setattr(ds, "run_batch", short)
+    monkeypatch.setattr(rollout, "run_batch", short)
     with pytest.raises(StageError, match="no evaluated weights"):
         ds.main(["--run-dir", str(tmp_path)])
     for seed in (0, 1):
