@@ -278,6 +278,12 @@ def noise_reading(noise: pd.DataFrame, confirm: pd.DataFrame) -> tuple[str, ...]
         lines.append(f"Beside it (descriptive, declared before its jobs): B1 retrained here and evaluated "
                      f"in float64 (case {NOISE_CONTROL}) succeeds {counts_text(h)} times (range "
                      f"{max(h) - min(h)}), {sum(h)} of {int(here['n'].sum())}.")
+    for model in [m for m in paper.MODELS if m != NOISE_MODEL]:  # the case extended to every model
+        _, other, _ = lever_inputs(noise, NOISE_CONTROL, NOISE_CONTROL, (model,), NOISE_SEEDS)
+        if len(other) == len(NOISE_SEEDS):
+            h = seed_counts(other)
+            lines.append(f"{paper.MODEL_LABELS[model]} in the same case (descriptive, declared before its "
+                         f"jobs): {counts_text(h)} (range {max(h) - min(h)}), {sum(h)} of {int(other['n'].sum())}.")
     return tuple(lines)
 
 

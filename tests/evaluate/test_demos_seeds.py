@@ -4,6 +4,7 @@ scripts/leader_target.py's finger-closing time on synthetic commands."""
 
 from __future__ import annotations
 
+import shutil
 import sys
 from pathlib import Path
 
@@ -196,6 +197,14 @@ def test_noise_reading_needs_a_narrow_range_at_no_lower_tsr_than_b1(tmp_path):
                               mod.job_successes(confirm, mod.CONFIRM_EXPERIMENT))
     assert len(lines) == 3 and "succeeds 40 / 44 / 30 times (range 14), 114 of 150" in lines[2]
     assert "the reading does not hold.**" in lines[1]
+    for seed, v in zip((3, 4, 5), (8, 7, 4)):  # the case extended to CVAE-LSTM: a line once every seed is in
+        _job(noise, "b1_here", "cvae_lstm", seed, v)
+        lines = mod.noise_reading(mod.job_successes(noise, mod.NOISE_EXPERIMENT),
+                                  mod.job_successes(confirm, mod.CONFIRM_EXPERIMENT))
+        assert len(lines) == (4 if seed == 5 else 3)
+    assert "CVAE-LSTM in the same case" in lines[3] and "8 / 7 / 4 (range 4), 19 of 150" in lines[3]
+    for seed in (3, 4, 5):
+        shutil.rmtree(noise / "b1_here" / f"pick_and_place_cvae_lstm_seed{seed}")
     (noise / "batch256" / "pick_and_place_act_seed5" / "rollouts" / "pick_and_place" / "act"
      / "rollouts.csv").unlink()
     _job(noise, "wide", "act", 5, 0)  # not a declared case: not a job of the experiment, ignored
