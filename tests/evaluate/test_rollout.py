@@ -332,8 +332,13 @@ def test_development_and_evaluation_starts_are_disjoint_from_each_other_and_the_
     # what 04_rollout evaluates on, and what the pilots evaluate on
     root = Path(__file__).resolve().parents[2]
     assert _rollout_stage().Config().seed == rollout.START_SPLITS["eval"]
-    assert 'START_SPLITS["dev"]' in (root / "scripts" / "weights_arms.py").read_text()
-    assert "EVAL" not in (root / "scripts" / "weights_arms.py").read_text()
+    import inspect
+    from common.evaluate import results
+    roller = inspect.getsource(results.roll_dev_starts)  # the one roller of the development starts
+    assert 'START_SPLITS["dev"]' in roller and "EVAL" not in roller
+    for script in ("weights_arms.py", "dev_starts.py"):  # the pilots' and the seeds' dev records use it
+        text = (root / "scripts" / script).read_text()
+        assert "results.roll_dev_starts(" in text and "EVAL" not in text and "run_batch" not in text, script
     # the demos study over seeds rolls out the development starts (04_rollout --seed DEV_SEED0)
     from common import sweep
     _, jobs = sweep.load_experiment("demos_seeds")
