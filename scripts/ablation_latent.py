@@ -99,12 +99,12 @@ def summarise(vs: list[dict]) -> pd.DataFrame:
 def markdown(frame: pd.DataFrame, dead: dict) -> str:
     def f(v, digits=2):
         return "nan" if not np.isfinite(v) else f"{v:.{digits}f}"
-    lines = [f"# Ablation: what the weak-label heads read, and how L_rec reduces the state dims\n",
-             f"Wiping, seed 0, the same data, the same budget per model (steps column; the protocol "
-             f"rows: the same wall time at the paper's batch 256). rho = Spearman of the "
-             f"latent mean on validation windows against each directive's weak label "
-             f"(phys = physical, temp = temporal); z1 should carry physical, z2 temporal, z3 "
-             f"neither. val L_rec is the mean squared error per state dim in every row.\n"]
+    lines = ["# Ablation: what the weak-label heads read, and how L_rec reduces the state dims\n",
+             "Wiping, seed 0, the same data, the same budget per model (steps column; the protocol "
+             "rows: the same wall time at the paper's batch 256). rho = Spearman of the "
+             "latent mean on validation windows against each directive's weak label "
+             "(phys = physical, temp = temporal); z1 should carry physical, z2 temporal, z3 "
+             "neither. val L_rec is the mean squared error per state dim in every row.\n"]
     head = ["model", "heads read", "L_rec over dims", "protocol", "steps", "val L_rec", "val L_modi",
             "KL z1/z2/z3", "sigma z1/z2/z3", "rho z1 phys/temp", "rho z2 phys/temp",
             "rho z3 phys/temp", "dead heads at init"]

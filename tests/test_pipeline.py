@@ -1,6 +1,6 @@
 """End to end: `bash reproduce_all.sh --profile smoke` into a temporary folder, a rerun that
 skips every finished stage and regenerates identical tables, a rerun over only what git keeps of a
-run (as in a fresh clone) that redoes every stage and gives the same tables, and a `--seeds 2` run."""
+run (as in a fresh clone) that redoes every stage and gives the same tables, and a `--seeds 3` run."""
 
 import json
 import subprocess

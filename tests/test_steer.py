@@ -4,7 +4,6 @@ outputs are written, and (under Xvfb) a key sent to the real viewer window chang
 
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pytest
 

@@ -237,7 +237,7 @@ def test_protocol_reading_needs_nearly_every_3_seeds_within_20_points_at_no_lowe
     when the share of 3 within 20 points is at least 0.9 AND the pooled TSR is at least the
     committed six's less 10 points; it waits for all six."""
     mod = _script()
-    demos, confirm, protocol = tmp_path / "demos", tmp_path / "confirm", tmp_path / "protocol"
+    demos, confirm = tmp_path / "demos", tmp_path / "confirm"
     for seed, v in zip((0, 1, 2), (42, 40, 31)):
         _job(demos, "person", "act", seed, v)
         _job(demos, "person", "cvae_lstm", seed, 0)  # another model: not the reference
