@@ -135,6 +135,15 @@ def _grouped(df, key_col, labels, group, prefix, source, seed_col="seed", rows=N
     return rows
 
 
+def _committed_dev(spread: pd.DataFrame) -> pd.DataFrame:
+    """seed_spread.csv's development-start successes of the committed seeds (scripts/dev_starts.py's
+    records), one row per model and seed with the starts rolled out; none for a model without them."""
+    rows = [dict(model=r.model, seed=int(s), successes=int(v), n=int(r.dev_n_starts))
+            for r in spread.itertuples() if isinstance(getattr(r, "dev_successes", None), str)
+            for s, v in zip(str(r.seeds).split(), r.dev_successes.split())]
+    return pd.DataFrame(rows, columns=["model", "seed", "successes", "n"])
+
+
 def lever_rows(run_dir: Path) -> tuple[pd.DataFrame, list[str]]:
     """The rows of every source found, and the names of those missing."""
     t, missing, rows = run_dir / "tables", [], []
@@ -183,21 +192,21 @@ def lever_rows(run_dir: Path) -> tuple[pd.DataFrame, list[str]]:
                 rows.append(_row("six seeds: 0-2 and fresh 3-5", key, setting, model, [f"s{s}" for s in sel["seed"]],
                                  list(sel["successes"]), _n(sel), "development", f"demos_seeds.csv + {source}"))
     spread = _read(t, "seed_spread.csv", missing)
-    if spread is not None and noise is not None:
+    dev = _committed_dev(spread) if spread is not None else None
+    if dev is not None and noise is not None:
         key, setting, case = SIX_F64
         for model in MODELS:
-            ref = spread[spread["model"] == model]
+            first = dev[dev["model"] == model]
             here = noise[(noise["case"] == case) & (noise["model"] == model)].sort_values("seed")
-            if len(ref) != 1 or not isinstance(ref.iloc[0].get("dev_successes"), str) or len(here) < 2:
+            if not len(first) or len(here) < 2:
                 continue
-            r = ref.iloc[0]
-            if int(r.dev_n_starts) != _n(here):
-                raise StageError(f"levers: {model}'s committed seeds rolled out {int(r.dev_n_starts)} development "
+            if _n(first) != _n(here):
+                raise StageError(f"levers: {model}'s committed seeds rolled out {_n(first)} development "
                                  f"starts and noise_confirm's {case} {_n(here)}")
-            seeds = [int(v) for v in str(r.seeds).split()] + [int(v) for v in here["seed"]]
+            sel = pd.concat([first, here])
             rows.append(_row("six seeds in float64: committed 0-2 and retrained 3-5", key, setting, model,
-                             [f"s{v}" for v in seeds], [int(v) for v in r.dev_successes.split()] + list(here["successes"]),
-                             _n(here), "development", "seed_spread.csv + noise_confirm.csv"))
+                             [f"s{v}" for v in sel["seed"]], list(sel["successes"]), _n(here), "development",
+                             "seed_spread.csv + noise_confirm.csv"))
     protocol = _read(t, "paper_protocol.csv", missing)
     if protocol is not None:
         _grouped(protocol, "case", PROTOCOL_CASES, "six seeds: the paper's protocol", "protocol",
@@ -226,10 +235,10 @@ def lever_rows(run_dir: Path) -> tuple[pd.DataFrame, list[str]]:
     if spread is not None:
         for r in spread.itertuples():
             seeds = [f"s{s}" for s in str(r.seeds).split()]
-            if isinstance(getattr(r, "dev_successes", None), str):  # scripts/dev_starts.py's records
+            d = dev[dev["model"] == r.model]
+            if len(d):
                 rows.append(_row(REFERENCE, "committed_dev", "the committed seeds 0-2", r.model, seeds,
-                                 [int(v) for v in r.dev_successes.split()], int(r.dev_n_starts),
-                                 "development", "seed_spread.csv"))
+                                 list(d["successes"]), _n(d), "development", "seed_spread.csv"))
             rows.append(_row(REFERENCE, "committed", "the committed seeds 0-2", r.model, seeds,
                              [int(v) for v in str(r.successes).split()], int(r.n_starts), "evaluation",
                              "seed_spread.csv"))

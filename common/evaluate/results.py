@@ -34,7 +34,7 @@ from common.learn.dataset import VAL_WINDOWS
 from common.learn.latents import latents_moved
 from common.io import StageError, read_json, write_csv
 from common.paper import LATENT_AXES as AXES, TABLE_ROW_ORDER as ROW_ORDER, table_directives
-from common.evaluate.rollout import SWITCH_SCHEMES, eval_numerics
+from common.evaluate.rollout import SWITCH_SCHEMES
 
 PROPOSED = paper.PROPOSED_MODELS
 VARIANTS = ("raw", "oriented")
@@ -125,7 +125,7 @@ def dev_outcomes(run_dir: Path, task: str, model: str, seeds: list[int]) -> pd.D
         if not path.exists():  # before the digest: reading the weights costs a checkpoint load
             return None
         rows = current_dev_starts(path, evaluated_digest(seed_run_dir(run_dir, s), task, model),
-                                  eval_numerics())
+                                  rollout.eval_numerics())
         if rows is None:
             return None
         cols[s] = pd.Series(as_bool(rows["success"]), index=rows["start_seed"].to_numpy())
