@@ -250,9 +250,10 @@ def confirm_outside(per_job: pd.DataFrame) -> tuple[str, ...]:
 
 def noise_reading(noise: pd.DataFrame, confirm: pd.DataFrame) -> tuple[str, ...]:
     """One line per case of experiments/noise_confirm.toml: its reading against B1 at the same
-    seeds, or which of its trainings are missing."""
+    seeds, or which of its trainings are missing; and the control case on wiping, where it ran."""
     base, _, need = lever_inputs(confirm, CONFIRM_BASE, CONFIRM_BASE, (NOISE_MODEL,), NOISE_SEEDS)
-    lines = []
+    lines, wiping = [], noise[noise["task"] == "wiping"]
+    noise = noise[noise["task"] == "pick_and_place"]
     for case, label in NOISE_CASES.items():
         _, cand, _ = lever_inputs(noise, case, case, (NOISE_MODEL,), NOISE_SEEDS)
         head = (f"**Is the gradient noise what spreads ACT's seeds? {label.capitalize()} "
@@ -284,6 +285,15 @@ def noise_reading(noise: pd.DataFrame, confirm: pd.DataFrame) -> tuple[str, ...]
             h = seed_counts(other)
             lines.append(f"{paper.MODEL_LABELS[model]} in the same case (descriptive, declared before its "
                          f"jobs): {counts_text(h)} (range {max(h) - min(h)}), {sum(h)} of {int(other['n'].sum())}.")
+    done = []  # the case on wiping (declared before its jobs), each model whose seeds all ran
+    for model in paper.MODELS:
+        _, other, _ = lever_inputs(wiping, NOISE_CONTROL, NOISE_CONTROL, (model,), NOISE_SEEDS)
+        if len(other) == len(NOISE_SEEDS):
+            h = seed_counts(other)
+            done.append(f"{paper.MODEL_LABELS[model]} {counts_text(h)} (range {max(h) - min(h)})")
+    if done:
+        lines.append(f"The same case on wiping (descriptive, declared before its jobs), 50 development "
+                     f"starts of wiping each, seeds {', '.join(map(str, NOISE_SEEDS))}: " + "; ".join(done) + ".")
     return tuple(lines)
 
 

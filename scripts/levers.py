@@ -1,6 +1,7 @@
 """Every lever tried on the seed spread, in one table and one figure: for each setting of
 pick-and-place that was trained more than once, the development-start successes of each of its
-trainings, their range against the "within 20 points" criterion, and the TSR pooled over them.
+trainings, their range against the "within 20 points" criterion, and the TSR pooled over them; on
+wiping, each model's six float64 trainings of the committed setting (the one wiping lever row).
 
 It measures nothing new. It re-reads the committed tables of the studies that tried to bring the
 training seeds together (docs/WEIGHTS.md, docs/DEMOS_STUDY.md), so that a reader can see at once
@@ -13,7 +14,7 @@ that no setting tried narrows what one training achieves:
                           the demos, the paper's batch, dropout, the leader target
   demos_seeds_confirm.csv the dropout rule's confirmation at fresh seeds 3-5
   noise_confirm.csv       less gradient noise at fresh seeds 3-5: the paper's batch, a tenth of its lr,
-                          and the committed setting retrained here (b1_here, every model)
+                          and the committed setting retrained here (b1_here, every model, both tasks)
                           (and the settings trained at seeds 0-2 and again at 3-5, as six trainings)
   paper_protocol.csv      the paper's protocol (batch 256 with dropout 0.1) over six seeds 0-5
   paper_protocol_proposed.csv  the same protocol for ACT (Proposed), seeds 0-2
@@ -87,19 +88,19 @@ PROTOCOL_CASES = {"paper": "the paper's protocol (batch 256, dropout 0.1), seeds
 PROPOSED_PROTOCOL_CASES = {"paper": "the paper's protocol (batch 256, dropout 0.1), seeds 0-2"}
 LATIN = ("E0", "E1", "E2", "F0", "F1", "F2")  # ensembles.py's two orthogonal Latin squares
 REFERENCE = "for reference: the committed weights"  # the weights every table evaluates, on either set of starts
-COLUMNS = ["group", "lever", "setting", "model", "trainings", "successes", "n", "range_pts", "within_criterion",
+COLUMNS = ["group", "task", "lever", "setting", "model", "trainings", "successes", "n", "range_pts", "within_criterion",
            "pooled_tsr", "lo", "hi", "share_within", "sd_pts", "trainings_for_half", "starts", "source"]
 
 
-def _row(group, lever, setting, model, trainings, successes, n, starts, source) -> dict:
-    """One setting's row; `lever` is its short key (no spaces: the docs quote cells by it)."""
+def _row(group, lever, setting, model, trainings, successes, n, starts, source, task=TASK) -> dict:
+    """One setting's row; `lever` is its short key (no spaces, one per task: the docs quote cells by it)."""
     y = np.asarray(successes, float)
     tsrs = 100.0 * y / n
     lo, hi = metrics.seed_interval(tsrs)
     rng = float(tsrs.max() - tsrs.min())
     more = len(y) > 3  # the share and the sd of three trainings say too little to print
     sd = float(np.std(tsrs, ddof=1)) if more else float("nan")
-    return dict(group=group, lever=lever, setting=setting, model=model, trainings=" ".join(map(str, trainings)),
+    return dict(group=group, task=task, lever=lever, setting=setting, model=model, trainings=" ".join(map(str, trainings)),
                 successes=" ".join(str(int(v)) for v in successes), n=int(n), range_pts=rng,
                 within_criterion=bool(rng <= CRITERION), pooled_tsr=float(tsrs.mean()), lo=lo, hi=hi,
                 share_within=metrics.chance_within(tsrs, CRITERION) if more else float("nan"), sd_pts=sd,
@@ -107,13 +108,14 @@ def _row(group, lever, setting, model, trainings, successes, n, starts, source) 
                 starts=starts, source=source)
 
 
-def _read(tables_dir: Path, name: str, missing: list) -> pd.DataFrame | None:
+def _read(tables_dir: Path, name: str, missing: list, task: str | None = TASK) -> pd.DataFrame | None:
+    """The table's rows of `task` (None: every task's)."""
     path = tables_dir / name
     if not path.exists():
         missing.append(name)
         return None
     df = pd.read_csv(path)
-    return df[df["task"] == TASK] if "task" in df else df
+    return df[df["task"] == task] if "task" in df and task is not None else df
 
 
 def _n(df: pd.DataFrame) -> int:
@@ -177,7 +179,8 @@ def lever_rows(run_dir: Path) -> tuple[pd.DataFrame, list[str]]:
     confirm = _read(t, "demos_seeds_confirm.csv", missing)
     if confirm is not None:
         _grouped(confirm, "case", CONFIRM_CASES, "fresh seeds", "confirm", "demos_seeds_confirm.csv", rows=rows)
-    noise = _read(t, "noise_confirm.csv", missing)
+    noise_all = _read(t, "noise_confirm.csv", missing, task=None)
+    noise = None if noise_all is None else noise_all[noise_all["task"] == TASK]
     if noise is not None:
         _grouped(noise, "case", NOISE_CASES, "fresh seeds", "noise", "noise_confirm.csv", rows=rows)
     fresh = {"demos_seeds_confirm.csv": confirm, "noise_confirm.csv": noise}
@@ -191,22 +194,28 @@ def lever_rows(run_dir: Path) -> tuple[pd.DataFrame, list[str]]:
             if len(sel) > 3 and sel["seed"].min() <= 2 < sel["seed"].max():  # trainings of both parts
                 rows.append(_row("six seeds: 0-2 and fresh 3-5", key, setting, model, [f"s{s}" for s in sel["seed"]],
                                  list(sel["successes"]), _n(sel), "development", f"demos_seeds.csv + {source}"))
-    spread = _read(t, "seed_spread.csv", missing)
-    dev = _committed_dev(spread) if spread is not None else None
-    if dev is not None and noise is not None:
+    spread_all = _read(t, "seed_spread.csv", missing, task=None)
+    spread = None if spread_all is None else spread_all[spread_all["task"] == TASK]
+    if spread_all is not None and noise_all is not None:
         key, setting, case = SIX_F64
-        for model in MODELS:
-            first = dev[dev["model"] == model]
-            here = noise[(noise["case"] == case) & (noise["model"] == model)].sort_values("seed")
-            if not len(first) or len(here) < 2:
-                continue
-            if _n(first) != _n(here):
-                raise StageError(f"levers: {model}'s committed seeds rolled out {_n(first)} development "
-                                 f"starts and noise_confirm's {case} {_n(here)}")
-            sel = pd.concat([first, here])
-            rows.append(_row("six seeds in float64: committed 0-2 and retrained 3-5", key, setting, model,
-                             [f"s{v}" for v in sel["seed"]], list(sel["successes"]), _n(here), "development",
-                             "seed_spread.csv + noise_confirm.csv"))
+        for task in (TASK, "wiping"):  # the one lever row on wiping: each model's six float64 trainings
+            dev = _committed_dev(spread_all[spread_all["task"] == task])
+            on = "" if task == TASK else f", {task}"
+            for model in MODELS:
+                first = dev[dev["model"] == model]
+                here = noise_all[(noise_all["task"] == task) & (noise_all["case"] == case)
+                                 & (noise_all["model"] == model)].sort_values("seed")
+                if not len(first) or len(here) < 2:
+                    continue
+                if _n(first) != _n(here):
+                    raise StageError(f"levers: {model}'s committed seeds rolled out {_n(first)} development "
+                                     f"starts of {task} and noise_confirm's {case} {_n(here)}")
+                sel = pd.concat([first, here])
+                rows.append(_row(f"six seeds in float64: committed 0-2 and retrained 3-5{on}",
+                                 key if task == TASK else f"{key}_{task}", (on[2:] + ": " if on else "") + setting,
+                                 model, [f"s{v}" for v in sel["seed"]], list(sel["successes"]), _n(here),
+                                 "development", "seed_spread.csv + noise_confirm.csv", task=task))
+    dev = _committed_dev(spread) if spread is not None else None
     protocol = _read(t, "paper_protocol.csv", missing)
     if protocol is not None:
         _grouped(protocol, "case", PROTOCOL_CASES, "six seeds: the paper's protocol", "protocol",
@@ -260,8 +269,11 @@ def markdown(df: pd.DataFrame, missing: list[str]) -> str:
                      "" if np.isnan(r.sd_pts) else f"{r.trainings_for_half:.0f} ({r.sd_pts:.1f})", r.starts])
     dev = df[df["starts"] == "development"]
     within = int(dev["within_criterion"].sum())
-    caption = ("Every setting trained more than once on pick-and-place: how far its trainings spread "
-               f"({within} of {len(dev)} development-start rows within {CRITERION:.0f} points)")
+    wiping = (df["task"] == "wiping").any()
+    caption = ("Every setting trained more than once on pick-and-place"
+               + (", and on wiping each model's six float64 trainings of the committed setting" if wiping else "")
+               + f": how far its trainings spread ({within} of {len(dev)} development-start rows within "
+               f"{CRITERION:.0f} points)")
     sources = sorted({name for src in df["source"] for name in src.split(" + ")})
     footer = ("Generated by scripts/levers.py from the committed tables " + ", ".join(sources)
               + " (it rolls nothing out). A training's successes on the 50 development starts "
@@ -276,7 +288,9 @@ def markdown(df: pd.DataFrame, missing: list[str]) -> str:
               "confirmation) together; noise_confirm.csv's and paper_protocol.csv's were trained here and "
               "evaluated in float64, the older studies' in float32 on the machines they ran on. Six seeds in float64: "
               "the committed weights of seeds 0-2 (scripts/dev_starts.py) with the committed setting retrained "
-              "here at seeds 3-5, all evaluated in float64."
+              "here at seeds 3-5, all evaluated in float64"
+              + (", on pick-and-place and (the rows marked wiping) on the 50 development starts of wiping." if wiping
+                 else ".")
               + (f" Sources not found: {', '.join(missing)}." if missing else ""))
     return tables.markdown(caption, head, rows, footer)
 
@@ -303,7 +317,9 @@ def figure(df: pd.DataFrame, path: Path) -> None:
         ax.invert_yaxis()
         ax.set_xlim(-2, 102)
         ax.grid(axis="x", alpha=0.3)
-        ax.set_title(f"{paper.MODEL_LABELS[model]}, pick-and-place", fontsize=9, loc="left")
+        ax.set_title(f"{paper.MODEL_LABELS[model]}, pick-and-place"
+                     + (" (the rows marked wiping: wiping)" if (sel.task == "wiping").any() else ""),
+                     fontsize=9, loc="left")
     axes[-1, 0].set_xlabel(f"TSR of each training (%); green: within {CRITERION:.0f} points, red: wider; "
                            "| pooled; squares: evaluation starts", fontsize=8)
     fig.tight_layout()

@@ -14,6 +14,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
+from common import paper  # noqa: E402
 from common.evaluate import metrics  # noqa: E402
 from common.evaluate.rollout import START_SPLITS, starts_specs  # noqa: E402
 from common.io import StageError, load_script  # noqa: E402
@@ -23,13 +24,14 @@ def _script():
     return load_script(ROOT / "scripts" / "demos_seeds.py", "demos_seeds")
 
 
-def _job(run_dir: Path, case: str, model: str, seed: int, successes: int, seed0: int | None = None):
+def _job(run_dir: Path, case: str, model: str, seed: int, successes: int, seed0: int | None = None,
+         task: str = "pick_and_place"):
     seeds = [s.seed for s in starts_specs(START_SPLITS["dev"] if seed0 is None else seed0)]
-    d = run_dir / case / f"pick_and_place_{model}_seed{seed}" / "rollouts" / "pick_and_place" / model
+    d = run_dir / case / f"{task}_{model}_seed{seed}" / "rollouts" / task / model
     d.mkdir(parents=True)
     ok = [i < successes for i in range(len(seeds))]
     pd.DataFrame(dict(kind="starts", z1=0.0, z2=0.0, z3=0.0, weighting="invlog", seed=seeds, success=ok,
-                      feature_temporal=1.0, feature_spatial=1.0,
+                      **{f"feature_{d}": 1.0 for d in paper.DIRECTIVES[task]},
                       failure_reason=["" if s else "block missed" for s in ok])).to_csv(
         d / "rollouts.csv", index=False)
 
@@ -203,8 +205,16 @@ def test_noise_reading_needs_a_narrow_range_at_no_lower_tsr_than_b1(tmp_path):
                                   mod.job_successes(confirm, mod.CONFIRM_EXPERIMENT))
         assert len(lines) == (4 if seed == 5 else 3)
     assert "CVAE-LSTM in the same case" in lines[3] and "8 / 7 / 4 (range 4), 19 of 150" in lines[3]
+    for seed, v in zip((3, 4, 5), (45, 47, 40)):  # the case on wiping: a line of its own, once its seeds are in
+        _job(noise, "b1_here", "act", seed, v, task="wiping")
+        lines = mod.noise_reading(mod.job_successes(noise, mod.NOISE_EXPERIMENT),
+                                  mod.job_successes(confirm, mod.CONFIRM_EXPERIMENT))
+        assert len(lines) == (5 if seed == 5 else 4)
+        assert "succeeds 40 / 44 / 30 times (range 14), 114 of 150" in lines[2]  # pick-and-place's alone
+    assert "The same case on wiping" in lines[4] and "ACT 45 / 47 / 40 (range 7)" in lines[4]
     for seed in (3, 4, 5):
         shutil.rmtree(noise / "b1_here" / f"pick_and_place_cvae_lstm_seed{seed}")
+        shutil.rmtree(noise / "b1_here" / f"wiping_act_seed{seed}")
     (noise / "batch256" / "pick_and_place_act_seed5" / "rollouts" / "pick_and_place" / "act"
      / "rollouts.csv").unlink()
     _job(noise, "wide", "act", 5, 0)  # not a declared case: not a job of the experiment, ignored

@@ -93,14 +93,20 @@ def test_six_float64_seeds_join_the_committed_weights_with_b1_here(tmp_path):
               dict(task="pick_and_place", model="cvae_lstm", seeds="0 1 2", successes="7 9 2", n_starts=50,
                    dev_successes=float("nan"), dev_n_starts=float("nan")),  # no development-start records
               dict(task="wiping", model="act", seeds="0 1 2", successes="50 50 50", n_starts=50,
-                   dev_successes="1 1 1", dev_n_starts=50)]  # another task: not read
+                   dev_successes="1 1 1", dev_n_starts=50)]  # wiping: its own six, nothing else
     pd.DataFrame(spread).to_csv(t / "seed_spread.csv", index=False)
-    here = [dict(case="b1_here", task="pick_and_place", model=m, seed=s, successes=v, n=50, failures="", val_rec=0.5)
-            for m, vals in (("act", (45, 17, 23)), ("cvae_lstm", (10, 11, 12))) for s, v in zip((3, 4, 5), vals)]
+    here = [dict(case="b1_here", task=task, model=m, seed=s, successes=v, n=50, failures="", val_rec=0.5)
+            for task, m, vals in (("pick_and_place", "act", (45, 17, 23)), ("pick_and_place", "cvae_lstm", (10, 11, 12)),
+                                  ("wiping", "act", (40, 41, 42)))
+            for s, v in zip((3, 4, 5), vals)]
     pd.DataFrame(here).to_csv(t / "noise_confirm.csv", index=False)
     df, _ = lv.lever_rows(tmp_path)
     six = df[df["lever"] == lv.SIX_F64[0]]
-    assert list(six["model"]) == ["act"]
+    assert list(six["model"]) == ["act"] and list(six["task"]) == ["pick_and_place"]
+    wiping = df[df["task"] == "wiping"]  # the one wiping row: its six, under a key of its own
+    assert list(wiping["lever"]) == [f"{lv.SIX_F64[0]}_wiping"] and wiping.iloc[0]["successes"] == "1 1 1 40 41 42"
+    assert wiping.iloc[0]["setting"].startswith("wiping: ") and "on wiping each model's six" in lv.markdown(df, [])
+    assert df[(df["lever"] == "noise_b1_here") & (df["model"] == "act")].iloc[0]["successes"] == "45 17 23"
     row = six.iloc[0]
     assert row["trainings"] == "s0 s1 s2 s3 s4 s5" and row["successes"] == "44 42 31 45 17 23"
     assert row["range_pts"] == pytest.approx(56.0) and not row["within_criterion"]
