@@ -1,7 +1,10 @@
 """End to end: `bash reproduce_all.sh --profile smoke` into a temporary folder, a rerun that
-skips every finished stage and regenerates identical tables, a rerun over only what git keeps of a
-run (as in a fresh clone) that redoes every stage and gives the same tables, and a `--seeds 3` run."""
+skips every finished stage and regenerates identical tables, a `--from-checkpoints` rerun over only
+what git keeps of a run (as in a fresh clone) that gives the same tables, and a `--seeds 3` run over
+only what git keeps, which redoes every stage of seed 0 (the same tables as the first run, but for
+those the other seeds add to) and trains and rolls out seeds 1 and 2."""
 
+import io
 import json
 import subprocess
 from pathlib import Path
@@ -81,20 +84,27 @@ def test_smoke_pipeline_end_to_end(tmp_path):
     assert "latents.json matches the weights" in reused.stdout and " steps (" not in reused.stdout
     assert not (run_dir / "checkpoints" / "wiping" / "act" / "model.pt").exists()
     assert {p.name: p.read_bytes() for p in (run_dir / "tables").iterdir()} == tables
+    # A fresh clone with --seeds 3: every stage of seed 0 is redone and gives the first run's tables
+    # (but for those that read the other seeds too), then two more training seeds of all the models
+    # on the same data, a four-job sweep (experiments/seeds.toml through submitit's local executor),
+    # and tables/seeds.*.
     as_cloned()
-    clone = _run(run_dir)
+    clone = _run(run_dir, "--seeds", "3")
     assert clone.returncode == 0, clone.stdout[-3000:] + clone.stderr[-3000:]
     assert "01_collect wiping: done, skipped" not in clone.stdout
     assert "redoing (records without their traces)" in clone.stdout
     for task in ("wiping", "pick_and_place"):
         assert (run_dir / "checkpoints" / task / "act" / "model.pt").exists()
-    assert {p.name: p.read_bytes() for p in (run_dir / "tables").iterdir()} == tables
-
-    # --seeds 3: two more training seeds of all the models on the same data, a four-job sweep
-    # (experiments/seeds.toml through submitit's local executor), and tables/seeds.*.
-    third = _run(run_dir, "--seeds", "3")
-    assert third.returncode == 0, third.stdout[-3000:] + third.stderr[-3000:]
-    assert "sweep seeds: 4 done, 0 skipped, 0 failed" in third.stdout  # 2 seeds x 2 tasks
+    after = {p.name: p.read_bytes() for p in (run_dir / "tables").iterdir()}
+    assert set(tables) <= set(after)
+    with_seeds = {"starts.md", "starts.csv", "success_readings.md", "success_readings.csv", "success_readings.png",
+                  "manifest.json"}
+    assert {n for n in tables if after[n] != tables[n]} <= with_seeds
+    old_starts = pd.read_csv(io.BytesIO(tables["starts.csv"]))  # seed 0's rows are among the pooled table's
+    new_starts = pd.read_csv(run_dir / "tables" / "starts.csv")
+    pd.testing.assert_frame_equal(new_starts[new_starts["kind"] == "starts"][list(old_starts)].reset_index(drop=True),
+                                  old_starts[old_starts["kind"] == "starts"].reset_index(drop=True), check_dtype=False)
+    assert "sweep seeds: 4 done, 0 skipped, 0 failed" in clone.stdout  # 2 seeds x 2 tasks
     for k in (1, 2):
         seed_dir = run_dir / "seeds" / f"seed{k}"
         for task in paper.TASKS:
