@@ -10,4 +10,8 @@ export MUJOCO_GL=${MUJOCO_GL:-egl} PYTHONPATH=. OMP_NUM_THREADS=${OMP_NUM_THREAD
 export OMP_WAIT_POLICY=${OMP_WAIT_POLICY:-PASSIVE}
 # Two worker processes (pytest-xdist; TEST_WORKERS=0 runs in this one), each module on one worker
 # so that its fixtures are built once; --durations lists the slowest tests at the end.
-exec .venv/bin/python -m pytest -q -n "${TEST_WORKERS:-2}" --dist loadfile --durations=10 tests "$@"
+# --no-loadscope-reorder: hand the modules out in collection order, which tests/conftest.py starts
+# with the smoke pipeline run (half the suite's work); xdist's default reorders them by their number
+# of tests, which left that 2-test module near the end of the queue and the other worker idle beside it.
+exec .venv/bin/python -m pytest -q -n "${TEST_WORKERS:-2}" --dist loadfile --no-loadscope-reorder \
+    --durations=10 tests "$@"
