@@ -139,11 +139,11 @@ def _grouped(df, key_col, labels, group, prefix, source, seed_col="seed", rows=N
 
 def _committed_dev(spread: pd.DataFrame) -> pd.DataFrame:
     """seed_spread.csv's development-start successes of the committed seeds (scripts/dev_starts.py's
-    records), one row per model and seed with the starts rolled out; none for a model without them."""
-    rows = [dict(model=r.model, seed=int(s), successes=int(v), n=int(r.dev_n_starts))
+    records), one row per task, model and seed with the starts rolled out; none for a model without them."""
+    rows = [dict(task=r.task, model=r.model, seed=int(s), successes=int(v), n=int(r.dev_n_starts))
             for r in spread.itertuples() if isinstance(getattr(r, "dev_successes", None), str)
             for s, v in zip(str(r.seeds).split(), r.dev_successes.split())]
-    return pd.DataFrame(rows, columns=["model", "seed", "successes", "n"])
+    return pd.DataFrame(rows, columns=["task", "model", "seed", "successes", "n"])
 
 
 def lever_rows(run_dir: Path) -> tuple[pd.DataFrame, list[str]]:
@@ -196,13 +196,14 @@ def lever_rows(run_dir: Path) -> tuple[pd.DataFrame, list[str]]:
                                  list(sel["successes"]), _n(sel), "development", f"demos_seeds.csv + {source}"))
     spread_all = _read(t, "seed_spread.csv", missing, task=None)
     spread = None if spread_all is None else spread_all[spread_all["task"] == TASK]
-    if spread_all is not None and noise_all is not None:
+    dev_all = None if spread_all is None else _committed_dev(spread_all)
+    dev = None if dev_all is None else dev_all[dev_all["task"] == TASK]
+    if dev_all is not None and noise_all is not None:
         key, setting, case = SIX_F64
         for task in (TASK, "wiping"):  # the one lever row on wiping: each model's six float64 trainings
-            dev = _committed_dev(spread_all[spread_all["task"] == task])
             on = "" if task == TASK else f", {task}"
             for model in MODELS:
-                first = dev[dev["model"] == model]
+                first = dev_all[(dev_all["task"] == task) & (dev_all["model"] == model)]
                 here = noise_all[(noise_all["task"] == task) & (noise_all["case"] == case)
                                  & (noise_all["model"] == model)].sort_values("seed")
                 if not len(first) or len(here) < 2:
@@ -215,7 +216,6 @@ def lever_rows(run_dir: Path) -> tuple[pd.DataFrame, list[str]]:
                                  key if task == TASK else f"{key}_{task}", (on[2:] + ": " if on else "") + setting,
                                  model, [f"s{v}" for v in sel["seed"]], list(sel["successes"]), _n(here),
                                  "development", "seed_spread.csv + noise_confirm.csv", task=task))
-    dev = _committed_dev(spread) if spread is not None else None
     protocol = _read(t, "paper_protocol.csv", missing)
     if protocol is not None:
         _grouped(protocol, "case", PROTOCOL_CASES, "six seeds: the paper's protocol", "protocol",
