@@ -5,9 +5,10 @@
 # Sets up .venv on first use, prints each command before it runs it, stops at the first failing
 # stage (and names it), and skips stages whose outputs are already complete, so a rerun after an
 # interruption continues where it stopped.
-# --seeds N (default 3 for the cpu and paper profiles, 1 for smoke; N > 1) also trains and rolls out all four models of both tasks with training seeds
-# 1..N-1 on the same data (DIR/seeds/seed<k>; experiments/seeds.toml through scripts/sweep.py, one
-# job per (seed, task), one per core at a time, one thread each) and adds tables/seeds.*: every
+# --seeds N (N >= 1; default 3 for the cpu and paper profiles, 1 for smoke): with N > 1 it also
+# trains and rolls out all four models of both tasks with training seeds 1..N-1 on the same data
+# (DIR/seeds/seed<k>; experiments/seeds.toml through scripts/sweep.py, one job per (seed, task),
+# one per core at a time, one thread each) and adds tables/seeds.*: every
 # claim's verdict per seed and pooled over seeds x matched sets (and tables/starts.* each seed's
 # 50 evaluation starts and their pool, tables/seed_spread.* how far the seeds spread on those starts
 # and on the 50 development starts, DIR/dev_starts/); a long run (a (seed, task) job
@@ -21,8 +22,8 @@
 # losses the latents depend on, and the training protocol; about 50 min on 2 cores) and its table
 # (scripts/ablation_latent.py).
 # --tune also runs the paper's weight tuning on our data: experiments/weights_grid.toml (48 short
-# trainings, 10644 s of training in all here: about 90 min on 2 cores), the selection rule on the validation windows
-# (scripts/weights_grid.py -> tables/weights_grid.*), and the tuned rows (experiments/tuned.toml:
+# trainings, 10644 s of training in all here: about 90 min on 2 cores), the selection rule on the
+# validation windows (scripts/weights_grid.py -> tables/weights_grid.*), and the tuned rows (experiments/tuned.toml:
 # each selected setting trained at the full budget and rolled out in DIR/tuned). Without --tune, a
 # run dir that has tuned rows (DIR/tuned/checkpoints/*/*/tuned.json) rolls them out again as well.
 set -euo pipefail
@@ -33,15 +34,19 @@ seeds=""
 ablation=0
 tune=0
 from_checkpoints=0
+need_value() {  # an option that takes a value, given none: one line, exit 2, before anything runs
+    [ $# -ge 2 ] && [ -n "$2" ] && [ "${2#--}" = "$2" ] \
+        || { echo "reproduce_all: $1 needs a value" >&2; exit 2; }
+}
 while [ $# -gt 0 ]; do
     case "$1" in
-        --profile) profile="$2"; shift 2 ;;
-        --run-dir) run_dir="$2"; shift 2 ;;
-        --seeds) seeds="$2"; shift 2 ;;
+        --profile) need_value "$@"; profile="$2"; shift 2 ;;
+        --run-dir) need_value "$@"; run_dir="$2"; shift 2 ;;
+        --seeds) need_value "$@"; seeds="$2"; shift 2 ;;
         --ablation) ablation=1; shift ;;
         --tune) tune=1; shift ;;
         --from-checkpoints) from_checkpoints=1; shift ;;
-        -h|--help) sed -n 2,25p "$0"; exit 0 ;;
+        -h|--help) awk 'NR > 1 && !/^#/ { exit } NR > 1' "$0"; exit 0 ;;  # the comment block above
         *) echo "reproduce_all: unknown argument $1" >&2; exit 2 ;;
     esac
 done
@@ -50,6 +55,9 @@ run_dir=${run_dir:-results/$profile}
 # The committed tables and the docs' headline are pooled over 3 training seeds: by default a run
 # makes what they are made of (--seeds 1 for one seed; the smoke profile checks plumbing only).
 seeds=${seeds:-$([ "$profile" = smoke ] && echo 1 || echo 3)}
+case "$seeds" in
+    ''|*[!0-9]*|0*) echo "reproduce_all: --seeds takes a whole number of training seeds, 1 or more (got $seeds)" >&2; exit 2 ;;
+esac
 bash scripts/setup_venv.sh
 export MUJOCO_GL=${MUJOCO_GL:-egl} PYTHONPATH=.
 PY=.venv/bin/python

@@ -3,6 +3,7 @@ unknown task / model / profile, a bad number, a missing input) is refused in one
 before anything is written. The flags come from each stage's config dataclass (common/cli.py)."""
 
 import dataclasses
+import subprocess
 import sys
 from pathlib import Path
 
@@ -70,6 +71,31 @@ def test_a_missing_input_is_refused(stage, needs, tmp_path):
     line = one_line_error(run(stage, "--profile", "smoke", "--run-dir", str(tmp_path / "run")))
     assert needs in line
     assert sorted(p.name for p in (tmp_path / "run").rglob("*")) == []
+
+
+@pytest.mark.parametrize("args, words", [(("--seeds", "0"), "1 or more (got 0)"),
+                                         (("--seeds", "two"), "(got two)"),
+                                         (("--seeds",), "--seeds needs a value"),
+                                         (("--run-dir", "--seeds", "2"), "--run-dir needs a value"),
+                                         (("--profile", "huge"), "unknown profile huge"),
+                                         (("--fast",), "unknown argument --fast")])
+def test_reproduce_all_refuses_bad_arguments_before_it_runs(args, words, tmp_path):
+    """A bad --seeds once ran the whole cpu pipeline as if it were 1: now every argument is checked
+    first, in one line, exit 2, and nothing is written (not even the run dir or its timings)."""
+    run_dir = tmp_path / "run"
+    proc = subprocess.run(["bash", str(ROOT / "reproduce_all.sh"), "--run-dir", str(run_dir), *args],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert words in one_line_error(proc)
+    assert proc.stdout == "" and not run_dir.exists()
+
+
+def test_reproduce_all_help_is_its_whole_header():
+    proc = subprocess.run(["bash", str(ROOT / "reproduce_all.sh"), "--help"], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 0
+    lines = (ROOT / "reproduce_all.sh").read_text().splitlines()
+    header = lines[1:next(i for i, line in enumerate(lines) if i and not line.startswith("#"))]
+    assert proc.stdout.splitlines() == header and "--tune" in proc.stdout and "--seeds N" in proc.stdout
 
 
 def test_collect_refuses_an_unwritable_run_dir(tmp_path):
