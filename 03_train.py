@@ -39,9 +39,9 @@ import torch
 from tqdm import tqdm
 
 from common import cli, paper
-from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
-                       git_revision, machine, read_jsonl, run_stage, write_atomic, write_json,
-                       write_text)
+from common.io import (PROFILES, StageError, check_at_least, check_choice, default_run_dir,
+                       ensure_writable_dir, git_revision, machine, read_jsonl, run_stage, write_atomic,
+                       write_json, write_text)
 from common.learn import averaging, models
 from common.learn.dataset import VAL_WINDOWS, WindowDataset, dataset_path, load_dataset, target_rows
 from common.learn.latents import (compare_latents, dead_heads, latent_summary, latents_moved,
@@ -201,6 +201,14 @@ class TrainConfig:
                              f"{averaging.SNAPSHOTS} snapshots: pass --snapshots {averaging.SNAPSHOTS}")
         if self.act_dropout != -1.0 and not 0.0 <= self.act_dropout < 1.0:
             raise StageError(f"--act-dropout must be in [0, 1) (or -1 = the profile's), got {self.act_dropout}")
+        check_at_least(self, 1, "threads")
+        check_at_least(self, 0, "steps", "batch_size", "lstm_hidden", "log_every", "val_every",
+                       "save_every", "val_windows", "stop_at", "jobs", note=" (0 = the default)")
+        if self.lr <= 0 or self.grad_clip <= 0:
+            raise StageError(f"--lr and --grad-clip must be > 0, got {self.lr} and {self.grad_clip}")
+        for name in ("beta", "gamma"):
+            if getattr(self, name) != -1.0 and getattr(self, name) < 0:
+                raise StageError(f"--{name} must be >= 0 (or -1 = the paper's), got {getattr(self, name)}")
         if self.batch_seed < -1:
             raise StageError(f"--batch-seed must be >= 0 (or -1 = seed + 1), got {self.batch_seed}")
         if self.batch_seed == -1:

@@ -49,8 +49,9 @@ from tqdm import tqdm
 
 from common import cli, paper
 from common.sim import tasks
-from common.io import (PROFILES, StageError, check_choice, default_run_dir, ensure_writable_dir,
-                       folder_in_place, pyplot, run_stage, save_figure, write_csv, write_json, write_npz)
+from common.io import (PROFILES, StageError, check_at_least, check_choice, default_run_dir,
+                       ensure_writable_dir, folder_in_place, pyplot, run_stage, save_figure, write_csv,
+                       write_json, write_npz)
 from common.learn.models import load_policy
 from common.evaluate.rollout import (CHUNKING_TRIALS, EVAL_SEED0, FINGER_MODES, HORIZON_S, INIT_SETS,
                                      LEGACY_NUMERICS, N_STARTS, SWITCH_SCHEDULES, chunking_specs,
@@ -106,6 +107,9 @@ class Config:
             check_choice("model", m, paper.MODELS)
         check_choice("finger", self.finger, FINGER_MODES)
         check_choice("starts_weighting", self.starts_weighting, paper.WEIGHTINGS)
+        check_at_least(self, 1, "threads")
+        check_at_least(self, 0, "jobs", note=" (0 = the profile's)")
+        check_at_least(self, -1, "starts", note=" (-1 = the default, 0 = none)")
         if self.sets < -1:
             raise StageError(f"--sets must be >= 0 (or -1 for the default), got {self.sets}")
         self.run_dir = cli.as_path(self.run_dir, default_run_dir(self.profile))

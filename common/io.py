@@ -45,6 +45,15 @@ def check_choice(kind: str, value: str, allowed) -> None:
         raise StageError(f"unknown {kind} {value!r} (choose from {', '.join(allowed)})")
 
 
+def check_at_least(cfg, lowest: int, *names: str, note: str = "") -> None:
+    """Raise a one-line StageError unless every numeric field `names` of `cfg` is >= lowest (the
+    flag's name in the message: threads -> --threads; note says what a special value means)."""
+    for name in names:
+        value = getattr(cfg, name)
+        if value < lowest:
+            raise StageError(f"--{name.replace('_', '-')} must be >= {lowest}{note}, got {value}")
+
+
 def default_run_dir(profile: str) -> Path:
     return Path("results") / profile
 

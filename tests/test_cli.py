@@ -64,6 +64,17 @@ def test_a_bad_number_is_refused(stage, flag, tmp_path):
         assert "twelve" in one_line_error(run(stage, "--run-dir", str(tmp_path), flag, "twelve"))
 
 
+@pytest.mark.parametrize("stage, flag, value", [("03_train", "--steps", "-5"), ("03_train", "--threads", "0"),
+                                                ("03_train", "--beta", "-2"), ("03_train", "--lr", "0"),
+                                                ("04_rollout", "--threads", "0"), ("04_rollout", "--starts", "-3"),
+                                                ("04_rollout", "--jobs", "-1")])
+def test_an_out_of_range_number_is_refused(stage, flag, value, tmp_path):
+    """Numbers that once ran as the default (--steps -5) or died in a traceback (--threads 0)."""
+    line = one_line_error(run(stage, "--profile", "smoke", "--run-dir", str(tmp_path / "run"), flag, value))
+    assert flag in line and value in line
+    assert not (tmp_path / "run").exists()
+
+
 @pytest.mark.parametrize("stage, needs", [("02_label", "01_collect"), ("03_train", "02_label"),
                                           ("04_rollout", "03_train"), ("05_tables", "")])
 def test_a_missing_input_is_refused(stage, needs, tmp_path):
