@@ -137,7 +137,7 @@ def _grouped(df, key_col, labels, group, prefix, source, seed_col="seed", rows=N
     return rows
 
 
-def _committed_dev(spread: pd.DataFrame) -> pd.DataFrame:
+def committed_dev(spread: pd.DataFrame) -> pd.DataFrame:
     """seed_spread.csv's development-start successes of the committed seeds (scripts/dev_starts.py's
     records), one row per task, model and seed with the starts rolled out; none for a model without them."""
     rows = [dict(task=r.task, model=r.model, seed=int(s), successes=int(v), n=int(r.dev_n_starts))
@@ -196,7 +196,7 @@ def lever_rows(run_dir: Path) -> tuple[pd.DataFrame, list[str]]:
                                  list(sel["successes"]), _n(sel), "development", f"demos_seeds.csv + {source}"))
     spread_all = _read(t, "seed_spread.csv", missing, task=None)
     spread = None if spread_all is None else spread_all[spread_all["task"] == TASK]
-    dev_all = None if spread_all is None else _committed_dev(spread_all)
+    dev_all = None if spread_all is None else committed_dev(spread_all)
     dev = None if dev_all is None else dev_all[dev_all["task"] == TASK]
     if dev_all is not None and noise_all is not None:
         key, setting, case = SIX_F64
