@@ -151,6 +151,11 @@ if [ "$seeds" -gt 1 ]; then
     if [ -f "$run_dir/tables/weights_arms.csv" ]; then
         stage "levers" $PY scripts/levers.py --run-dir "$run_dir"
     fi
+    # Whether the host moves that spread: the committed wiping seeds retrained on another machine
+    # (experiments/host_twins.toml), where its jobs' records are; it re-reads them, rolls nothing out.
+    if [ -d "$run_dir/pilots/host_twins" ]; then
+        stage "host_twins" $PY scripts/host_twins.py --run-dir "$run_dir"
+    fi
 fi
 # Pick-and-place success under the paper's four listed failures alone, beside every table's reading
 # (CHOICES "placement_success"; it re-reads the rollouts.csv files and rolls nothing out).

@@ -184,18 +184,26 @@ def render(wiping: pd.DataFrame, fresh: pd.DataFrame, committed: pd.DataFrame, t
     return "\n".join(lines) + "\n"
 
 
+def build(run_dir: Path) -> tuple[pd.DataFrame, str]:
+    """host_twins.csv's rows and host_twins.md's text from a run dir's tables and twin jobs."""
+    tables = run_dir / "tables"
+    committed, fresh, twins = committed_dev(tables, TASK), fresh_here(tables, TASK), twin_rows(run_dir)
+    twins = twins[twins["task"] == TASK]
+    wiping, pick = pairs(committed, twins), pick_twins(tables)
+    expected = len(paper.MODELS) * len(SEEDS)
+    return (pd.concat([wiping, pick], ignore_index=True)[COLUMNS],
+            render(wiping, fresh, committed, twins, pick, expected))
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--run-dir", type=Path, default=Path("results/cpu"))
     args = ap.parse_args(argv)
+    rows, md = build(args.run_dir)
     tables = args.run_dir / "tables"
-    committed, fresh, twins = committed_dev(tables, TASK), fresh_here(tables, TASK), twin_rows(args.run_dir)
-    twins = twins[twins["task"] == TASK]
-    wiping, pick = pairs(committed, twins), pick_twins(tables)
-    write_csv(tables / "host_twins.csv", pd.concat([wiping, pick], ignore_index=True)[COLUMNS])
-    expected = len(paper.MODELS) * len(SEEDS)
-    write_text(tables / "host_twins.md", render(wiping, fresh, committed, twins, pick, expected))
-    print(f"host_twins: {len(wiping)} of {expected} pairs -> {tables / 'host_twins.md'}")
+    write_csv(tables / "host_twins.csv", rows)
+    write_text(tables / "host_twins.md", md)
+    print(md)
 
 
 if __name__ == "__main__":

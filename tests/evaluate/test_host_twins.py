@@ -73,3 +73,13 @@ def test_the_table_reads_out_once_every_pair_is_in(ht):
     assert "nearer its fresh seeds 3-5 here" in md
     half = ht.render(wiping.iloc[:5], fresh, committed, twins, pd.DataFrame(columns=ht.COLUMNS), expected=12)
     assert "The reading waits for every pair." in half and "Host effect" not in half
+
+
+@pytest.mark.skipif(not (ROOT / "results" / "cpu" / "tables" / "host_twins.md").exists(),
+                    reason="no committed host_twins table")
+def test_the_committed_table_is_what_its_jobs_make(ht):
+    """Rebuilt from the committed job records (rollouts.csv) and study tables, byte for byte."""
+    run = ROOT / "results" / "cpu"
+    rows, md = ht.build(run)
+    assert md == (run / "tables" / "host_twins.md").read_text()
+    assert rows.to_csv(index=False) == (run / "tables" / "host_twins.csv").read_text()
