@@ -47,9 +47,9 @@ import pandas as pd
 from tqdm import tqdm
 
 from common import cli, paper
-from common.io import (PROFILES, StageError, array_kernels, check_choice, cpu_name, default_run_dir,
-                       ensure_writable_dir, folder_in_place, load_script, pyplot, run_stage, save_figure,
-                       write_csv, write_json, write_npz)
+from common.io import (PROFILES, StageError, array_kernels, check_at_least, check_choice, cpu_name,
+                       default_run_dir, ensure_writable_dir, folder_in_place, load_script, pyplot,
+                       run_stage, save_figure, write_csv, write_json, write_npz)
 from common.sim import scripted_operator as op, tasks
 from common.sim.demos import episode_file
 from common.sim.scripted_operator import run_demo
@@ -91,6 +91,7 @@ class Config:
 
     def __post_init__(self):
         check_choice("profile", self.profile, PROFILES)
+        check_at_least(self, 0, "seed")
         if self.demos_per_combination < 0:
             raise StageError(f"--demos-per-combination must be >= 0, got {self.demos_per_combination}")
         for t in self.tasks:

@@ -38,7 +38,7 @@ from common import cli, paper
 from common.evaluate.tables import markdown_rows
 from common.learn.dataset import (STD_FLOOR, WindowDataset, dataset_path,
                             save_dataset)
-from common.io import (PROFILES, StageError, check_choice, default_run_dir,
+from common.io import (PROFILES, StageError, check_at_least, check_choice, default_run_dir,
                        ensure_writable_dir, git_revision, pyplot, read_json, run_stage,
                        save_figure, write_csv, write_text)
 from common.sim.demos import EPISODE_RE, episode_paths
@@ -77,6 +77,7 @@ class Config:
         for t in self.tasks:
             check_choice("task", t, paper.TASKS)
         self.run_dir = cli.as_path(self.run_dir, default_run_dir(self.profile))
+        check_at_least(self, 0, "seed")
         if self.stride < 1 or self.window < 1:
             raise StageError(f"stride ({self.stride}) and window ({self.window}) must be >= 1")
         if not 0.0 <= self.val_fraction < 1.0:

@@ -202,6 +202,7 @@ class TrainConfig:
         if self.act_dropout != -1.0 and not 0.0 <= self.act_dropout < 1.0:
             raise StageError(f"--act-dropout must be in [0, 1) (or -1 = the profile's), got {self.act_dropout}")
         check_at_least(self, 1, "threads")
+        check_at_least(self, 0, "seed")
         check_at_least(self, 0, "steps", "batch_size", "lstm_hidden", "log_every", "val_every",
                        "save_every", "val_windows", "stop_at", "jobs", note=" (0 = the default)")
         if self.lr <= 0 or self.grad_clip <= 0:

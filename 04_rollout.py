@@ -108,6 +108,7 @@ class Config:
         check_choice("finger", self.finger, FINGER_MODES)
         check_choice("starts_weighting", self.starts_weighting, paper.WEIGHTINGS)
         check_at_least(self, 1, "threads")
+        check_at_least(self, 0, "seed")
         check_at_least(self, 0, "jobs", note=" (0 = the profile's)")
         check_at_least(self, -1, "starts", note=" (-1 = the default, 0 = none)")
         if self.sets < -1:

@@ -67,9 +67,11 @@ def test_a_bad_number_is_refused(stage, flag, tmp_path):
 @pytest.mark.parametrize("stage, flag, value", [("03_train", "--steps", "-5"), ("03_train", "--threads", "0"),
                                                 ("03_train", "--beta", "-2"), ("03_train", "--lr", "0"),
                                                 ("04_rollout", "--threads", "0"), ("04_rollout", "--starts", "-3"),
-                                                ("04_rollout", "--jobs", "-1")])
+                                                ("04_rollout", "--jobs", "-1"),
+                                                *((s, "--seed", "-1") for s in STAGES[:4])])
 def test_an_out_of_range_number_is_refused(stage, flag, value, tmp_path):
-    """Numbers that once ran as the default (--steps -5) or died in a traceback (--threads 0)."""
+    """Numbers that once ran as the default (--steps -5) or died in a traceback (--threads 0;
+    01_collect's --seed -1 in numpy's, after it had made the run dir)."""
     line = one_line_error(run(stage, "--profile", "smoke", "--run-dir", str(tmp_path / "run"), flag, value))
     assert flag in line and value in line
     assert not (tmp_path / "run").exists()
