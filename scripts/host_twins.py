@@ -81,14 +81,13 @@ def carry_reading(mean_abs_d: float, gap: float) -> str:
     return "not settled"
 
 
-def committed_dev(tables: Path, task: str) -> pd.DataFrame:
-    """The committed seeds' development-start successes of one task (seed_spread.csv's dev columns)."""
+def committed_dev(tables: Path) -> pd.DataFrame:
+    """The committed seeds' development-start successes, both tasks (seed_spread.csv's dev columns)."""
     levers = load_script(ROOT / "scripts" / "levers.py", "levers")
     spread = tables / "seed_spread.csv"
     if not spread.is_file():
         raise StageError(f"missing {spread} (run scripts/seed_spread.py first)")
-    rows = levers.committed_dev(pd.read_csv(spread))
-    return rows[rows["task"] == task]
+    return levers.committed_dev(pd.read_csv(spread))
 
 
 def fresh_here(tables: Path, task: str) -> pd.DataFrame:
@@ -106,7 +105,7 @@ def twin_rows(run_dir: Path) -> pd.DataFrame:
     return demos_seeds.job_successes(run_dir / "pilots" / EXPERIMENT, EXPERIMENT)
 
 
-def pick_twins(tables: Path) -> pd.DataFrame:
+def pick_twins(tables: Path, committed: pd.DataFrame) -> pd.DataFrame:
     """The pick-and-place twins that exist, outside the reading: weights_arms_f64's EMA arm at the
     budget's end (retrained here) against the committed weights of the same seeds (which the pipeline
     adopted from the weights pilots), both evaluated in float64 on the development starts."""
@@ -115,12 +114,12 @@ def pick_twins(tables: Path) -> pd.DataFrame:
         return pd.DataFrame(columns=COLUMNS)
     here = pd.read_csv(path)
     here = here[(here["arm"] == "ema") & (here["step"] == here["budget"])]
-    out = pairs(committed_dev(tables, "pick_and_place"), here,
-                "pick_and_place")
-    return out.assign(source="weights_arms_f64.csv (EMA) vs seed_spread.csv")
+    return pairs(committed[committed["task"] == "pick_and_place"], here, "pick_and_place",
+                 "weights_arms_f64.csv (EMA) vs seed_spread.csv")
 
 
-def pairs(committed: pd.DataFrame, twins: pd.DataFrame, task: str = TASK) -> pd.DataFrame:
+def pairs(committed: pd.DataFrame, twins: pd.DataFrame, task: str = TASK,
+          source: str = "host_twins jobs vs seed_spread.csv") -> pd.DataFrame:
     """One row per (model, seed) with both: the committed weights' successes, the twin's, d."""
     m = committed.merge(twins[["model", "seed", "successes", "n"]], on=["model", "seed"],
                         suffixes=("_committed", "_twin"))
@@ -128,7 +127,7 @@ def pairs(committed: pd.DataFrame, twins: pd.DataFrame, task: str = TASK) -> pd.
         raise StageError("a twin and its committed seed were rolled out on different numbers of starts")
     out = pd.DataFrame(dict(task=task, model=m["model"], seed=m["seed"].astype(int), committed=m["successes_committed"],
                             twin=m["successes_twin"], d=m["successes_twin"] - m["successes_committed"],
-                            n=m["n_twin"], source="host_twins jobs vs seed_spread.csv"))
+                            n=m["n_twin"], source=source))
     order = {k: i for i, k in enumerate(paper.MODELS)}
     return out.sort_values(["model", "seed"], key=lambda c: c.map(order) if c.name == "model" else c)
 
@@ -187,9 +186,9 @@ def render(wiping: pd.DataFrame, fresh: pd.DataFrame, committed: pd.DataFrame, t
 def build(run_dir: Path) -> tuple[pd.DataFrame, str]:
     """host_twins.csv's rows and host_twins.md's text from a run dir's tables and twin jobs."""
     tables = run_dir / "tables"
-    committed, fresh, twins = committed_dev(tables, TASK), fresh_here(tables, TASK), twin_rows(run_dir)
-    twins = twins[twins["task"] == TASK]
-    wiping, pick = pairs(committed, twins), pick_twins(tables)
+    committed_all, fresh, twins = committed_dev(tables), fresh_here(tables, TASK), twin_rows(run_dir)
+    committed, twins = committed_all[committed_all["task"] == TASK], twins[twins["task"] == TASK]
+    wiping, pick = pairs(committed, twins), pick_twins(tables, committed_all)
     expected = len(paper.MODELS) * len(SEEDS)
     return (pd.concat([wiping, pick], ignore_index=True)[COLUMNS],
             render(wiping, fresh, committed, twins, pick, expected))
