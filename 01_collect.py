@@ -91,16 +91,11 @@ class Config:
 
     def __post_init__(self):
         check_choice("profile", self.profile, PROFILES)
-        check_at_least(self, 0, "seed")
-        if self.demos_per_combination < 0:
-            raise StageError(f"--demos-per-combination must be >= 0, got {self.demos_per_combination}")
+        check_at_least(self, 0, "seed", "demos_per_combination", "noise_m", "phase_jitter")
         for t in self.tasks:
             check_choice("task", t, paper.TASKS)
         if self.settle_s and (len(self.settle_s) != 2 or not 0 <= self.settle_s[0] <= self.settle_s[1]):
             raise StageError(f"--settle-s takes LO HI with 0 <= LO <= HI, got {list(self.settle_s)}")
-        for name in ("noise_m", "phase_jitter"):
-            if getattr(self, name) < 0:
-                raise StageError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(self, name)}")
         if not 0 <= self.hesitation_p <= 1:
             raise StageError(f"--hesitation-p must be in [0, 1], got {self.hesitation_p}")
         self.run_dir = cli.as_path(self.run_dir, default_run_dir(self.profile))
