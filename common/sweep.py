@@ -144,6 +144,24 @@ def _case_points(case: dict, axes: dict, path: Path) -> list[dict]:
     return [{**fixed, **dict(zip(grid, combo))} for combo in itertools.product(*grid.values())]
 
 
+def _check_grid_override(spec: dict, grid: dict, path: Path) -> None:
+    """--grid may only replace an axis the experiment declares, with values of the same kind (whole
+    numbers where it lists whole numbers): a typo would add an axis, or a job fail on `--seed a`."""
+    declared = spec.get("grid", {})
+    unknown = set(grid) - set(declared)
+    if unknown:
+        raise SweepError(f"{path}: --grid {', '.join(sorted(unknown))}: not an axis of its [grid] "
+                         f"({', '.join(declared) or 'none'})")
+    for key, values in grid.items():
+        if not values:
+            raise SweepError(f"--grid {key}: no values")
+        kinds = {type(v) for v in declared[key]}
+        wrong = [v for v in values if type(v) not in kinds and not (kinds == {float} and type(v) is int)]
+        if wrong:
+            names = "/".join(sorted(k.__name__ for k in kinds))
+            raise SweepError(f"--grid {key}: {', '.join(map(repr, wrong))} is not of its axis' kind ({names})")
+
+
 def load_experiment(name: str, params: dict | None = None, grid: dict | None = None,
                     folder: Path = EXPERIMENTS) -> tuple[dict, list[Job]]:
     """The experiment's spec and its jobs, with --set params and --grid lists applied."""
@@ -159,6 +177,7 @@ def load_experiment(name: str, params: dict | None = None, grid: dict | None = N
         if key not in spec:
             raise SweepError(f"{path}: no [{key}] table")
     base = {**spec.get("params", {}), **(params or {})}
+    _check_grid_override(spec, grid or {}, path)
     axes = {**spec.get("grid", {}), **(grid or {})}
     # [[case]] tables: listed jobs, each its own values (a case's own grid: one case per point)
     cases = [point for case in spec.get("case", [{}]) for point in _case_points(case, axes, path)]
@@ -244,6 +263,8 @@ def run_sweep(jobs: list[Job], executor, concurrency: int, python: str = sys.exe
               root: Path = ROOT, poll_s: float = 2.0, echo=print) -> dict[str, list[Job]]:
     """Submit the jobs that are not done, at most `concurrency` at a time (local; Slurm queues
     them itself), wait for all; returns {'done': [...], 'skipped': [...], 'failed': [...]}."""
+    if concurrency < 1:
+        raise SweepError(f"run_sweep: concurrency must be >= 1, got {concurrency}")
     out = {"done": [], "skipped": [], "failed": []}
     todo = []
     for job in jobs:

@@ -43,6 +43,11 @@ def main(argv=None) -> int:
                     help="run only the jobs whose names match one of these patterns (fnmatch)")
     args = ap.parse_args(argv)
     try:
+        for flag, value, lowest in (("--concurrency", args.concurrency, 0), ("--gpus", args.gpus, 0),
+                                    ("--cpus", args.cpus, 1), ("--time-min", args.time_min, 1)):
+            if value < lowest:
+                raise sweep.SweepError(f"{flag} must be >= {lowest}"
+                                       f"{' (0: the machine cores)' if flag == '--concurrency' else ''}, got {value}")
         if args.list or not args.experiment:
             for p in sorted(sweep.EXPERIMENTS.glob("*.toml")):
                 spec, jobs = sweep.load_experiment(p.stem)

@@ -79,6 +79,30 @@ def test_a_case_with_its_own_grid_expands_like_the_listed_cases(tmp_path):
         sweep.load_experiment(str(path))
 
 
+def test_grid_overrides_must_name_an_axis_with_values_of_its_kind(tmp_path):
+    toml = str(experiment(tmp_path))
+    with pytest.raises(sweep.SweepError, match="kk: not an axis of its"):
+        sweep.load_experiment(toml, grid={"kk": [1]})  # a typo used to add an axis
+    with pytest.raises(sweep.SweepError, match=r"'a' is not of its axis' kind \(int\)"):
+        sweep.load_experiment(toml, grid=sweep.parse_assignments(["k=1,a"], lists=True))
+    with pytest.raises(sweep.SweepError, match="k: no values"):
+        sweep.load_experiment(toml, grid=sweep.parse_assignments(["k="], lists=True))
+    _, jobs = sweep.load_experiment("weights_grid", grid={"task": ["wiping"]})
+    assert {j.params["task"] for j in jobs} == {"wiping"}
+
+
+def test_the_cli_refuses_counts_below_their_least(tmp_path):
+    """--concurrency -1 used to spin forever in run_sweep's wait (no job ever ran)."""
+    toml = str(experiment(tmp_path))
+    for flag, value, least in (("--concurrency", "-1", 0), ("--cpus", "0", 1), ("--time-min", "0", 1),
+                               ("--gpus", "-1", 0)):
+        out = run_cli(toml, flag, value)
+        assert out.returncode == 2 and f"{flag} must be >= {least}" in out.stderr, out.stderr
+        assert not (tmp_path / "runs").exists()
+    with pytest.raises(sweep.SweepError, match="concurrency must be >= 1"):
+        sweep.run_sweep([], executor=None, concurrency=0)
+
+
 def run_cli(*args):
     return subprocess.run([sys.executable, str(ROOT / "scripts" / "sweep.py"), *args], cwd=ROOT,
                           capture_output=True, text=True, timeout=300)
