@@ -73,7 +73,7 @@ sys.path.insert(0, str(ROOT))
 from common import paper  # noqa: E402
 from common.evaluate import metrics, results, tables  # noqa: E402
 from common.evaluate.rollout import DEV_SEED0, run_batch, starts_specs  # noqa: E402
-from common.io import StageError, load_script, run_stage, write_csv, write_text  # noqa: E402
+from common.io import StageError, check_at_least, load_script, run_stage, write_csv, write_text  # noqa: E402
 
 TASK, MODELS = "pick_and_place", ("act", "cvae_lstm")
 WITHIN, TWIN_DRAW = 10, 5  # successes of 50: the issue's 20 points; the twins' reading
@@ -417,6 +417,7 @@ def main(argv=None) -> None:
     ap.add_argument("--overwrite", action="store_true")
     ap.add_argument("--table-only", action="store_true", help="tabulate the records, roll nothing out")
     args = ap.parse_args(argv)
+    check_at_least(args, 1, "threads")
     import torch
     torch.set_num_threads(args.threads)
     if not args.table_only:

@@ -38,7 +38,7 @@ from common.sim.demos import episode_paths  # noqa: E402
 from common.evaluate import metrics, rollout, tables  # noqa: E402
 from common.sim.bilateral import leader_as_command  # noqa: E402
 from common.learn.dataset import dataset_path, load_dataset  # noqa: E402
-from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
+from common.io import StageError, check_at_least, run_stage, write_csv, write_text  # noqa: E402
 
 EVAL_SEED0 = rollout.EVAL_SEED0  # the models' matched sets of initial conditions
 # A replay whose chunks are the demo's *leader* states (with the leader's torque negated): the
@@ -197,6 +197,7 @@ def markdown(summ: pd.DataFrame, run_dir: Path) -> str:
 
 
 def main(args) -> None:
+    check_at_least(args, 0, "sets")
     run_dir = Path(args.run_dir)
     task_list = [args.task] if args.task else list(paper.TASKS)
     frames = []

@@ -55,7 +55,7 @@ sys.path.insert(0, str(ROOT))
 from common import paper, sweep  # noqa: E402
 from common.evaluate import metrics, results, tables  # noqa: E402
 from common.evaluate.rollout import START_SPLITS, starts_specs  # noqa: E402
-from common.io import StageError, run_stage, write_csv, write_text  # noqa: E402
+from common.io import StageError, check_at_least, run_stage, write_csv, write_text  # noqa: E402
 
 EXPERIMENT, DIAGONAL_EXPERIMENT, DIAGONAL_CASE = "seed_factors", "demos_seeds", "person"
 TASK, MODELS = "pick_and_place", ("act", "cvae_lstm")
@@ -412,6 +412,7 @@ def main(argv=None) -> None:
     ap.add_argument("--tables", type=Path, default=Path("results/cpu/tables"))
     ap.add_argument("--permutations", type=int, default=PERMUTATIONS)
     args = ap.parse_args(argv)
+    check_at_least(args, 100, "permutations")
     cells, twins = collect(args.run_dir, args.demos_run_dir)
     if not cells:
         raise StageError(f"no finished job of {EXPERIMENT} under {args.run_dir} "

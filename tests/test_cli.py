@@ -77,6 +77,20 @@ def test_an_out_of_range_number_is_refused(stage, flag, value, tmp_path):
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.parametrize("script, flag, value, least", [("ensembles", "--threads", "0", 1),
+                                                        ("oracle", "--sets", "-1", 0),
+                                                        ("seed_factors", "--permutations", "5", 100)])
+def test_the_scripts_refuse_a_count_below_its_least(script, flag, value, least, tmp_path):
+    """scripts/ensembles.py --threads 0 died in torch's traceback; oracle's --sets and seed_factors'
+    --permutations took any integer. Every output path is sent to tmp_path: nothing is written."""
+    out = tmp_path / "out"
+    paths = {"ensembles": ["--table-only", "--pilots", str(out), "--tables", str(out)],
+             "oracle": ["--run-dir", str(out)], "seed_factors": ["--tables", str(out), "--run-dir", str(out)]}
+    line = one_line_error(run(f"scripts/{script}", *paths[script], flag, value))
+    assert line == f"error: {flag} must be >= {least}, got {value}"
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("stage, needs", [("02_label", "01_collect"), ("03_train", "02_label"),
                                           ("04_rollout", "03_train"), ("05_tables", "")])
 def test_a_missing_input_is_refused(stage, needs, tmp_path):
