@@ -16,7 +16,7 @@ Beside it, not read: the mean of seeds 6-9 against the committed seeds 0-2 and t
 and the share of three trainings drawn at random within 20 points (metrics.chance_within).
 
 Usage:   .venv/bin/python scripts/wiping_pool.py [--run-dir results/cpu]
-Writes:  TABLES/wiping_pool.{md,csv}
+Writes:  TABLES/wiping_pool.{md,csv,png}
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper  # noqa: E402
 from common.evaluate import metrics  # noqa: E402
-from common.io import StageError, load_script, run_stage, write_csv, write_text  # noqa: E402
+from common.io import StageError, load_script, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
 
 EXPERIMENT = "wiping_pool"
 TASK = "wiping"
@@ -136,21 +136,51 @@ def render(table: pd.DataFrame, missing_jobs: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def figure(allt: pd.DataFrame, table: pd.DataFrame, path: Path) -> None:
+    """Each training's TSR by model, coloured by where it was trained, the pooled TSR with its
+    interval, and the target."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(8.0, 3.6))
+    colors = ("tab:blue", "tab:orange", "tab:green")
+    models = list(table["model"])
+    for i, model in enumerate(models):
+        g = allt[allt["model"] == model]
+        for (label, seeds), color in zip(GROUPS, colors):
+            sel = g[g["seed"].isin(seeds)]
+            ax.scatter(100.0 * sel["successes"] / sel["n"], np.full(len(sel), i) + 0.12 * (colors.index(color) - 1),
+                       color=color, s=22, zorder=3, label=label if i == 0 else None)
+        r = table[table["model"] == model].iloc[0]
+        ax.errorbar([r.pooled_tsr], [i - 0.3], xerr=[[r.pooled_tsr - r.lo], [r.hi - r.pooled_tsr]], fmt="D",
+                    color="k", ms=5, capsize=3, label="pooled [95% t over trainings]" if i == 0 else None)
+    target = metrics.TSR_TARGETS[TASK]
+    ax.axvline(target, color="tab:red", ls="--", lw=1, label=f"target {target:g}%")
+    ax.set_yticks(range(len(models)), [paper.MODEL_LABELS[m] for m in models], fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlim(-2, 102)
+    ax.set_xlabel("wiping TSR on the 50 development starts (%), one dot per training", fontsize=8)
+    ax.grid(axis="x", alpha=0.3)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=3, frameon=False)
+    fig.tight_layout()
+    save_figure(path, fig)
+
+
 def build(run_dir: Path) -> tuple[pd.DataFrame, str]:
-    """wiping_pool.csv's rows and wiping_pool.md's text from a run dir's tables and the experiment's jobs."""
+    """wiping_pool.csv's rows, wiping_pool.md's text and the trainings from a run dir's tables and the
+    experiment's jobs."""
     allt, missing_jobs = trainings(run_dir)
     table = summary(allt, missing_jobs)
-    return table, render(table, missing_jobs)
+    return table, render(table, missing_jobs), allt
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--run-dir", type=Path, default=Path("results/cpu"))
     args = ap.parse_args(argv)
-    table, md = build(args.run_dir)
+    table, md, allt = build(args.run_dir)
     tables = args.run_dir / "tables"
     write_csv(tables / "wiping_pool.csv", table)
     write_text(tables / "wiping_pool.md", md)
+    figure(allt, table, tables / "wiping_pool.png")
     print(md)
 
 

@@ -61,6 +61,6 @@ def test_summary_pools_each_model_and_marks_what_waits(wp):
 def test_the_committed_table_is_what_its_jobs_make(wp):
     """Rebuilt from the committed job records (rollouts.csv) and study tables, byte for byte."""
     run = ROOT / "results" / "cpu"
-    rows, md = wp.build(run)
+    rows, md, _ = wp.build(run)
     assert md == (run / "tables" / "wiping_pool.md").read_text()
     assert rows.to_csv(index=False) == (run / "tables" / "wiping_pool.csv").read_text()
