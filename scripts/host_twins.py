@@ -94,9 +94,9 @@ def fresh_here(tables: Path, task: str) -> pd.DataFrame:
     """noise_confirm's b1_here: the committed setting at fresh seeds 3-5, trained here."""
     path = tables / "noise_confirm.csv"
     if not path.is_file():
-        return pd.DataFrame(columns=["model", "seed", "successes"])
+        return pd.DataFrame(columns=["model", "seed", "successes", "n"])
     df = pd.read_csv(path)
-    return df[(df["case"] == "b1_here") & (df["task"] == task)][["model", "seed", "successes"]]
+    return df[(df["case"] == "b1_here") & (df["task"] == task)][["model", "seed", "successes", "n"]]
 
 
 def twin_rows(run_dir: Path) -> pd.DataFrame:

@@ -66,10 +66,10 @@ def trainings(run_dir: Path) -> tuple[pd.DataFrame, dict]:
     tables = run_dir / "tables"
     committed = twins.committed_dev(tables)
     committed = committed[committed["task"] == TASK][["model", "seed", "successes", "n"]]
-    fresh = pd.read_csv(tables / "noise_confirm.csv") if (tables / "noise_confirm.csv").is_file() else None
-    if fresh is None:
-        raise StageError(f"missing {tables / 'noise_confirm.csv'} (run scripts/demos_seeds.py first)")
-    fresh = fresh[(fresh["case"] == "b1_here") & (fresh["task"] == TASK)][["model", "seed", "successes", "n"]]
+    fresh = twins.fresh_here(tables, TASK)
+    if fresh.empty:
+        raise StageError(f"no b1_here trainings of {TASK} in {tables / 'noise_confirm.csv'} "
+                         f"(run scripts/demos_seeds.py after scripts/sweep.py noise_confirm)")
     new = demos_seeds.job_successes(run_dir / "pilots" / EXPERIMENT, EXPERIMENT)
     new = new[new["task"] == TASK][["model", "seed", "successes", "n"]]
     allt = pd.concat([committed, fresh, new], ignore_index=True)
