@@ -38,10 +38,16 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+# A headless run renders offscreen: mujoco picks its GL backend once, when first imported (through
+# common.sim below), so the default must be set here, not in main. The live viewer keeps GLFW.
+if any(a in ("--headless", "--keys", "--video") or a.startswith(("--keys=", "--video="))
+       for a in sys.argv[1:]):
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
 from common import cli, paper  # noqa: E402
 from common.live import due as due_actions, parse_keys, run_viewer  # noqa: E402
 from common.sim import tasks  # noqa: E402
-from common.io import StageError, check_choice, run_stage, write_csv  # noqa: E402
+from common.io import StageError, check_at_least, check_choice, run_stage, write_csv  # noqa: E402
 from common.evaluate.results import UNDETERMINED, latent_kl, read_orientation  # noqa: E402
 from common.evaluate.rollout import FINGER_MODES, Lockstep, RolloutSpec  # noqa: E402
 
@@ -104,6 +110,10 @@ class Config:
         check_choice("finger", self.finger, FINGER_MODES)
         if len(self.z0) != paper.LATENT_DIM:
             raise StageError(f"--z0 takes {paper.LATENT_DIM} numbers, got {len(self.z0)}")
+        if not all(math.isfinite(v) and abs(v) <= Z_LIMIT for v in self.z0):
+            raise StageError(f"--z0 must lie within +-{Z_LIMIT:g} (the keys' range), got "
+                             f"{' '.join(f'{v:g}' for v in self.z0)}")
+        check_at_least(self, 0, "seed", "duration")
         self.run_dir = cli.as_path(self.run_dir, Path("results/cpu"))
         self.headless = self.headless or bool(self.keys) or self.video is not None
         if self.csv is None and self.video is not None:
@@ -392,7 +402,6 @@ def _write_rows(path: Path, rows: list[dict]) -> None:
 
 def main(cfg: Config) -> None:
     if cfg.headless:
-        os.environ.setdefault("MUJOCO_GL", "egl")
         session, rows, _ = run_headless(cfg)
         last = rows[-1]
         print(f"steer.py {cfg.task}/{cfg.model}: {len(rows)} steps, z_cmd "

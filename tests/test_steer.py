@@ -2,6 +2,9 @@
 steer, a scripted switch to "fast" shortens CVAE-LSTM (Proposed)'s wiping half-period, the headless
 outputs are written, and (under Xvfb) a key sent to the real viewer window changes z_cmd."""
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pandas as pd
@@ -82,6 +85,27 @@ def test_headless_video_strip_and_reset(tmp_path):
     # reset: the scene starts again, z_cmd is kept; pause: the arm stops, the clock runs on.
     assert rows[24]["t_s"] > 0.9 and rows[25]["t_s"] < 0.1 and rows[-1]["z2"] != 0
     assert rows[-1]["paused"] and rows[-1]["t_s"] == rows[-3]["t_s"]
+
+
+@needs_weights
+def test_a_video_needs_no_gl_setting(tmp_path):
+    """With MUJOCO_GL unset, --video used to die in mujoco's "no OpenGL platform library": main set
+    the default after mujoco had been imported."""
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "steer.py"), f"--run-dir={RUN_DIR}",
+                           "--duration", "0.4", "--video", str(tmp_path / "v.mp4")],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "v.mp4").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("flag, value, words", [("--seed", "-3", "--seed must be >= 0, got -3"),
+                                                ("--duration", "-1", "--duration must be >= 0"),
+                                                ("--z0", "0 nan 0", "--z0 must lie within +-3"),
+                                                ("--z0", "0 0 4", "--z0 must lie within +-3")])
+def test_bad_numbers_are_refused(flag, value, words):
+    with pytest.raises(StageError, match=words.replace("+", r"\+")):
+        steer.parse_args([flag, *value.split()])
 
 
 @needs_weights
