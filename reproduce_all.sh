@@ -156,11 +156,14 @@ if [ "$seeds" -gt 1 ]; then
     if [ -d "$run_dir/pilots/host_twins" ]; then
         stage "host_twins" $PY scripts/host_twins.py --run-dir "$run_dir"
     fi
-    # Each wiping model's trainings of the committed setting pooled until its TSR is known to +-10
-    # points (experiments/wiping_pool.toml), where those jobs' records are; it rolls nothing out.
-    if [ -d "$run_dir/pilots/wiping_pool" ]; then
-        stage "wiping_pool" $PY scripts/wiping_pool.py --run-dir "$run_dir"
-    fi
+    # Each model's trainings of the committed setting pooled until its TSR is known to +-10 points,
+    # per task (experiments/wiping_pool.toml, pick_pool.toml), where those jobs' records are; it
+    # rolls nothing out.
+    for pool in wiping_pool pick_pool; do
+        if [ -d "$run_dir/pilots/$pool" ]; then
+            stage "$pool" $PY scripts/pool.py "$pool" --run-dir "$run_dir"
+        fi
+    done
 fi
 # Pick-and-place success under the paper's four listed failures alone, beside every table's reading
 # (CHOICES "placement_success"; it re-reads the rollouts.csv files and rolls nothing out).

@@ -88,8 +88,20 @@ BOOTSTRAP_REPS = 2000
 BOOTSTRAP_SEED = 0
 
 
-# Student t's 97.5% quantile by degrees of freedom, for intervals over a few training seeds.
+# Student t's 97.5% quantile by degrees of freedom, for intervals over a few training seeds; t975
+# gives the same quantile, rounded the same way (3 decimals), beyond the table (scipy's exact ppf).
 T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
+
+
+def t975(df: int) -> float:
+    """Student t's 97.5% quantile at df degrees of freedom (>= 1), to 3 decimals: T975's entry, or
+    scipy's ppf beyond it (25 trainings, df 24: 2.064)."""
+    if df < 1:
+        raise ValueError(f"t975: {df} degrees of freedom; at least 1")
+    if df in T975:
+        return T975[df]
+    from scipy.stats import t as student_t
+    return round(float(student_t.ppf(0.975, df)), 3)
 
 
 def t_interval(values) -> tuple[float, float]:
@@ -99,9 +111,7 @@ def t_interval(values) -> tuple[float, float]:
     n = len(values)
     if n < 2:
         return float("nan"), float("nan")
-    if n - 1 not in T975:
-        raise ValueError(f"t_interval: {n} values; T975 has up to {max(T975) + 1}")
-    m, half = float(values.mean()), T975[n - 1] * float(values.std(ddof=1)) / math.sqrt(n)
+    m, half = float(values.mean()), t975(n - 1) * float(values.std(ddof=1)) / math.sqrt(n)
     return m - half, m + half
 
 

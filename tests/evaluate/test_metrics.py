@@ -164,3 +164,16 @@ def test_trial_mean_interval_bootstraps_the_trials():
     assert (mean, n) == (2.0, 3) and 1.0 <= lo < 2.0 < hi <= 3.0
     assert metrics.trial_mean_interval([0.5, 0.5])[:3] == (0.5, 0.5, 0.5)
     assert metrics.trial_mean_interval([])[3] == 0
+
+
+def test_t975_table_is_scipys_quantile_and_extends_beyond_it():
+    from scipy.stats import t as student_t
+    for df, q in metrics.T975.items():
+        assert q == round(float(student_t.ppf(0.975, df)), 3)
+    assert metrics.t975(24) == 2.064 and metrics.t975(9) == metrics.T975[9]
+    with pytest.raises(ValueError):
+        metrics.t975(0)
+    values = np.arange(25, dtype=float)  # 25 trainings: beyond the table
+    lo, hi = metrics.t_interval(values)
+    half = 2.064 * values.std(ddof=1) / math.sqrt(25)
+    assert (lo, hi) == pytest.approx((12.0 - half, 12.0 + half))

@@ -1,0 +1,219 @@
+"""Criterion 3 read as "N trainings per model": each model's TSR pooled over enough trainings, per task.
+
+Instead of asking three seeds to agree, pool the trainings of the committed setting until the pooled
+TSR is known to +-10 points. Per task, each model's float64 trainings on the 50 development starts:
+the committed seeds 0-2 (tables/seed_spread.csv), the same setting retrained here at seeds 3-5
+(tables/noise_confirm.csv, case b1_here) and the seeds the pool experiment trains here
+(experiments/wiping_pool.toml: the two CVAE-LSTMs at seeds 6-9; experiments/pick_pool.toml: every
+model at seeds 6-9, ACT at 6-24). It applies the reading those experiments fixed before their jobs
+ran, per model over all its trainings, with metrics.seed_interval (95% Student t over the trainings):
+
+- "known to +-10 points" if the interval's half-width (before clipping) is at most
+  metrics.HALF_WIDTH_PTS, otherwise "not yet" (metrics.trainings_for_halfwidth at their sd beside it);
+- criterion 2's target under the same reading: "reaches T%" if the lower bound is at least
+  metrics.TSR_TARGETS[task], "falls short" if the upper bound is below it, else "not settled";
+- a model whose experiment jobs have not all finished is marked as waiting, its readings not read.
+
+Beside it, not read: the mean of the new seeds against the committed seeds 0-2 and the seeds 3-5
+here, and the share of three trainings drawn at random within 20 points (metrics.chance_within).
+
+Usage:   .venv/bin/python scripts/pool.py {wiping_pool,pick_pool} [--run-dir results/cpu]
+Writes:  TABLES/<experiment>.{md,csv,png}
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from common import paper, sweep  # noqa: E402
+from common.evaluate import metrics  # noqa: E402
+from common.io import StageError, load_script, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
+
+EXPERIMENTS = ("wiping_pool", "pick_pool")
+TASK_LABELS = {"wiping": "Wiping", "pick_and_place": "Pick-and-place"}
+# Where each training was made; the third group is the experiment's own seeds.
+FIXED_GROUPS = (("committed seeds 0-2 (other host)", (0, 1, 2)), ("seeds 3-5 here", (3, 4, 5)))
+COLUMNS = ["task", "model", "trainings", "successes", "n", "pooled_tsr", "lo", "hi", "half_width",
+           "sd_pts", "trainings_for_half", "known", "target", "share_within", "mean_0_2", "mean_3_5",
+           "mean_new", "complete"]
+
+
+def known_reading(half_width: float, half: float = metrics.HALF_WIDTH_PTS) -> str:
+    return "known to +-10 points" if half_width <= half else "not yet"
+
+
+def target_reading(lo: float, hi: float, target: float) -> str:
+    if lo >= target:
+        return f"reaches {target:g}%"
+    if hi < target:
+        return "falls short"
+    return "not settled"
+
+
+def planned(experiment: str, run_dir: Path) -> tuple[str, dict]:
+    """The experiment's task and, per model, the seeds its jobs train (from its experiment file)."""
+    _, jobs = sweep.load_experiment(experiment, {"run_dir": str(run_dir / "pilots" / experiment)})
+    tasks = {j.params["task"] for j in jobs}
+    if len(tasks) != 1:
+        raise StageError(f"experiments/{experiment}.toml: jobs of {len(tasks)} tasks, a pool is of one")
+    seeds: dict[str, list[int]] = {}
+    for j in jobs:
+        seeds.setdefault(j.params["model"], []).append(int(j.params["seed"]))
+    return tasks.pop(), {m: sorted(s) for m, s in seeds.items()}
+
+
+def seed_span(seeds) -> str:
+    seeds = sorted(seeds)
+    return f"{seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else str(seeds[0])
+
+
+def trainings(run_dir: Path, experiment: str) -> tuple[str, pd.DataFrame, dict, dict]:
+    """The task; every float64 training of its committed setting on the development starts (model,
+    seed, successes, n); per model the seeds the experiment trains; per model how many of its jobs
+    are still missing."""
+    twins = load_script(ROOT / "scripts" / "host_twins.py", "host_twins")
+    demos_seeds = load_script(ROOT / "scripts" / "demos_seeds.py", "demos_seeds")
+    task, plan = planned(experiment, run_dir)
+    tables = run_dir / "tables"
+    committed = twins.committed_dev(tables)
+    committed = committed[committed["task"] == task][["model", "seed", "successes", "n"]]
+    fresh = twins.fresh_here(tables, task)
+    if fresh.empty:
+        raise StageError(f"no b1_here trainings of {task} in {tables / 'noise_confirm.csv'} "
+                         f"(run scripts/demos_seeds.py after scripts/sweep.py noise_confirm)")
+    new = demos_seeds.job_successes(run_dir / "pilots" / experiment, experiment)
+    new = new[new["task"] == task][["model", "seed", "successes", "n"]]
+    allt = pd.concat([committed, fresh, new], ignore_index=True)
+    if allt.duplicated(["model", "seed"]).any():
+        raise StageError(f"two trainings of one model at one seed (committed, noise_confirm and {experiment} overlap)")
+    if allt["n"].nunique() > 1:
+        raise StageError(f"trainings rolled out on different numbers of starts: {sorted(allt['n'].unique())}")
+    missing = {m: len(plan.get(m, ())) - int((new["model"] == m).sum()) for m in paper.MODELS}
+    return task, allt, plan, missing
+
+
+def summary(task: str, allt: pd.DataFrame, plan: dict, missing_jobs: dict) -> pd.DataFrame:
+    rows = []
+    for model in paper.MODELS:
+        g = allt[allt["model"] == model].sort_values("seed")
+        if len(g) < 2:
+            continue
+        n = int(g["n"].iloc[0])
+        tsrs = 100.0 * g["successes"].to_numpy(float) / n
+        lo_raw, hi_raw = metrics.t_interval(tsrs)
+        lo, hi = metrics.seed_interval(tsrs)
+        sd = float(np.std(tsrs, ddof=1))
+        half = (hi_raw - lo_raw) / 2
+
+        def mean_of(seeds):
+            v = g[g["seed"].isin(seeds)]["successes"]
+            return float(v.mean()) if len(v) else float("nan")
+        rows.append(dict(task=task, model=model, trainings=" ".join(str(int(s)) for s in g["seed"]),
+                         successes=" ".join(str(int(v)) for v in g["successes"]), n=n,
+                         pooled_tsr=float(tsrs.mean()), lo=lo, hi=hi, half_width=half, sd_pts=sd,
+                         trainings_for_half=metrics.trainings_for_halfwidth(sd, metrics.HALF_WIDTH_PTS),
+                         known=known_reading(half), target=target_reading(lo_raw, hi_raw, metrics.TSR_TARGETS[task]),
+                         share_within=metrics.chance_within(tsrs, metrics.SEEDS_WITHIN_PTS),
+                         mean_0_2=mean_of(FIXED_GROUPS[0][1]), mean_3_5=mean_of(FIXED_GROUPS[1][1]),
+                         mean_new=mean_of(plan.get(model, ())), complete=missing_jobs[model] == 0))
+    return pd.DataFrame(rows, columns=COLUMNS)
+
+
+def plan_text(plan: dict) -> str:
+    """'the two CVAE-LSTMs at seeds 6-9'-like words for the experiment's jobs, by model."""
+    by_span: dict[str, list[str]] = {}
+    for model in paper.MODELS:
+        if model in plan:
+            by_span.setdefault(seed_span(plan[model]), []).append(paper.MODEL_LABELS[model])
+    return "; ".join(f"{', '.join(models)} at seeds {span}" for span, models in by_span.items())
+
+
+def render(experiment: str, task: str, table: pd.DataFrame, plan: dict, missing_jobs: dict) -> str:
+    lab, target = paper.MODEL_LABELS, metrics.TSR_TARGETS[task]
+    n_jobs = sum(len(s) for s in plan.values())
+    new_span = seed_span([s for seeds in plan.values() for s in seeds])
+    lines = [f"**{TASK_LABELS[task]}, each model's float64 trainings of the committed setting pooled: is its TSR "
+             f"known to +-{metrics.HALF_WIDTH_PTS:g} points, and does it reach {target:g}%? (50 development starts each)**", ""]
+    if sum(missing_jobs.values()):
+        lines += [f"{sum(missing_jobs.values())} of the {n_jobs} jobs of experiments/{experiment}.toml have not "
+                  "finished; the readings marked (waits) wait for them.", ""]
+    lines += ["| model | trainings | successes per training (of 50) | pooled TSR (%) [95% t over trainings] "
+              f"| half-width (points) | known to +-10? | trainings for +-10 (sd) | {target:g}% target | "
+              f"share of 3 within 20 | mean: seeds 0-2 / 3-5 / {new_span} |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in table.itertuples():
+        means = " / ".join("--" if math.isnan(v) else f"{v:.1f}" for v in (r.mean_0_2, r.mean_3_5, r.mean_new))
+        wait = "" if r.complete else " (waits)"
+        lines.append(f"| {lab[r.model]} | {len(r.trainings.split())} | {r.successes.replace(' ', ' / ')} | "
+                     f"{r.pooled_tsr:.1f} [{r.lo:.1f}, {r.hi:.1f}] | {r.half_width:.1f} | {r.known}{wait} | "
+                     f"{r.trainings_for_half} ({r.sd_pts:.1f}) | {r.target}{wait} | {r.share_within:.2f} | {means} |")
+    lines += ["", f"Generated by scripts/pool.py {experiment} from tables/seed_spread.csv (the committed seeds 0-2, "
+              "trained on another host), tables/noise_confirm.csv (case b1_here: seeds 3-5, trained here) and the "
+              f"jobs of experiments/{experiment}.toml ({plan_text(plan)}, trained here), all evaluated in "
+              "float64 on the same 50 development starts. The interval treats the training as the cluster "
+              "(metrics.seed_interval, clipped to [0, 100]; the half-width before clipping). Known to +-10: half-width "
+              f"at most {metrics.HALF_WIDTH_PTS:g}. Target: the unclipped interval's lower bound at least {target:g} "
+              "(reaches), its upper bound below it (falls short), otherwise not settled. The readings were fixed in "
+              "the experiment file before its jobs ran; the last two columns are descriptive."]
+    return "\n".join(lines) + "\n"
+
+
+def figure(task: str, allt: pd.DataFrame, table: pd.DataFrame, plan: dict, path: Path) -> None:
+    """Each training's TSR by model, coloured by where it was trained, the pooled TSR with its
+    interval, and the target."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(8.0, 3.6))
+    new_span = seed_span([s for seeds in plan.values() for s in seeds])
+    colors = ("tab:blue", "tab:orange", "tab:green")
+    models = list(table["model"])
+    for i, model in enumerate(models):
+        g = allt[allt["model"] == model]
+        groups = FIXED_GROUPS + ((f"seeds {new_span} here", tuple(plan.get(model, ()))),)
+        for k, ((label, seeds), color) in enumerate(zip(groups, colors)):
+            sel = g[g["seed"].isin(seeds)]
+            ax.scatter(100.0 * sel["successes"] / sel["n"], np.full(len(sel), i) + 0.12 * (k - 1),
+                       color=color, s=22, zorder=3, label=label if i == 0 else None)
+        r = table[table["model"] == model].iloc[0]
+        ax.errorbar([r.pooled_tsr], [i - 0.3], xerr=[[r.pooled_tsr - r.lo], [r.hi - r.pooled_tsr]], fmt="D",
+                    color="k", ms=5, capsize=3, label="pooled [95% t over trainings]" if i == 0 else None)
+    target = metrics.TSR_TARGETS[task]
+    ax.axvline(target, color="tab:red", ls="--", lw=1, label=f"target {target:g}%")
+    ax.set_yticks(range(len(models)), [paper.MODEL_LABELS[m] for m in models], fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlim(-2, 102)
+    ax.set_xlabel(f"{TASK_LABELS[task].lower()} TSR on the 50 development starts (%), one dot per training", fontsize=8)
+    ax.grid(axis="x", alpha=0.3)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=3, frameon=False)
+    fig.tight_layout()
+    save_figure(path, fig)
+
+
+def build(run_dir: Path, experiment: str) -> tuple[pd.DataFrame, str, pd.DataFrame, str, dict]:
+    """The experiment's csv rows and md text, with the trainings, task and plan they came from."""
+    task, allt, plan, missing_jobs = trainings(run_dir, experiment)
+    table = summary(task, allt, plan, missing_jobs)
+    return table, render(experiment, task, table, plan, missing_jobs), allt, task, plan
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("experiment", choices=EXPERIMENTS)
+    ap.add_argument("--run-dir", type=Path, default=Path("results/cpu"))
+    args = ap.parse_args(argv)
+    table, md, allt, task, plan = build(args.run_dir, args.experiment)
+    tables = args.run_dir / "tables"
+    write_csv(tables / f"{args.experiment}.csv", table)
+    write_text(tables / f"{args.experiment}.md", md)
+    figure(task, allt, table, plan, tables / f"{args.experiment}.png")
+    print(md)
+
+
+if __name__ == "__main__":
+    run_stage(main)

@@ -1,0 +1,83 @@
+"""scripts/pool.py: the two readings at their thresholds, the plan read from each experiment file,
+the per-model summary (interval, half-width, the trainings a +-10 interval needs, which jobs it still
+waits for), and each committed table rebuilt from its records."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+from common.evaluate import metrics  # noqa: E402
+from common.io import load_script  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def pool():
+    return load_script(ROOT / "scripts" / "pool.py", "pool")
+
+
+def test_known_reading_at_its_threshold(pool):
+    assert pool.known_reading(10.0) == "known to +-10 points"
+    assert pool.known_reading(10.01) == "not yet"
+
+
+def test_target_reading_reads_the_whole_interval(pool):
+    assert pool.target_reading(95.0, 99.0, 95.0) == "reaches 95%"
+    assert pool.target_reading(80.0, 94.9, 95.0) == "falls short"
+    assert pool.target_reading(90.0, 95.0, 95.0) == "not settled"
+    assert pool.target_reading(90.0, 95.0, 90.0) == "reaches 90%"
+
+
+def test_each_experiment_files_plan(pool, tmp_path):
+    task, plan = pool.planned("wiping_pool", tmp_path)
+    assert task == "wiping" and plan == {"cvae_lstm": [6, 7, 8, 9], "cvae_lstm_proposed": [6, 7, 8, 9]}
+    task, plan = pool.planned("pick_pool", tmp_path)
+    assert task == "pick_and_place" and plan["act"] == list(range(6, 25))
+    assert all(plan[m] == [6, 7, 8, 9] for m in ("act_proposed", "cvae_lstm", "cvae_lstm_proposed"))
+    assert pool.plan_text(plan) == "ACT at seeds 6-24; ACT (Proposed), CVAE-LSTM, CVAE-LSTM (Proposed) at seeds 6-9"
+
+
+def _trainings(model, successes, seed0=0):
+    return pd.DataFrame(dict(model=model, seed=range(seed0, seed0 + len(successes)), successes=successes, n=50))
+
+
+def test_summary_pools_each_model_and_marks_what_waits(pool):
+    allt = pd.concat([_trainings("act", [49, 49, 48, 50, 49, 49]),
+                      _trainings("cvae_lstm", [10, 40, 20, 30, 25, 35, 15])], ignore_index=True)
+    plan = {"cvae_lstm": [6, 7, 8, 9], "cvae_lstm_proposed": [6, 7, 8, 9]}
+    missing = {"act": 0, "act_proposed": 0, "cvae_lstm": 3, "cvae_lstm_proposed": 4}
+    t = pool.summary("wiping", allt, plan, missing).set_index("model")
+    assert list(t.index) == ["act", "cvae_lstm"]  # paper.MODELS' order; models without trainings left out
+    act, lstm = t.loc["act"], t.loc["cvae_lstm"]
+    tsrs = [98, 98, 96, 100, 98, 98]
+    lo, hi = metrics.t_interval(tsrs)
+    assert act.pooled_tsr == pytest.approx(98.0) and act.half_width == pytest.approx((hi - lo) / 2)
+    assert act.known == "known to +-10 points" and act.target == "reaches 95%" and act.complete
+    assert lstm.known == "not yet" and lstm.target == "falls short" and not lstm.complete
+    assert lstm.trainings_for_half == metrics.trainings_for_halfwidth(lstm.sd_pts, 10.0)
+    assert lstm.mean_0_2 == pytest.approx(70 / 3) and lstm.mean_3_5 == pytest.approx(30.0)
+    assert lstm.mean_new == pytest.approx(15.0)  # seed 6 only
+    md = pool.render("wiping_pool", "wiping", t.reset_index(), plan, missing)
+    assert "7 of the 8 jobs" in md and "| CVAE-LSTM | 7 |" in md and "not yet (waits)" in md
+    assert "| ACT | 6 | 49 / 49 / 48 / 50 / 49 / 49 | 98.0 [" in md and "reaches 95% |" in md
+    # On pick-and-place the target is 90%, and more than ten trainings take t975 beyond its table.
+    many = _trainings("act", [40, 45] * 10 + [42] * 5)
+    t = pool.summary("pick_and_place", many, {"act": list(range(6, 25))}, dict.fromkeys(missing, 0))
+    r = t.iloc[0]
+    assert r.half_width == pytest.approx(metrics.t975(24) * r.sd_pts / 5) and r.target == "falls short"
+
+
+@pytest.mark.parametrize("experiment", ["wiping_pool", "pick_pool"])
+def test_the_committed_table_is_what_its_jobs_make(pool, experiment):
+    """Rebuilt from the committed job records (rollouts.csv) and study tables, byte for byte."""
+    run = ROOT / "results" / "cpu"
+    if not (run / "tables" / f"{experiment}.md").exists():
+        pytest.skip(f"no committed {experiment} table")
+    rows, md, *_ = pool.build(run, experiment)
+    assert md == (run / "tables" / f"{experiment}.md").read_text()
+    assert rows.to_csv(index=False) == (run / "tables" / f"{experiment}.csv").read_text()
