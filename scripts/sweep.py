@@ -47,7 +47,7 @@ def main(argv=None) -> int:
                                     ("--cpus", args.cpus, 1), ("--time-min", args.time_min, 1)):
             if value < lowest:
                 raise sweep.SweepError(f"{flag} must be >= {lowest}"
-                                       f"{' (0: the machine cores)' if flag == '--concurrency' else ''}, got {value}")
+                                       f"{' (0: every core of the machine)' if flag == '--concurrency' else ''}, got {value}")
         if args.list or not args.experiment:
             for p in sorted(sweep.EXPERIMENTS.glob("*.toml")):
                 spec, jobs = sweep.load_experiment(p.stem)
