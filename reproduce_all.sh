@@ -157,11 +157,16 @@ if [ "$seeds" -gt 1 ]; then
         stage "host_twins" $PY scripts/host_twins.py --run-dir "$run_dir"
     fi
     # Each model's trainings of the committed setting pooled until its TSR is known to +-10 points,
-    # per task (experiments/wiping_pool.toml, pick_pool.toml), where those jobs' records are; it
-    # rolls nothing out.
-    for pool in wiping_pool pick_pool; do
+    # per task (experiments/wiping_pool.toml, pick_pool.toml), where those jobs' records are, and the
+    # same trainings on the evaluation starts (wiping_pool_eval.toml, pick_pool_eval.toml), where
+    # theirs are; it rolls nothing out.
+    for pool in wiping_pool:wiping pick_pool:pick_and_place; do
+        task=${pool#*:} pool=${pool%:*}
         if [ -d "$run_dir/pilots/$pool" ]; then
             stage "$pool" $PY scripts/pool.py "$pool" --run-dir "$run_dir"
+            if compgen -G "$run_dir/pilots/*/*/*/sweep_eval_*_${task}_*.json" > /dev/null; then
+                stage "${pool}_eval" $PY scripts/pool.py "${pool}_eval" --run-dir "$run_dir"
+            fi
         fi
     done
 fi

@@ -36,6 +36,9 @@ def test_target_reading_reads_the_whole_interval(pool):
 def test_each_experiment_files_plan(pool, tmp_path):
     task, plan = pool.planned("wiping_pool", tmp_path)
     assert task == "wiping" and plan == {"cvae_lstm": [6, 7, 8, 9], "cvae_lstm_proposed": [6, 7, 8, 9]}
+    task, plan = pool.planned("wiping_pool_eval", tmp_path)
+    assert task == "wiping" and plan["act"] == [3, 4, 5] and plan["cvae_lstm"] == list(range(3, 10))
+    assert pool.new_seeds(plan, "cvae_lstm") == [6, 7, 8, 9] and pool.new_seeds(plan, "act") == []
     task, plan = pool.planned("pick_pool", tmp_path)
     assert task == "pick_and_place" and plan["act"] == list(range(6, 25))
     assert all(plan[m] == [6, 7, 8, 9] for m in ("act_proposed", "cvae_lstm", "cvae_lstm_proposed"))
@@ -72,7 +75,32 @@ def test_summary_pools_each_model_and_marks_what_waits(pool):
     assert r.half_width == pytest.approx(metrics.t975(24) * r.sd_pts / 5) and r.target == "falls short"
 
 
-@pytest.mark.parametrize("experiment", ["wiping_pool", "pick_pool"])
+def test_an_evaluation_pool_sets_each_training_beside_its_development_starts(pool):
+    allt = _trainings("cvae_lstm", [30, 20, 40, 25])
+    dev = _trainings("cvae_lstm", [25, 20, 30])  # seed 3 has no development-start rollout here
+    plan = {"cvae_lstm": [3]}
+    t = pool.summary("wiping", allt, plan, {m: 0 for m in ("act", "act_proposed", "cvae_lstm", "cvae_lstm_proposed")}, dev)
+    r = t.iloc[0]
+    assert list(t.columns) == pool.EVAL_COLUMNS and r.dev_successes == "25 20 30"
+    assert r.eval_minus_dev == pytest.approx(2 * (5 + 0 + 10) / 3)  # points, over the trainings with both
+    md = pool.render("wiping_pool_eval", "wiping", t, plan, {"cvae_lstm": 1})
+    assert "(50 evaluation starts each)" in md and "1 of the 1 jobs" in md and "| 25 / 20 / 30 | +10.0 |" in md
+    assert "CVAE-LSTM at seed 3," in md
+
+
+def test_the_committed_seeds_evaluation_starts_are_seed_spreads(pool, tmp_path):
+    tables = tmp_path / "tables"
+    tables.mkdir()
+    pd.DataFrame(dict(task=["wiping", "pick_and_place"], model="act", seeds="0 1 2", n_starts=50,
+                      successes=["48 43 46", "1 2 3"])).to_csv(tables / "seed_spread.csv", index=False)
+    got = pool.committed_eval(tables, "wiping")
+    assert got.to_dict("list") == dict(model=["act"] * 3, seed=[0, 1, 2], successes=[48, 43, 46], n=[50] * 3)
+    (tables / "seed_spread.csv").unlink()
+    with pytest.raises(pool.StageError, match="seed_spread"):
+        pool.committed_eval(tables, "wiping")
+
+
+@pytest.mark.parametrize("experiment", ["wiping_pool", "pick_pool", "wiping_pool_eval", "pick_pool_eval"])
 def test_the_committed_table_is_what_its_jobs_make(pool, experiment):
     """Rebuilt from the committed job records (rollouts.csv) and study tables, byte for byte."""
     run = ROOT / "results" / "cpu"
