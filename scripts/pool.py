@@ -268,7 +268,8 @@ def figure(experiment: str, task: str, allt: pd.DataFrame, table: pd.DataFrame, 
                     color="k", ms=5, capsize=3, label="pooled [95% t over trainings]" if i == 0 else None)
     target = metrics.TSR_TARGETS[task]
     ax.axvline(target, color="tab:red", ls="--", lw=1, label=f"target {target:g}%")
-    ax.set_yticks(range(len(models)), [paper.MODEL_LABELS[m] for m in models], fontsize=8)
+    ax.set_yticks(range(len(models)), [paper.MODEL_LABELS[r.model] + ("" if r.complete else "\n(jobs wait)")
+                                       for r in table.itertuples()], fontsize=8)
     ax.invert_yaxis()
     ax.set_xlim(-2, 102)
     ax.set_xlabel(f"{TASK_LABELS[task].lower()} TSR on the 50 {STARTS_WORDS[EXPERIMENTS[experiment]]} starts (%), "
