@@ -46,6 +46,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+# A headless run never opens a window: mujoco picks its GL backend once, when first imported
+# (through common.sim below), so the default is set here, as in steer.py. The live viewer keeps GLFW.
+if any(a in ("--headless", "--keys") or a.startswith("--keys=") for a in sys.argv[1:]):
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
 from common import cli, paper  # noqa: E402
 from common.io import StageError, check_choice, git_revision, read_json, run_stage, write_json, write_npz  # noqa: E402
 from common.live import due as due_actions, parse_keys, run_viewer  # noqa: E402
@@ -436,7 +441,6 @@ def run_live(cfg: Config) -> Session:
 
 def main(cfg: Config) -> None:
     if cfg.headless:
-        os.environ.setdefault("MUJOCO_GL", "egl")
         session = run_headless(cfg)
     else:
         if os.environ.get("MUJOCO_GL", "glfw") != "glfw":
