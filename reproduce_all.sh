@@ -161,10 +161,10 @@ if [ "$seeds" -gt 1 ]; then
     # same trainings on the evaluation starts (wiping_pool_eval.toml, pick_pool_eval.toml), where
     # theirs are; it rolls nothing out.
     for pool in wiping_pool:wiping pick_pool:pick_and_place; do
-        task=${pool#*:} pool=${pool%:*}
+        pool_task=${pool#*:} pool=${pool%:*}
         if [ -d "$run_dir/pilots/$pool" ]; then
             stage "$pool" $PY scripts/pool.py "$pool" --run-dir "$run_dir"
-            if compgen -G "$run_dir/pilots/*/*/*/sweep_eval_*_${task}_*.json" > /dev/null; then
+            if compgen -G "$run_dir/pilots/*/*/*/sweep_eval_*_${pool_task}_*.json" > /dev/null; then
                 stage "${pool}_eval" $PY scripts/pool.py "${pool}_eval" --run-dir "$run_dir"
             fi
         fi
