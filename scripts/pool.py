@@ -17,6 +17,11 @@ ran, per model over all its trainings, with metrics.seed_interval (95% Student t
 Beside it, not read: the mean of the new seeds against the committed seeds 0-2 and the seeds 3-5
 here, and the share of three trainings drawn at random within 20 points (metrics.chance_within).
 
+An evaluation-start pool (experiments/wiping_pool_eval.toml, pick_pool_eval.toml) reads the same
+trainings on the 50 evaluation starts, where criterion 2 is stated: the committed seeds' successes
+there (tables/seed_spread.csv) and each job's <job>/eval/ rollouts, with the same readings, and beside
+them each training's development-start successes and the mean difference.
+
 Usage:   .venv/bin/python scripts/pool.py {wiping_pool,pick_pool} [--run-dir results/cpu]
 Writes:  TABLES/<experiment>.{md,csv,png}
 """
