@@ -85,6 +85,7 @@ RULE_CANDIDATES = {
              metrics.LEVER_GAIN // 2),
 }
 DEV_STARTS = {s.seed for s in starts_specs(START_SPLITS["dev"])}
+SPLIT_WORDS = {"dev": "development", "eval": "evaluation"}  # START_SPLITS' keys in words
 # The dropout rule's confirmation (paper.CHOICES "act_dropout"; experiments/dropout_confirm.toml):
 # ACT (Proposed) at fresh seeds, B1 and D01 both trained here; (b) also holds within 10 successes.
 CONFIRM_EXPERIMENT, CONFIRM_SEEDS, CONFIRM_MODELS = "dropout_confirm", (3, 4, 5), ("act_proposed",)
@@ -120,19 +121,23 @@ LSTM_MODEL = "cvae_lstm"
 LSTM_CASES = {"person_batch256": "the paper's batch of 256", "person_hidden256": "the paper's hidden size of 256"}
 
 
-def job_successes(run_dir: Path, experiment: str = EXPERIMENT, val_rec: bool = False) -> pd.DataFrame:
+def job_successes(run_dir: Path, experiment: str = EXPERIMENT, val_rec: bool = False, split: str = "dev",
+                  subdir: str = "") -> pd.DataFrame:
     """One row per finished job: case, task, model, seed, successes, rollouts, failures by reason
-    (and, with val_rec, the training's last validation L_rec from its log.jsonl)."""
+    (and, with val_rec, the training's last validation L_rec from its log.jsonl). The rollouts are
+    the job's (under <job>/<subdir>/rollouts where subdir is given) on the `split` starts."""
     _, jobs = sweep.load_experiment(experiment, {"run_dir": str(run_dir)})
+    split_starts = {s.seed for s in starts_specs(START_SPLITS[split])}
     rows = []
     for job in jobs:
         p = job.params
-        df = results.read_rollouts(job.job_dir, p["task"], p["model"])
+        where = job.job_dir / subdir if subdir else job.job_dir
+        df = results.read_rollouts(where, p["task"], p["model"])
         df = None if df is None else df[df["kind"] == "starts"]
         if df is None or df.empty:
             continue
-        if set(df["seed"]) - DEV_STARTS:
-            raise StageError(f"{job.job_dir}: starts that are not the development starts")
+        if set(df["seed"]) - split_starts:
+            raise StageError(f"{where}: starts that are not the {SPLIT_WORDS[split]} starts")
         reasons = df.loc[~df["success"], "failure_reason"].value_counts()
         row = dict(case=p["case"], task=p["task"], model=p["model"], seed=int(p["seed"]),
                    successes=int(df["success"].sum()), n=len(df),

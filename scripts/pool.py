@@ -107,24 +107,6 @@ def committed_eval(tables: Path, task: str) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["model", "seed", "successes", "n"])
 
 
-def eval_job_successes(experiment: str, run_dir: Path) -> pd.DataFrame:
-    """One row per finished job of an evaluation pool: model, seed, successes, n (<job>/eval/)."""
-    from common.evaluate import results
-    from common.evaluate.rollout import START_SPLITS, starts_specs
-    eval_starts = {sp.seed for sp in starts_specs(START_SPLITS["eval"])}
-    rows = []
-    for job in jobs_of(experiment, run_dir):
-        p = job.params
-        df = results.read_rollouts(job.job_dir / EVAL_SUBDIR, p["task"], p["model"])
-        df = None if df is None else df[df["kind"] == "starts"]
-        if df is None or df.empty:
-            continue
-        if set(df["seed"]) - eval_starts:
-            raise StageError(f"{job.job_dir / EVAL_SUBDIR}: starts that are not the evaluation starts")
-        rows.append(dict(model=p["model"], seed=int(p["seed"]), successes=int(df["success"].sum()), n=len(df)))
-    return pd.DataFrame(rows, columns=["model", "seed", "successes", "n"])
-
-
 def trainings(run_dir: Path, experiment: str) -> tuple[str, pd.DataFrame, dict, dict]:
     """The task; every float64 training of its committed setting on the experiment's starts (model,
     seed, successes, n); per model the seeds the experiment's jobs train or roll out; per model how
@@ -144,7 +126,9 @@ def trainings(run_dir: Path, experiment: str) -> tuple[str, pd.DataFrame, dict, 
         new = new[new["task"] == task][["model", "seed", "successes", "n"]]
         parts = [committed, fresh, new]
     else:
-        new = eval_job_successes(experiment, run_dir)
+        demos_seeds = load_script(ROOT / "scripts" / "demos_seeds.py", "demos_seeds")
+        new = demos_seeds.job_successes(run_dir / "pilots", experiment, split="eval", subdir=EVAL_SUBDIR)
+        new = new[["model", "seed", "successes", "n"]]
         parts = [committed_eval(tables, task), new]
     allt = pd.concat(parts, ignore_index=True)
     if allt.duplicated(["model", "seed"]).any():
