@@ -84,7 +84,6 @@ RULE_CANDIDATES = {
              "B1 (ACT (Proposed) without dropout, the committed cpu setting)", ("act_proposed",),
              metrics.LEVER_GAIN // 2),
 }
-DEV_STARTS = {s.seed for s in starts_specs(START_SPLITS["dev"])}
 SPLIT_WORDS = {"dev": "development", "eval": "evaluation"}  # START_SPLITS' keys in words
 # The dropout rule's confirmation (paper.CHOICES "act_dropout"; experiments/dropout_confirm.toml):
 # ACT (Proposed) at fresh seeds, B1 and D01 both trained here; (b) also holds within 10 successes.
