@@ -43,7 +43,8 @@ from common.evaluate import metrics  # noqa: E402
 from common.io import StageError, load_script, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
 
 # Each pool experiment and the starts its rollouts are on; an evaluation-start pool re-rolls out the
-# trainings of its development-start pool (and noise_confirm's b1_here where their weights are kept).
+# trainings of its development-start pool and noise_confirm's b1_here (wiping: its kept weights;
+# pick-and-place: experiments/pick_b1_retrain.toml's, the same jobs retrained).
 EXPERIMENTS = {"wiping_pool": "dev", "pick_pool": "dev", "wiping_pool_eval": "eval", "pick_pool_eval": "eval"}
 DEV_POOL = {"wiping_pool_eval": "wiping_pool", "pick_pool_eval": "pick_pool"}
 STARTS_WORDS = {"dev": "development", "eval": "evaluation"}
@@ -219,8 +220,8 @@ def render(experiment: str, task: str, table: pd.DataFrame, plan: dict, missing_
     if evaluation:
         sources = ("tables/seed_spread.csv (the committed seeds 0-2, trained on another host; their evaluation-start "
                    f"successes are the committed tables') and the jobs of experiments/{experiment}.toml ({plan_text(plan)}, "
-                   f"trained here, the weights of experiments/{DEV_POOL[experiment]}.toml's jobs and noise_confirm's "
-                   "b1_here where they are kept, each rolled out again here)")
+                   f"trained here, the weights of experiments/{DEV_POOL[experiment]}.toml's jobs and of noise_confirm's "
+                   "b1_here, kept or retrained job for job, each rolled out again here)")
         aside = ("; the last four columns are descriptive (dev: the same trainings on the development starts, "
                  f"scripts/pool.py {DEV_POOL[experiment]}'s)")
     else:

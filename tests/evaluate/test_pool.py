@@ -43,6 +43,9 @@ def test_each_experiment_files_plan(pool, tmp_path):
     assert task == "pick_and_place" and plan["act"] == list(range(6, 25))
     assert all(plan[m] == [6, 7, 8, 9] for m in ("act_proposed", "cvae_lstm", "cvae_lstm_proposed"))
     assert pool.plan_text(plan) == "ACT at seeds 6-24; ACT (Proposed), CVAE-LSTM, CVAE-LSTM (Proposed) at seeds 6-9"
+    task, plan = pool.planned("pick_pool_eval", tmp_path)  # the same trainings: seeds 3-5 retrained
+    assert task == "pick_and_place" and plan["act"] == list(range(3, 25))
+    assert all(plan[m] == list(range(3, 10)) for m in ("act_proposed", "cvae_lstm", "cvae_lstm_proposed"))
 
 
 def _trainings(model, successes, seed0=0):
