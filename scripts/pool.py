@@ -22,7 +22,10 @@ trainings on the 50 evaluation starts, where criterion 2 is stated: the committe
 there (tables/seed_spread.csv) and each job's <job>/eval/ rollouts, with the same readings, and beside
 them each training's development-start successes and the mean difference.
 
-Usage:   .venv/bin/python scripts/pool.py {wiping_pool,pick_pool} [--run-dir results/cpu]
+pick_pool_eval's seeds 3-5 are experiments/pick_b1_retrain.toml's, noise_confirm's b1_here retrained job for
+job; its footer says how many repeat their first training's development-start outcomes start by start.
+
+Usage:   .venv/bin/python scripts/pool.py {wiping_pool,pick_pool,wiping_pool_eval,pick_pool_eval} [--run-dir results/cpu]
 Writes:  TABLES/<experiment>.{md,csv,png}
 """
 
@@ -39,7 +42,7 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper, sweep  # noqa: E402
-from common.evaluate import metrics  # noqa: E402
+from common.evaluate import metrics, results  # noqa: E402
 from common.io import StageError, load_script, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
 
 # Each pool experiment and the starts its rollouts are on; an evaluation-start pool re-rolls out the
@@ -49,6 +52,8 @@ EXPERIMENTS = {"wiping_pool": "dev", "pick_pool": "dev", "wiping_pool_eval": "ev
 DEV_POOL = {"wiping_pool_eval": "wiping_pool", "pick_pool_eval": "pick_pool"}
 STARTS_WORDS = {"dev": "development", "eval": "evaluation"}
 EVAL_SUBDIR = "eval"  # <job>/eval/rollouts: an evaluation-start pool job's rollouts
+# An evaluation pool whose trainings were retrained job for job: (the retraining experiment, the one it repeats).
+RETRAINED = {"pick_pool_eval": ("pick_b1_retrain", "noise_confirm")}
 TASK_LABELS = {"wiping": "Wiping", "pick_and_place": "Pick-and-place"}
 # Where each training was made; the third group is the experiment's own seeds.
 FIXED_GROUPS = (("committed seeds 0-2 (other host)", (0, 1, 2)), ("seeds 3-5 here", (3, 4, 5)))
@@ -140,6 +145,44 @@ def trainings(run_dir: Path, experiment: str) -> tuple[str, pd.DataFrame, dict, 
     return task, allt, plan, missing
 
 
+def repeats(run_dir: Path, retrain: str, original: str) -> pd.DataFrame:
+    """Per finished job of the retraining experiment: its development-start successes, the first
+    training's (the original experiment's job of the same name), and whether the two agree start by
+    start in outcome (success and failure reason) and in episode length."""
+    pilots = run_dir / "pilots"
+    first = {j.name: j for j in sweep.load_experiment(original, {"run_dir": str(pilots / original)})[1]}
+    rows = []
+    for job in sweep.load_experiment(retrain, {"run_dir": str(pilots / retrain)})[1]:
+        p = job.params
+        again = results.read_rollouts(job.job_dir, p["task"], p["model"])
+        if again is None:
+            continue
+        before = results.read_rollouts(first[job.name].job_dir, p["task"], p["model"])
+        if before is None:
+            raise StageError(f"{first[job.name].job_dir}: no rollouts of the training {job.name} repeats")
+        a, b = ((d[d["kind"] == "starts"].set_index("seed").sort_index()
+                 .assign(failure_reason=lambda x: x["failure_reason"].fillna(""))) for d in (again, before))
+        same_starts = list(a.index) == list(b.index)
+        rows.append(dict(model=p["model"], seed=int(p["seed"]), successes=int(a["success"].sum()),
+                         successes_first=int(b["success"].sum()),
+                         same_outcomes=same_starts and a[["success", "failure_reason"]].equals(b[["success", "failure_reason"]]),
+                         same_lengths=same_starts and a["duration_s"].equals(b["duration_s"])))
+    return pd.DataFrame(rows, columns=["model", "seed", "successes", "successes_first", "same_outcomes", "same_lengths"])
+
+
+def repeats_text(experiment: str, rep: pd.DataFrame) -> str:
+    """A sentence on how the retrained jobs repeat their first trainings (empty if none has finished)."""
+    if rep.empty:
+        return ""
+    retrain, original = RETRAINED[experiment]
+    differ = [f"{paper.MODEL_LABELS[r.model]} seed {r.seed} ({r.successes_first} -> {r.successes})"
+              for r in rep.itertuples() if not r.same_outcomes]
+    return (f" Retrained job for job (experiments/{retrain}.toml): {int(rep['same_outcomes'].sum())} of its "
+            f"{len(rep)} finished jobs repeat their first training's ({original}'s) development-start outcomes "
+            f"start by start, {int(rep['same_lengths'].sum())} also every episode's length"
+            + (f"; differ: {', '.join(differ)}." if differ else "."))
+
+
 def new_seeds(plan: dict, model: str) -> list[int]:
     """The model's seeds the experiment adds beyond the fixed groups' 0-5."""
     fixed = {s for _, seeds in FIXED_GROUPS for s in seeds}
@@ -193,7 +236,8 @@ def plan_text(plan: dict) -> str:
                      for span, models in by_span.items())
 
 
-def render(experiment: str, task: str, table: pd.DataFrame, plan: dict, missing_jobs: dict) -> str:
+def render(experiment: str, task: str, table: pd.DataFrame, plan: dict, missing_jobs: dict,
+           repeated: str = "") -> str:
     lab, target = paper.MODEL_LABELS, metrics.TSR_TARGETS[task]
     starts = STARTS_WORDS[EXPERIMENTS[experiment]]
     evaluation = EXPERIMENTS[experiment] == "eval"
@@ -234,7 +278,7 @@ def render(experiment: str, task: str, table: pd.DataFrame, plan: dict, missing_
               "(metrics.seed_interval, clipped to [0, 100]; the half-width before clipping). Known to +-10: half-width "
               f"at most {metrics.HALF_WIDTH_PTS:g}. Target: the unclipped interval's lower bound at least {target:g} "
               "(reaches), its upper bound below it (falls short), otherwise not settled. The readings were fixed in "
-              f"the experiment file before its jobs ran{aside}."]
+              f"the experiment file before its jobs ran{aside}.{repeated}"]
     return "\n".join(lines) + "\n"
 
 
@@ -275,7 +319,8 @@ def build(run_dir: Path, experiment: str) -> tuple[pd.DataFrame, str, pd.DataFra
     task, allt, plan, missing_jobs = trainings(run_dir, experiment)
     dev = trainings(run_dir, DEV_POOL[experiment])[1] if experiment in DEV_POOL else None
     table = summary(task, allt, plan, missing_jobs, dev)
-    return table, render(experiment, task, table, plan, missing_jobs), allt, task, plan
+    repeated = repeats_text(experiment, repeats(run_dir, *RETRAINED[experiment])) if experiment in RETRAINED else ""
+    return table, render(experiment, task, table, plan, missing_jobs, repeated), allt, task, plan
 
 
 def main(argv=None) -> None:

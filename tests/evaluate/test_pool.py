@@ -103,6 +103,34 @@ def test_the_committed_seeds_evaluation_starts_are_seed_spreads(pool, tmp_path):
         pool.committed_eval(tables, "wiping")
 
 
+def test_a_retrained_job_is_checked_start_by_start_against_its_first_training(pool, tmp_path):
+    """pick_b1_retrain's jobs against noise_confirm's of the same name: outcomes and lengths per start."""
+    src = ROOT / "results/cpu/pilots/noise_confirm/b1_here/pick_and_place_act_seed3/rollouts/pick_and_place/act/rollouts.csv"
+    if not src.exists():
+        pytest.skip("no committed noise_confirm b1_here rollouts")
+    where = "b1_here/pick_and_place_act_seed3/rollouts/pick_and_place/act"
+    first, again = tmp_path / "pilots/noise_confirm" / where, tmp_path / "pilots/pick_b1_retrain" / where
+    for d in (first, again):
+        d.mkdir(parents=True)
+    df = pd.read_csv(src)
+    df.to_csv(first / "rollouts.csv", index=False)
+    df.to_csv(again / "rollouts.csv", index=False)
+    rep = pool.repeats(tmp_path, "pick_b1_retrain", "noise_confirm")
+    assert len(rep) == 1 and rep.iloc[0].same_outcomes and rep.iloc[0].same_lengths
+    assert "1 of its 1 finished jobs repeat" in pool.repeats_text("pick_pool_eval", rep)
+    i = df.index[df["kind"] == "starts"][0]  # one episode ends a step later: same outcomes, not the same lengths
+    df.loc[i, "duration_s"] += 0.04
+    df.to_csv(again / "rollouts.csv", index=False)
+    rep = pool.repeats(tmp_path, "pick_b1_retrain", "noise_confirm")
+    assert rep.iloc[0].same_outcomes and not rep.iloc[0].same_lengths
+    df.loc[i, "success"] = not bool(df.loc[i, "success"])  # and one outcome flips
+    df.to_csv(again / "rollouts.csv", index=False)
+    rep = pool.repeats(tmp_path, "pick_b1_retrain", "noise_confirm")
+    r = rep.iloc[0]
+    assert not r.same_outcomes and r.successes == r.successes_first + (1 if df.loc[i, "success"] else -1)
+    assert f"differ: ACT seed 3 ({r.successes_first} -> {r.successes})" in pool.repeats_text("pick_pool_eval", rep)
+
+
 @pytest.mark.parametrize("experiment", ["wiping_pool", "pick_pool", "wiping_pool_eval", "pick_pool_eval"])
 def test_the_committed_table_is_what_its_jobs_make(pool, experiment):
     """Rebuilt from the committed job records (rollouts.csv) and study tables, byte for byte."""
