@@ -294,7 +294,7 @@ def split_indices(cfg: TrainConfig, ds: WindowDataset) -> tuple[np.ndarray, np.n
     return train_idx, val_idx
 
 
-WEIGHTS_ONLY_DROP = ("optimizer", "rng", "ema")  # what weights.pt leaves out of model.pt
+WEIGHTS_ONLY_DROP = ("optimizer", "rng", "ema", "train_acc")  # what weights.pt leaves out of model.pt
 
 
 def tracks_ema(cfg: TrainConfig) -> bool:
@@ -504,6 +504,9 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
                     rng=dict(torch=torch.get_rng_state(), data=sampler.state()))
         if ema is not None:
             ckpt["ema"] = ema.state_dict()
+        # the open train-loss window's float64 sums, so that a resume inside it logs what an
+        # uninterrupted run logs (float64 -> Python float -> float64 is exact)
+        ckpt["train_acc"] = dict(sums={k: float(v) for k, v in acc.items()}, n=n_acc)
         if step in snap_steps:
             write_snapshot(out_dir, step, ckpt["state_dict"], ckpt.get("ema"))
         models.save_checkpoint(ckpt_path, ckpt)
@@ -514,6 +517,10 @@ def train_one(cfg: TrainConfig, ds: WindowDataset, model_name: str, device: torc
     bar = tqdm(total=budget, initial=step, desc=f"{task}/{model_name}", leave=False,
                position=cfg.bar_position, disable=not sys.stderr.isatty())
     acc, n_acc, t_start, start_step, last_val = {}, 0, time.perf_counter(), step, {}
+    if resume:  # a checkpoint from before the window was saved resumes with an empty one
+        window = ckpt.get("train_acc", {})
+        acc = {k: torch.tensor(v, dtype=torch.float64, device=device) for k, v in window.get("sums", {}).items()}
+        n_acc = int(window.get("n", 0))
     stop = min(budget, cfg.stop_at) if cfg.stop_at > 0 else budget
     fwd = training_forward(cfg, net, device)
     snap_steps = set(averaging.snapshot_steps(cfg.snapshots, budget))

@@ -170,6 +170,22 @@ def test_resume_is_bit_identical_to_uninterrupted(tmp_path, ds, model):
     assert logs[0] == logs[1]
 
 
+def test_a_resume_inside_a_log_window_logs_what_the_uninterrupted_run_logs(tmp_path, ds):
+    """Stopped at step 2 of a 3-step train-loss window: the resumed run's mean over steps 1-3 is the
+    uninterrupted run's (the window's running sums travel in model.pt, not into weights.pt)."""
+    kw = dict(model="act_proposed", steps=6, save_every=2, log_every=3)
+    for run in ("full", "split"):
+        save_dataset(dataset_path(tmp_path / run, "wiping"), ds)
+    train_stage.main(config(tmp_path / "full", **kw))
+    train_stage.main(config(tmp_path / "split", stop_at=2, **kw))
+    train_stage.main(config(tmp_path / "split", resume=True, **kw))
+    out = [tmp_path / r / "checkpoints/wiping/act_proposed" for r in ("full", "split")]
+    logs = [(d / "log.jsonl").read_text() for d in out]
+    assert '"step": 3, "split": "train"' in logs[0] and logs[0] == logs[1]
+    assert "train_acc" in torch.load(out[1] / "model.pt", weights_only=True)
+    assert "train_acc" not in torch.load(out[1] / "weights.pt", weights_only=True)
+
+
 def test_same_seed_same_training(tmp_path, ds):
     for run in ("a", "b"):
         save_dataset(dataset_path(tmp_path / run, "wiping"), ds)
