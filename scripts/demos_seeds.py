@@ -41,7 +41,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper, sweep  # noqa: E402
 from common.evaluate import metrics, results, tables  # noqa: E402
-from common.evaluate.rollout import START_SPLITS, starts_specs  # noqa: E402
+from common.evaluate.rollout import START_SPLIT_WORDS, START_SPLITS, starts_specs  # noqa: E402
 from common.io import StageError, last_validation, run_stage, write_csv, write_text  # noqa: E402
 
 EXPERIMENT = "demos_seeds"
@@ -84,7 +84,6 @@ RULE_CANDIDATES = {
              "B1 (ACT (Proposed) without dropout, the committed cpu setting)", ("act_proposed",),
              metrics.LEVER_GAIN // 2),
 }
-SPLIT_WORDS = {"dev": "development", "eval": "evaluation"}  # START_SPLITS' keys in words
 # The dropout rule's confirmation (paper.CHOICES "act_dropout"; experiments/dropout_confirm.toml):
 # ACT (Proposed) at fresh seeds, B1 and D01 both trained here; (b) also holds within 10 successes.
 CONFIRM_EXPERIMENT, CONFIRM_SEEDS, CONFIRM_MODELS = "dropout_confirm", (3, 4, 5), ("act_proposed",)
@@ -136,7 +135,7 @@ def job_successes(run_dir: Path, experiment: str = EXPERIMENT, val_rec: bool = F
         if df is None or df.empty:
             continue
         if set(df["seed"]) - split_starts:
-            raise StageError(f"{where}: starts that are not the {SPLIT_WORDS[split]} starts")
+            raise StageError(f"{where}: starts that are not the {START_SPLIT_WORDS[split]} starts")
         reasons = df.loc[~df["success"], "failure_reason"].value_counts()
         row = dict(case=p["case"], task=p["task"], model=p["model"], seed=int(p["seed"]),
                    successes=int(df["success"].sum()), n=len(df),

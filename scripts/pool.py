@@ -43,6 +43,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from common import paper, sweep  # noqa: E402
 from common.evaluate import metrics, results  # noqa: E402
+from common.evaluate.rollout import START_SPLIT_WORDS  # noqa: E402
 from common.io import StageError, load_script, pyplot, run_stage, save_figure, write_csv, write_text  # noqa: E402
 
 # Each pool experiment and the starts its rollouts are on; an evaluation-start pool re-rolls out the
@@ -50,7 +51,6 @@ from common.io import StageError, load_script, pyplot, run_stage, save_figure, w
 # pick-and-place: experiments/pick_b1_retrain.toml's, the same jobs retrained).
 EXPERIMENTS = {"wiping_pool": "dev", "pick_pool": "dev", "wiping_pool_eval": "eval", "pick_pool_eval": "eval"}
 DEV_POOL = {"wiping_pool_eval": "wiping_pool", "pick_pool_eval": "pick_pool"}
-STARTS_WORDS = {"dev": "development", "eval": "evaluation"}
 EVAL_SUBDIR = "eval"  # <job>/eval/rollouts: an evaluation-start pool job's rollouts
 # An evaluation pool whose trainings were retrained job for job: (the retraining experiment, the one it repeats).
 RETRAINED = {"pick_pool_eval": ("pick_b1_retrain", "noise_confirm")}
@@ -119,9 +119,9 @@ def trainings(run_dir: Path, experiment: str) -> tuple[str, pd.DataFrame, dict, 
     many of its jobs are still missing."""
     task, plan = planned(experiment, run_dir)
     tables = run_dir / "tables"
+    demos_seeds = load_script(ROOT / "scripts" / "demos_seeds.py", "demos_seeds")
     if EXPERIMENTS[experiment] == "dev":
         twins = load_script(ROOT / "scripts" / "host_twins.py", "host_twins")
-        demos_seeds = load_script(ROOT / "scripts" / "demos_seeds.py", "demos_seeds")
         committed = twins.committed_dev(tables)
         committed = committed[committed["task"] == task][["model", "seed", "successes", "n"]]
         fresh = twins.fresh_here(tables, task)
@@ -132,7 +132,6 @@ def trainings(run_dir: Path, experiment: str) -> tuple[str, pd.DataFrame, dict, 
         new = new[new["task"] == task][["model", "seed", "successes", "n"]]
         parts = [committed, fresh, new]
     else:
-        demos_seeds = load_script(ROOT / "scripts" / "demos_seeds.py", "demos_seeds")
         new = demos_seeds.job_successes(run_dir / "pilots", experiment, split="eval", subdir=EVAL_SUBDIR)
         new = new[["model", "seed", "successes", "n"]]
         parts = [committed_eval(tables, task), new]
@@ -239,7 +238,7 @@ def plan_text(plan: dict) -> str:
 def render(experiment: str, task: str, table: pd.DataFrame, plan: dict, missing_jobs: dict,
            repeated: str = "") -> str:
     lab, target = paper.MODEL_LABELS, metrics.TSR_TARGETS[task]
-    starts = STARTS_WORDS[EXPERIMENTS[experiment]]
+    starts = START_SPLIT_WORDS[EXPERIMENTS[experiment]]
     evaluation = EXPERIMENTS[experiment] == "eval"
     n_jobs = sum(len(s) for s in plan.values())
     new_span = seed_span([s for m in plan for s in new_seeds(plan, m)])
@@ -306,7 +305,7 @@ def figure(experiment: str, task: str, allt: pd.DataFrame, table: pd.DataFrame, 
                                        for r in table.itertuples()], fontsize=8)
     ax.invert_yaxis()
     ax.set_xlim(-2, 102)
-    ax.set_xlabel(f"{TASK_LABELS[task].lower()} TSR on the 50 {STARTS_WORDS[EXPERIMENTS[experiment]]} starts (%), "
+    ax.set_xlabel(f"{TASK_LABELS[task].lower()} TSR on the 50 {START_SPLIT_WORDS[EXPERIMENTS[experiment]]} starts (%), "
                   "one dot per training", fontsize=8)
     ax.grid(axis="x", alpha=0.3)
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=3, frameon=False)

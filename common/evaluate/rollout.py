@@ -47,6 +47,7 @@ STARTS_SEED_OFFSET = 1000
 EVAL_SEED0 = 10_000  # 04_rollout.py's first evaluation seed: grid sets, chunking trials, starts
 DEV_SEED0 = 70_000
 START_SPLITS = {"eval": EVAL_SEED0, "dev": DEV_SEED0}
+START_SPLIT_WORDS = {"eval": "evaluation", "dev": "development"}  # the splits in words, for tables and errors
 # Online-switch trials per weighting. The paper ran 5 (paper.CHUNKING_TRIALS); choice: 10, so that
 # a TSR cell and the counts of trials reaching the switch rest on more than a handful, each with a
 # no-switch control (the same trial with z_cmd held at its first value) to judge "followed" against.
