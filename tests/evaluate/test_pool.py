@@ -34,18 +34,19 @@ def test_target_reading_reads_the_whole_interval(pool):
 
 
 def test_each_experiment_files_plan(pool, tmp_path):
-    task, plan = pool.planned("wiping_pool", tmp_path)
-    assert task == "wiping" and plan == {"cvae_lstm": [6, 7, 8, 9], "cvae_lstm_proposed": [6, 7, 8, 9]}
+    task, plan = pool.planned("wiping_pool", tmp_path)  # seeds 10-12: the extension
+    assert task == "wiping" and plan == {"cvae_lstm": list(range(6, 13)), "cvae_lstm_proposed": list(range(6, 13))}
     task, plan = pool.planned("wiping_pool_eval", tmp_path)
-    assert task == "wiping" and plan["act"] == [3, 4, 5] and plan["cvae_lstm"] == list(range(3, 10))
-    assert pool.new_seeds(plan, "cvae_lstm") == [6, 7, 8, 9] and pool.new_seeds(plan, "act") == []
+    assert task == "wiping" and plan["act"] == [3, 4, 5] and plan["cvae_lstm"] == list(range(3, 13))
+    assert pool.new_seeds(plan, "cvae_lstm") == list(range(6, 13)) and pool.new_seeds(plan, "act") == []
     task, plan = pool.planned("pick_pool", tmp_path)
-    assert task == "pick_and_place" and plan["act"] == list(range(6, 25))
-    assert all(plan[m] == [6, 7, 8, 9] for m in ("act_proposed", "cvae_lstm", "cvae_lstm_proposed"))
-    assert pool.plan_text(plan) == "ACT at seeds 6-24; ACT (Proposed), CVAE-LSTM, CVAE-LSTM (Proposed) at seeds 6-9"
+    assert task == "pick_and_place" and plan["act"] == list(range(6, 25)) and plan["act_proposed"] == list(range(6, 15))
+    assert all(plan[m] == [6, 7, 8, 9] for m in ("cvae_lstm", "cvae_lstm_proposed"))
+    assert pool.plan_text(plan) == ("ACT at seeds 6-24; ACT (Proposed) at seeds 6-14; "
+                                    "CVAE-LSTM, CVAE-LSTM (Proposed) at seeds 6-9")
     task, plan = pool.planned("pick_pool_eval", tmp_path)  # the same trainings: seeds 3-5 retrained
-    assert task == "pick_and_place" and plan["act"] == list(range(3, 25))
-    assert all(plan[m] == list(range(3, 10)) for m in ("act_proposed", "cvae_lstm", "cvae_lstm_proposed"))
+    assert task == "pick_and_place" and plan["act"] == list(range(3, 25)) and plan["act_proposed"] == list(range(3, 15))
+    assert all(plan[m] == list(range(3, 10)) for m in ("cvae_lstm", "cvae_lstm_proposed"))
 
 
 def _trainings(model, successes, seed0=0):
