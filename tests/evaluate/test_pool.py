@@ -35,9 +35,11 @@ def test_target_reading_reads_the_whole_interval(pool):
 
 def test_each_experiment_files_plan(pool, tmp_path):
     task, plan = pool.planned("wiping_pool", tmp_path)  # seeds 10-12: the extension
-    assert task == "wiping" and plan == {"cvae_lstm": list(range(6, 13)), "cvae_lstm_proposed": list(range(6, 13))}
+    assert task == "wiping" and plan == {"cvae_lstm": list(range(6, 13)), "cvae_lstm_proposed": list(range(6, 13)),
+                                         "act_proposed": list(range(6, 12))}
     task, plan = pool.planned("wiping_pool_eval", tmp_path)
     assert task == "wiping" and plan["act"] == [3, 4, 5] and plan["cvae_lstm"] == list(range(3, 13))
+    assert plan["act_proposed"] == list(range(3, 12))
     assert pool.new_seeds(plan, "cvae_lstm") == list(range(6, 13)) and pool.new_seeds(plan, "act") == []
     task, plan = pool.planned("pick_pool", tmp_path)
     assert task == "pick_and_place" and plan["act"] == list(range(6, 25)) and plan["act_proposed"] == list(range(6, 15))
